@@ -1,0 +1,81 @@
+"""Motor and valve channels behind the supervisor: the paper's block diagram.
+
+    yr, y -> supervisor (eq 40) -> motor channel (10 ms) -> f_m^-1 -> motor PWM
+                                -> valve channel (20 ms) -> f_v^-1 -> valve PWM
+
+The channel laws (PID, GPC) compute linearised inputs ``u``; the applied PWM is
+``v = f^-1(u)`` through the Hammerstein maps (eq 9). The valve channel runs
+every ``valve_every`` steps, counted in whole steps; between its steps the valve
+command is held. An inactive channel is reset and outputs zero.
+"""
+
+from __future__ import annotations
+
+from ehb.control.base import ChannelController, PwmCommand
+from ehb.control.supervisor import MOTOR, VALVE, ErrorDeadZone
+from ehb.maps import InputMap
+
+
+def whole_multiple(slow_s: float, fast_s: float, what: str) -> int:
+    """``slow_s / fast_s`` as a whole number, or a ValueError naming ``what``."""
+    n = slow_s / fast_s
+    if n < 1.0 - 1e-9 or abs(n - round(n)) > 1e-9 * n:
+        raise ValueError(f"{what}: {slow_s:g} s is not a whole multiple of {fast_s:g} s")
+    return round(n)
+
+
+class MotorValveController:
+    """A two-actuator pressure controller from two channel laws and eq 40.
+
+    Parameters
+    ----------
+    motor, valve : ChannelController
+        The motor law (stepped every ``motor.dt_s``) and the valve law (every
+        ``valve.dt_s``, a whole multiple of the motor's).
+    supervisor : ErrorDeadZone
+        Which actuator may act (eq 40); ``NO_DEAD_ZONE`` for the split range.
+    motor_map, valve_map : InputMap
+        Hammerstein maps ``u = f(v)``; the PWM applied is ``f^-1(u)``.
+    name : str
+        Name for results and reports.
+    """
+
+    def __init__(self, motor: ChannelController, valve: ChannelController,
+                 supervisor: ErrorDeadZone, motor_map: InputMap, valve_map: InputMap,
+                 name: str = "controller") -> None:
+        self.motor = motor
+        self.valve = valve
+        self.supervisor = supervisor
+        self.motor_map = motor_map
+        self.valve_map = valve_map
+        self.name = name
+        self.dt_s = motor.dt_s
+        self.valve_every = whole_multiple(valve.dt_s, motor.dt_s, "valve channel period")
+        self.reset()
+
+    def reset(self) -> None:
+        self.motor.reset()
+        self.valve.reset()
+        self._k = 0
+        self._uv = 0.0
+        self.mode = 0
+
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
+        mode = self.supervisor.mode(pressure_ref_mpa, pressure_mpa)
+        if mode == MOTOR:
+            um = self.motor.step(pressure_ref_mpa, pressure_mpa)
+        else:
+            if self.mode == MOTOR:
+                self.motor.reset()
+            um = 0.0
+        if mode == VALVE:
+            if self._k % self.valve_every == 0:
+                self._uv = self.valve.step(pressure_ref_mpa, pressure_mpa)
+        else:
+            if self.mode == VALVE:
+                self.valve.reset()
+            self._uv = 0.0
+        self.mode = mode
+        self._k += 1
+        return PwmCommand(self.motor_map.inverse_scalar(um),
+                          self.valve_map.inverse_scalar(self._uv))

@@ -1,0 +1,52 @@
+"""The error dead-zone supervisor (eq 40): which actuator may act.
+
+    u = [um, 0]'  if e >  km * yr     (pressure too low: motor)
+    u = [0, uv]'  if e < -kv * yr     (pressure too high: valve)
+    u = [0, 0]'   otherwise           (hold)
+
+with ``e = yr - y``. ``km = kv = 0`` is the plain split range of the paper's
+"without dead zone" runs: motor when the pressure is low, valve when high,
+never both. ``floor_mpa`` widens the band to at least that many MPa (default 0:
+eq 40 as printed); it keeps sensor noise from toggling the actuators near a
+zero reference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+HOLD = 0
+MOTOR = 1
+VALVE = -1
+
+
+@dataclass(frozen=True)
+class ErrorDeadZone:
+    """Eq 40 with relative bands ``km``, ``kv`` (fractions of the reference)."""
+
+    km: float = 0.05
+    kv: float = 0.05
+    floor_mpa: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("km", "kv"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.0 <= value <= 0.5):
+                raise ValueError(f"dead zone {name} must lie in [0, 0.5] (the paper: at most "
+                                 f"0.05), got {value!r}")
+        if not (math.isfinite(self.floor_mpa) and self.floor_mpa >= 0.0):
+            raise ValueError(f"dead zone floor_mpa must be >= 0, got {self.floor_mpa!r}")
+
+    def mode(self, pressure_ref_mpa: float, pressure_mpa: float) -> int:
+        """``MOTOR``, ``VALVE`` or ``HOLD`` for this reference and measurement."""
+        e = pressure_ref_mpa - pressure_mpa
+        if e > max(self.km * pressure_ref_mpa, self.floor_mpa):
+            return MOTOR
+        if e < -max(self.kv * pressure_ref_mpa, self.floor_mpa):
+            return VALVE
+        return HOLD
+
+
+#: the split range without a dead zone
+NO_DEAD_ZONE = ErrorDeadZone(km=0.0, kv=0.0)

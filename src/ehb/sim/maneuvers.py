@@ -1,0 +1,166 @@
+"""Reference-pressure maneuvers, named as on the CLI.
+
+A maneuver is a piecewise-linear reference in MPa through knots ``(t, p)``;
+two knots at the same time make a jump (the reference is right-continuous).
+``slow-apply``, ``slow-release`` and ``track`` are shaped after the paper's
+Figures 24-27 and 22 (about 10 s each); the paper prints no numbers for them,
+so the knots are our reading of the figures' shapes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Maneuver:
+    """A named reference profile.
+
+    Attributes
+    ----------
+    name : str
+        CLI name.
+    t_knots_s, p_knots_mpa : ndarray
+        Knots of the piecewise-linear reference, times non-decreasing.
+    duration_s : float
+        Length of the run.
+    initial_pressure_mpa : float
+        Wheel pressure at t = 0 (the plant starts there, at rest).
+    step_time_s, step_target_mpa : float or None
+        For step maneuvers: when the step happens and to what pressure.
+    """
+
+    name: str
+    t_knots_s: np.ndarray
+    p_knots_mpa: np.ndarray
+    duration_s: float
+    description: str = ""
+    initial_pressure_mpa: float = 0.0
+    step_time_s: float | None = None
+    step_target_mpa: float | None = None
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t_knots_s, dtype=float)
+        p = np.asarray(self.p_knots_mpa, dtype=float)
+        if t.ndim != 1 or t.shape != p.shape or t.size < 1:
+            raise ValueError(f"maneuver {self.name}: knots must be 1-D arrays of equal length")
+        if np.any(np.diff(t) < 0):
+            raise ValueError(f"maneuver {self.name}: knot times must not decrease")
+        if np.any(p < 0) or not np.all(np.isfinite(p)):
+            raise ValueError(f"maneuver {self.name}: reference pressures must be finite and >= 0")
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ValueError(f"maneuver {self.name}: duration must be > 0 s")
+        object.__setattr__(self, "t_knots_s", t)
+        object.__setattr__(self, "p_knots_mpa", p)
+
+    @property
+    def is_step(self) -> bool:
+        return self.step_time_s is not None and self.step_target_mpa is not None
+
+    def reference(self, t_s: np.ndarray) -> np.ndarray:
+        """Reference pressure (MPa) at times ``t_s``."""
+        t = np.asarray(t_s, dtype=float)
+        tk, pk = self.t_knots_s, self.p_knots_mpa
+        j = np.searchsorted(tk, t, side="right") - 1   # last knot at or before t
+        j = np.clip(j, 0, tk.size - 1)
+        nxt = np.minimum(j + 1, tk.size - 1)
+        span = tk[nxt] - tk[j]
+        frac = np.where(span > 0, (t - tk[j]) / np.where(span > 0, span, 1.0), 0.0)
+        r = pk[j] + frac * (pk[nxt] - pk[j])
+        r = np.where(t < tk[0], pk[0], r)
+        return np.where(t >= tk[-1], pk[-1], r)
+
+
+def step(target_mpa: float = 8.0, duration_s: float = 2.0, step_time_s: float = 0.1) -> Maneuver:
+    """A pressurising step from rest to ``target_mpa`` at ``step_time_s``."""
+    if not (math.isfinite(target_mpa) and 0.0 < target_mpa <= 20.0):
+        raise ValueError(f"step target must lie in (0, 20] MPa, got {target_mpa!r}")
+    return Maneuver("step", np.array([0.0, step_time_s, step_time_s]),
+                    np.array([0.0, 0.0, target_mpa]), duration_s,
+                    f"{target_mpa:g} MPa pressurising step at t = {step_time_s:g} s (Fig 18)",
+                    step_time_s=step_time_s, step_target_mpa=target_mpa)
+
+
+def _jumps(levels: list[float], t0: float, dwell: float) -> tuple[np.ndarray, np.ndarray]:
+    t, p = [0.0], [0.0]
+    for i, level in enumerate(levels):
+        ti = t0 + i * dwell
+        t += [ti, ti]
+        p += [p[-1], level]
+    return np.array(t), np.array(p)
+
+
+def staircase(duration_s: float = 10.0) -> Maneuver:
+    """Steps up 2-4-6-8 MPa and back down to 0, 1.2 s each."""
+    t, p = _jumps([2, 4, 6, 8, 6, 4, 2, 0], 0.5, 1.2)
+    return Maneuver("staircase", t, p, duration_s, "steps of 2 MPa up to 8 MPa and down")
+
+
+def ramp(duration_s: float = 10.0) -> Maneuver:
+    """Ramp to 8 MPa in 4 s, hold, ramp back down."""
+    return Maneuver("ramp", np.array([0, 0.5, 4.5, 6.0, 9.5]), np.array([0, 0, 8, 8, 0.0]),
+                    duration_s, "2 MPa/s ramp to 8 MPa, hold 1.5 s, ramp down")
+
+
+def sine(duration_s: float = 10.0) -> Maneuver:
+    """4 +- 3 MPa at 0.5 Hz after a ramp-in (knots every 10 ms)."""
+    t = np.arange(1.0, duration_s + 1e-9, 0.01)
+    p = 4.0 + 3.0 * np.sin(2 * np.pi * 0.5 * (t - 1.0))
+    return Maneuver("sine", np.concatenate([[0.0, 0.5], t]), np.concatenate([[0.0, 0.0], p]),
+                    duration_s, "4 +- 3 MPa sine at 0.5 Hz")
+
+
+def slow_apply(duration_s: float = 10.0) -> Maneuver:
+    """A slow pedal apply with a held stretch, shaped after Figures 24 and 26."""
+    return Maneuver("slow-apply", np.array([0, 1.0, 2.5, 4.0, 7.0, 8.5, 10.0]),
+                    np.array([0, 0, 2.5, 4.5, 4.5, 7.0, 7.0]), duration_s,
+                    "slow pedal apply to 4.5 MPa, held 4-7 s, then to 7 MPa")
+
+
+def slow_release(duration_s: float = 10.0) -> Maneuver:
+    """A slow pedal release from 7 MPa in stages, shaped after Figures 25 and 27."""
+    return Maneuver("slow-release", np.array([0, 1.0, 3.0, 4.0, 6.0, 7.0, 9.5, 10.0]),
+                    np.array([7.0, 7.0, 5.0, 5.0, 3.0, 3.0, 0.0, 0.0]), duration_s,
+                    "slow pedal release from 7 MPa with holds at 5 and 3 MPa",
+                    initial_pressure_mpa=7.0)
+
+
+def track(duration_s: float = 10.0) -> Maneuver:
+    """Rises, holds and falls over 10 s, shaped after Figure 22."""
+    return Maneuver("track",
+                    np.array([0, 0.5, 1.0, 2.5, 3.0, 4.5, 5.0, 6.5, 7.0, 8.5, 9.0, 10.0]),
+                    np.array([0, 0, 4, 4, 8, 8, 5, 5, 2, 2, 6, 6.0]), duration_s,
+                    "rises to 4 and 8 MPa, falls to 5 and 2 MPa, rise to 6 MPa")
+
+
+#: CLI name -> builder taking ``duration_s`` (and ``target_mpa`` for ``step``)
+MANEUVERS: dict[str, Callable[..., Maneuver]] = {
+    "step": step,
+    "staircase": staircase,
+    "ramp": ramp,
+    "sine": sine,
+    "slow-apply": slow_apply,
+    "slow-release": slow_release,
+    "track": track,
+}
+
+
+def make_maneuver(name: str, duration_s: float | None = None,
+                  target_mpa: float | None = None) -> Maneuver:
+    """Build a maneuver by CLI name; unknown names raise with the list of known ones."""
+    if name not in MANEUVERS:
+        raise ValueError(f"unknown maneuver {name!r}; known: {', '.join(MANEUVERS)}")
+    kwargs: dict[str, float] = {}
+    if duration_s is not None:
+        if not (math.isfinite(duration_s) and 0.0 < duration_s <= 3600.0):
+            raise ValueError(f"duration must lie in (0, 3600] s, got {duration_s!r}")
+        kwargs["duration_s"] = duration_s
+    if target_mpa is not None:
+        if name != "step":
+            raise ValueError("--target applies to the step maneuver only")
+        kwargs["target_mpa"] = target_mpa
+    return MANEUVERS[name](**kwargs)
