@@ -8,6 +8,7 @@ dead zone, flat at one over a saturation.
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,6 +38,8 @@ class InputMap:
     name: str = "input map"
     _vi: np.ndarray = field(init=False, repr=False, compare=False)
     _ui: np.ndarray = field(init=False, repr=False, compare=False)
+    _vl: list[float] = field(init=False, repr=False, compare=False)
+    _ul: list[float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         v = np.asarray(self.v, dtype=float)
@@ -57,6 +60,8 @@ class InputMap:
         i1 = int(np.flatnonzero(u == 1.0)[0])
         object.__setattr__(self, "_vi", v[i0:i1 + 1].copy())
         object.__setattr__(self, "_ui", u[i0:i1 + 1].copy())
+        object.__setattr__(self, "_vl", self._vi.tolist())
+        object.__setattr__(self, "_ul", self._ui.tolist())
 
     @classmethod
     def dead_zone(cls, v0: float, v1: float = 1.0, name: str = "input map") -> InputMap:
@@ -88,9 +93,11 @@ class InputMap:
         return np.where(u_arr > 0.0, v, 0.0)
 
     def inverse_scalar(self, u: float) -> float:
-        """Fast scalar ``f^-1(u)`` for controllers."""
+        """Fast scalar ``f^-1(u)`` for controllers (the same values as ``inverse``)."""
         if u <= 0.0:
             return 0.0
+        ul, vl = self._ul, self._vl
         if u >= 1.0:
-            return float(self._vi[-1])
-        return float(np.interp(u, self._ui, self._vi))
+            return vl[-1]
+        j = bisect_right(ul, u) - 1          # ul[j] <= u < ul[j + 1]
+        return vl[j] + (u - ul[j]) * (vl[j + 1] - vl[j]) / (ul[j + 1] - ul[j])

@@ -214,9 +214,10 @@ class PlantParams:
         n_period = 1.0 / self.valve.pwm_frequency_hz / h
         if abs(n_period - round(n_period)) > 1e-6 * n_period:
             raise ValueError(
-                f"the valve PWM period 1/valve.pwm_frequency_hz = {1 / self.valve.pwm_frequency_hz:g} s "
-                f"must be a whole number of integration substeps (solver.plant_dt_s/solver.substeps "
-                f"= {h:g} s); choose a frequency or substep count that divides it"
+                f"the valve PWM period 1/valve.pwm_frequency_hz = "
+                f"{1 / self.valve.pwm_frequency_hz:g} s must be a whole number of integration "
+                f"substeps (solver.plant_dt_s/solver.substeps = {h:g} s); choose a frequency "
+                "or substep count that divides it"
             )
         ticks = 1.0 / self.sensor.pressure_rate_hz / self.solver.plant_dt_s
         if ticks < 1.0 - 1e-9 or abs(ticks - round(ticks)) > 1e-6 * ticks:

@@ -57,8 +57,9 @@ def linearise(params: PlantParams, motor_pwm: float = 0.8,
     # the speed at which the motor balances the pump load at this pressure
     m, pu = params.motor, params.pump
     bm = m.viscous_friction_nms + m.emf_constant_vs ** 2 / m.resistance_ohm
-    w0 = (m.emf_constant_vs * m.supply_voltage_v * motor_pwm / m.resistance_ohm
-          - m.coulomb_friction_nm - pu.displacement_m3_per_rad * pressure_pa / pu.mech_efficiency) / bm
+    torque = m.emf_constant_vs * m.supply_voltage_v * motor_pwm / m.resistance_ohm
+    load = m.coulomb_friction_nm + pu.displacement_m3_per_rad * pressure_pa / pu.mech_efficiency
+    w0 = (torque - load) / bm
     if w0 <= 0.0:
         raise ValueError(f"the motor does not run at PWM {motor_pwm} against {pressure_pa:g} Pa")
     s0 = np.array([w0, pressure_pa, pressure_pa])

@@ -198,7 +198,7 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
             if pv_nl:
                 Cw += Vsoft / psoft * math.exp(-y / psoft)
             # orifice Q = Cv*av*x*pH^theta as conductance g*pH   (eq 6)
-            g = Kv * x_eff * max(pH, 1.0) ** (theta - 1.0)
+            g = Kv * x_eff * max(pH, 1.0) ** (theta - 1.0) if x_eff > 0.0 else 0.0
             b = Cw / h
             A11 = a + c + g
             A22 = b + c + klw

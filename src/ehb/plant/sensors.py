@@ -62,10 +62,16 @@ class _SampledSensor:
         return np.clip(v, self.lo, self.hi)
 
     def sample(self, true_value: float, k: int) -> float:
-        """The measured value at plant tick ``k`` (held between sample ticks)."""
+        """The measured value at plant tick ``k`` (held between sample ticks).
+
+        Scalar arithmetic, the same as ``_convert`` (both round half to even).
+        """
         if k % self.every == 0:
-            w = self._noise(k + 1)[k]
-            self._held = float(self._convert(true_value, w))
+            w = self._w if k < self._w.shape[0] else self._noise(k + 1)
+            v = true_value + self.offset + self.noise * float(w[k])
+            if self.resolution > 0.0:
+                v = round(v / self.resolution) * self.resolution
+            self._held = min(max(v, self.lo), self.hi)
         return self._held
 
     def measure(self, true: np.ndarray) -> np.ndarray:

@@ -99,17 +99,17 @@ def simulate(maneuver: Maneuver, controller: Controller, params: PlantParams | N
     controller.reset()
     raw = K.empty_outputs(n + 1)
     raw[0, K.O_Y] = raw[0, K.O_PH] = maneuver.initial_pressure_mpa * 1e6
-    um = np.zeros(n + 1)
-    uv = np.zeros(n + 1)
+    ref_list = ref.tolist()
+    cmds = []
     for k in range(0, n, n_ctrl):
-        m = min(n_ctrl, n - k)
         y_meas = sensor.sample(raw[k, K.O_Y] * 1e-6, k)              # sensor
-        cmd = controller.step(k * dt, float(ref[k]), y_meas)          # reference -> controller
-        um[k:k + m] = cmd.motor_pwm                                   # controller -> PWM
-        uv[k:k + m] = cmd.valve_pwm
-        plant.advance_into(cmd.motor_pwm, cmd.valve_pwm, m, raw, k + 1)  # PWM -> plant
-    um[n] = um[n - 1] if n else 0.0
-    uv[n] = uv[n - 1] if n else 0.0
+        cmd = controller.step(k * dt, ref_list[k], y_meas)            # reference -> controller
+        cmds.append(cmd)                                              # controller -> PWM
+        plant.advance_into(cmd.motor_pwm, cmd.valve_pwm, min(n_ctrl, n - k), raw, k + 1)
+    # commands held between controller ticks (the last one also at t[n])
+    held = np.repeat(np.array(cmds, dtype=float).reshape(-1, 2), n_ctrl, axis=0)[:n]
+    held = np.vstack([held, held[-1:] if n else np.zeros((1, 2))])
+    um, uv = held[:, 0].copy(), held[:, 1].copy()
     y = raw[:, K.O_Y] * 1e-6
     return SimResult(
         t=t, pressure_ref=ref, pressure=y, pressure_measured=sensor.measure(y),

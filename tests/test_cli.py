@@ -1,0 +1,90 @@
+"""The command line: contracts named in the issues, and clear errors with exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ehb.cli import main
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+JSON_KEYS = {"overshoot_mpa", "rise_time_s", "rms_error_mpa", "max_abs_error_mpa",
+             "motor_starts", "valve_switches", "energy_j"}
+
+
+def test_simulate_json_has_the_contract_keys(capsys) -> None:
+    assert main(["simulate", "--maneuver", "step", "--controller", "pid", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert JSON_KEYS <= set(data)
+    assert 0.0 <= data["overshoot_mpa"] < 1.0
+
+
+def test_dead_zone_flag(capsys) -> None:
+    assert main(["simulate", "--maneuver", "track", "--dead-zone", "--json",
+                 "--duration", "3"]) == 0
+    dz = json.loads(capsys.readouterr().out)
+    assert main(["simulate", "--maneuver", "track", "--json", "--duration", "3"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert dz["motor_starts"] < plain["motor_starts"]
+
+
+def test_out_writes_csv_png_and_metrics(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    assert main(["simulate", "--maneuver", "staircase", "--duration", "2", "--out",
+                 str(out)]) == 0
+    assert (out / "plot.png").read_bytes()[:8] == PNG_MAGIC
+    header = (out / "timeseries.csv").read_text().splitlines()[0]
+    assert header.startswith("t_s,pressure_ref_mpa,pressure_mpa")
+    assert len((out / "timeseries.csv").read_text().splitlines()) == 2002
+    assert JSON_KEYS <= set(json.loads((out / "metrics.json").read_text()))
+
+
+def test_list(capsys) -> None:
+    assert main(["simulate", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("step", "staircase", "ramp", "sine", "slow-apply", "slow-release", "track",
+                 "pid", "pid-dz"):
+        assert name in out
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "--maneuver", "nope"], ["invalid choice", "staircase"]),
+    (["simulate", "--controller", "lqr"], ["invalid choice", "pid-dz"]),
+    (["simulate", "--target", "-3"], ["--target", "> 0"]),
+    (["simulate", "--target", "50"], ["(0, 20]"]),
+    (["simulate", "--maneuver", "ramp", "--target", "5"], ["step maneuver only"]),
+    (["simulate", "--params", "/nonexistent.toml"], ["does not exist"]),
+])
+def test_bad_input_exits_2_with_a_message(argv, words, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        code = main(argv)
+        raise SystemExit(code)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    for w in words:
+        assert w in err
+
+
+def test_bad_params_file_names_the_parameter(tmp_path, capsys) -> None:
+    f = tmp_path / "p.toml"
+    f.write_text("[pump]\nmech_efficiency = 1.7\n")
+    assert main(["simulate", "--params", str(f)]) == 2
+    assert "pump.mech_efficiency" in capsys.readouterr().err
+
+
+def test_params_write_and_reload(tmp_path, capsys) -> None:
+    f = tmp_path / "mine.toml"
+    assert main(["params", "--write", str(f)]) == 0
+    assert main(["simulate", "--params", str(f), "--json", "--duration", "0.5"]) == 0
+    assert main(["params", "--write", str(f)]) == 2      # no silent overwrite
+
+
+def test_reproduce_quick(tmp_path, capsys) -> None:
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--quick", "--quiet", "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    for name, entry in results["experiments"].items():
+        assert "error" not in entry, name
+        assert (out / entry["figure"]).read_bytes()[:8] == PNG_MAGIC
+        assert JSON_KEYS <= set(entry["pid"])

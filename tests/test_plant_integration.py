@@ -1,0 +1,120 @@
+"""The fixed-step integration: accuracy, stability, compiled vs plain, energy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from ehb.params import PlantParams
+from ehb.plant import Plant
+from ehb.plant import kernel as K
+from ehb.plant.continuous import rhs
+
+#: a command sequence that exercises motor, hold and valve: (motor, valve, ticks)
+PROFILE = [(1.0, 0.0, 250), (0.0, 0.0, 100), (0.45, 0.0, 200), (0.0, 0.6, 300),
+           (0.0, 0.15, 200), (0.8, 0.0, 150), (0.0, 1.0, 300)]
+
+
+def _run(plant: Plant, profile=PROFILE) -> np.ndarray:
+    plant.reset()
+    return np.concatenate([plant.advance(um, uv, n).pressure_mpa for um, uv, n in profile])
+
+
+def test_fixed_step_matches_fine_step_reference(params: PlantParams) -> None:
+    # Reference: the same model with 100 substeps per tick (10 us). The default
+    # 4 substeps must stay within 1 % of the peak pressure everywhere.
+    fine = params.replace(solver={"substeps": 100})
+    y = _run(Plant(params))
+    y_ref = _run(Plant(fine))
+    assert np.max(np.abs(y - y_ref)) < 0.01 * np.max(y_ref)
+
+
+def _no_delays(params: PlantParams) -> PlantParams:
+    return params.replace(line={"tube_delay_s": 0.0}, wheel={"gap_delay_s": 0.0})
+
+
+def test_pressurising_matches_solve_ivp(params: PlantParams) -> None:
+    # Reference: scipy's Radau at rtol 1e-8 on the continuous equations (eqs 1-7)
+    # without the transport delays (solve_ivp has none), valve closed.
+    p = _no_delays(params)
+    plant = Plant(p)
+    chunk = plant.advance(0.8, 0.0, 1000)
+    t = np.arange(1, 1001) * 1e-3
+    sol = solve_ivp(rhs, (0.0, 1.0), [0.0, 0.0, 0.0], method="Radau", t_eval=t,
+                    args=(0.8, 0.0, p), rtol=1e-8, atol=[1e-6, 1e-2, 1e-2], max_step=1e-3)
+    assert sol.success
+    y_ref = sol.y[2] * 1e-6
+    assert np.max(np.abs(chunk.pressure_mpa - y_ref)) < 0.005 * y_ref[-1]
+    assert np.max(np.abs(chunk.motor_speed_rad_s - sol.y[0])) < 0.01 * np.max(sol.y[0])
+
+
+def test_release_matches_solve_ivp(params: PlantParams) -> None:
+    # Once the armature is fully open the release is the orifice law of eq 6;
+    # compare from that instant on, started from the plant's own state.
+    p = _no_delays(params)
+    plant = Plant(p)
+    plant.reset(pressure_mpa=8.0)
+    out = K.empty_outputs(800)
+    plant.advance_into(0.0, 1.0, 800, out, 0)
+    k0 = int(np.argmax(out[:, K.O_X] >= 1.0))
+    t = np.arange(k0, 800) * 1e-3
+    s0 = [0.0, out[k0, K.O_PH], out[k0, K.O_Y]]
+    sol = solve_ivp(rhs, (t[0], t[-1]), s0, method="Radau", t_eval=t, args=(0.0, 1.0, p),
+                    rtol=1e-8, atol=[1e-6, 1e-2, 1e-2])
+    assert sol.success
+    err = np.abs(out[k0:, K.O_Y] - sol.y[2]) * 1e-6
+    assert np.max(err) < 0.005 * 8.0
+
+
+def test_compiled_and_plain_python_agree(params: PlantParams) -> None:
+    # the numba kernel and the same source run as plain Python
+    if not K.HAVE_NUMBA:
+        pytest.skip("numba not installed: only the plain kernel exists")
+    short = [(um, uv, n // 5) for um, uv, n in PROFILE]
+    y_jit = _run(Plant(params, compiled=True), short)
+    y_py = _run(Plant(params, compiled=False), short)
+    np.testing.assert_allclose(y_jit, y_py, rtol=1e-10, atol=1e-9)
+
+
+_plant = Plant()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.integers(1, 120)),
+                min_size=1, max_size=25),
+       st.floats(0.0, 20.0))
+def test_any_pwm_sequence_keeps_pressure_finite_and_non_negative(
+        seq: list[tuple[float, float, int]], p0: float) -> None:
+    _plant.reset(pressure_mpa=p0)
+    for um, uv, n in seq:
+        c = _plant.advance(um, uv, n)
+        for arr in (c.pressure_mpa, c.hose_pressure_mpa, c.motor_speed_rad_s,
+                    c.motor_current_a, c.motor_power_w):
+            assert np.all(np.isfinite(arr))
+            assert np.all(arr >= 0.0)
+        assert np.all((c.valve_position >= 0.0) & (c.valve_position <= 1.0))
+
+
+def test_energy_in_covers_hydraulic_work(params: PlantParams) -> None:
+    # electrical energy in >= hydraulic work of the pump >= energy stored in the
+    # compliances (the rest is lost in resistances, leakage and the valve)
+    plant = Plant(params)
+    plant.advance(1.0, 0.0, 400)
+    stored_at_peak = plant.stored_energy_j()
+    plant.advance(0.3, 0.0, 300)
+    plant.advance(0.0, 0.4, 300)
+    e_el, w_hyd = plant.motor_energy_j, plant.hydraulic_work_j
+    assert e_el > w_hyd > stored_at_peak > 0.0
+    # hand: pumping efficiency cannot exceed eta_mech (and is much lower with the
+    # copper losses at high current)
+    assert w_hyd / e_el < params.pump.mech_efficiency
+    # stored energy 1/2 C p^2 by hand for the pressure at the end of the rise
+    C = params.wheel.volume_m3 / params.wheel.bulk_modulus_pa
+    plant.reset()
+    chunk = plant.advance(1.0, 0.0, 400)
+    y, ph = chunk.pressure_mpa[-1] * 1e6, chunk.hose_pressure_mpa[-1] * 1e6
+    hand = 0.5 * C * y ** 2 + 0.5 * params.line.hose_compliance_m3_per_pa * ph ** 2
+    assert plant.stored_energy_j() == pytest.approx(hand)
