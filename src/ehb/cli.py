@@ -5,6 +5,9 @@
     ehb simulate --list
     ehb reproduce [--out DIR] [--quick] [--quiet]
     ehb params [--write FILE]
+    ehb identify DATA --stage pressurize|depressurize [--na N --nb N --delay auto|N]
+                 [--linear-input] [--map NAME=CHANNEL ...] [--method ls|rls] [--json]
+    ehb identify --bench [--out DIR] [--json] [--params FILE] [--seed N]
 
 Bad names and values exit with status 2 and a message saying what is allowed.
 """
@@ -125,6 +128,91 @@ def cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
+def _delay_arg(text: str) -> int | None:
+    if text == "auto":
+        return None
+    try:
+        d = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a whole number, got {text!r}") \
+            from None
+    if d < 0:
+        raise argparse.ArgumentTypeError(f"delay must be >= 0 samples, got {d}")
+    return d
+
+
+def _order_arg(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= n <= 10:
+        raise argparse.ArgumentTypeError(f"model orders must lie in 1..10, got {n}")
+    return n
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from ehb.ident.data import DataError, parse_map, read_dataset
+    from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.report import describe
+
+    if args.bench:
+        if args.data is not None:
+            raise UsageError("give either DATA or --bench, not both")
+        return _identify_bench(args)
+    if args.data is None:
+        raise UsageError("give a data file (CSV, MF4 or MAT) or --bench")
+    if args.stage is None:
+        raise UsageError("--stage pressurize|depressurize is required with a data file")
+    try:
+        ds = read_dataset(args.data, parse_map(args.map))
+        if args.stage == "pressurize":
+            res = identify_pressurize(ds, na=args.na, nb=args.nb, delay=args.delay,
+                                      linear_input=args.linear_input, method=args.method)
+        else:
+            if args.na != 2 or args.nb != 2:
+                raise UsageError("--na/--nb apply to the pressurising model; the release "
+                                 "model of eq 18 has fixed orders")
+            res = identify_depressurize(ds, delay=args.delay, linear_input=args.linear_input,
+                                        method=args.method)
+    except DataError as exc:
+        raise UsageError(str(exc)) from None
+    if args.json:
+        print(json.dumps(jsonable(res.to_dict())))
+    else:
+        print(describe(res))
+    return 0
+
+
+def _identify_bench(args: argparse.Namespace) -> int:
+    from ehb.ident.bench import BenchSettings, run_bench
+    from ehb.ident.data import write_csv_dataset, write_mf4_dataset
+    from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.report import describe, plot_fit
+
+    params = _load_params(args.params)
+    ds = run_bench(params, BenchSettings(seed=args.seed))
+    press = identify_pressurize(ds, method=args.method)
+    rel = identify_depressurize(ds, method=args.method)
+    result = {"pressurize": press.to_dict(), "depressurize": rel.to_dict()}
+    if args.out is not None:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        written = [write_csv_dataset(out / "bench.csv", ds), write_mf4_dataset(out / "bench.mf4", ds),
+                   plot_fit(press, out / "fig8-pressurize-fit.png"),
+                   plot_fit(rel, out / "depressurize-fit.png"),
+                   write_json(out / "identified.json", result)]
+        if not args.json:
+            for p in written:
+                print(f"wrote {p}")
+    if args.json:
+        print(json.dumps(jsonable(result)))
+    else:
+        print(describe(press))
+        print(describe(rel))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ehb", description="Electro-hydraulic brake pressure control (Xiong et al. 2018).")
@@ -166,6 +254,43 @@ def build_parser() -> argparse.ArgumentParser:
     par.add_argument("--write", metavar="FILE", help="write the set as a commented TOML file")
     par.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     par.set_defaults(func=cmd_params)
+
+    idf = sub.add_parser(
+        "identify", help="identify the pressurising or release model from data",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Identify a Hammerstein-ARX model of one stage from a bench record, "
+                    "or run the virtual test bench (--bench) and identify both.",
+        epilog="""conventions:
+  pressurize:   A(z^-1) y(k) = B(z^-1) u(k-1-d)   at 10 ms, u = f_m(motor_pwm)
+  depressurize: (1 - z^-1) ln y(k) = b uv(k-1-d)  at 20 ms, uv = f_v(valve_pwm)
+  d (--delay, "delay_samples" in JSON) is the dead time beyond the one sample of
+  u(k-1). --nb counts B's coefficients after the delay: the paper's nb = d + 2
+  counts the d leading zeros as well, so the paper's model is --nb 2 here.
+
+data: CSV with a header t,motor_pwm,valve_pwm,pressure (t in s, PWM duty in
+  [0, 1], pressure in MPa), ASAM MDF4 (.mf4) or MATLAB .mat (v5 or v7.3; plain
+  variables or a ControlDesk recording struct); --map pressure=CHANNEL names a
+  recorded channel. Uniform sampling at 10 ms or a divisor of it (1 ms, ...).""")
+    idf.add_argument("data", nargs="?", help="CSV, MF4 or MAT record")
+    idf.add_argument("--stage", choices=["pressurize", "depressurize"])
+    idf.add_argument("--na", type=_order_arg, default=2, help="A's order (default 2)")
+    idf.add_argument("--nb", type=_order_arg, default=2,
+                     help="B's coefficients after the delay (default 2)")
+    idf.add_argument("--delay", type=_delay_arg, default=None, metavar="auto|N",
+                     help="delay d in samples, or auto (default): least prediction error")
+    idf.add_argument("--linear-input", action="store_true",
+                     help="the PWM columns are already linearised inputs u (no map)")
+    idf.add_argument("--map", action="append", metavar="NAME=CHANNEL",
+                     help="which recorded channel is t, motor_pwm, valve_pwm or pressure")
+    idf.add_argument("--method", choices=["ls", "rls"], default="ls",
+                     help="batch least squares (default) or RLS (eqs 15-16)")
+    idf.add_argument("--json", action="store_true", help="print the result as JSON")
+    idf.add_argument("--bench", action="store_true",
+                     help="run the virtual test bench on the built-in plant")
+    idf.add_argument("--out", metavar="DIR", help="with --bench: write data and figures here")
+    idf.add_argument("--params", metavar="FILE", help="with --bench: plant parameters (TOML)")
+    idf.add_argument("--seed", type=int, default=0, help="with --bench: sensor-noise seed")
+    idf.set_defaults(func=cmd_identify)
     return parser
 
 

@@ -89,7 +89,8 @@ class PumpParams(_Section):
     section: ClassVar[str] = "pump"
     displacement_m3_per_rad: float = _p(9.0e-8, "m^3/rad", 1e-10, 1e-5,
                                         "0.57 cm^3/rev: about 28 MPa stall pressure at full PWM")
-    mech_efficiency: float = _p(0.85, "-", 0.1, 1.0, "typical for a small piston pump")
+    mech_efficiency: float = _p(0.81, "-", 0.1, 1.0,
+                                "small piston pump; calibrated: identified gain 28.5 MPa/u")
     leak_m3_per_s_pa: float = _p(2.0e-14, "m^3/(s Pa)", 0.0, 1e-10,
                                  "internal slip: about 1 % of full flow at 10 MPa")
 
@@ -101,7 +102,7 @@ class LineParams(_Section):
     section: ClassVar[str] = "line"
     tube_resistance_pa_s_per_m3: float = _p(2.0e9, "Pa s/m^3", 0.0, 1e13,
                                             "0.04 MPa drop at 20 cm^3/s in the steel tube")
-    tube_delay_s: float = _p(0.012, "s", 0.0, 0.2,
+    tube_delay_s: float = _p(0.015, "s", 0.0, 0.2,
                              "effective transport delay incl. check-valve cracking, both ways")
     hose_resistance_pa_s_per_m3: float = _p(5.0e9, "Pa s/m^3", 1e6, 1e13,
                                             "0.1 MPa drop at 20 cm^3/s through hoses and ports")
@@ -117,8 +118,8 @@ class WheelParams(_Section):
     volume_m3: float = _p(6.0e-5, "m^3", 1e-7, 1e-2, "Vw: calipers and lines of four wheels")
     bulk_modulus_pa: float = _p(1.5e8, "Pa", 1e6, 3e9,
                                 "effective beta incl. caliper and pad compliance: 0.4 cm^3/MPa")
-    gap_delay_s: float = _p(0.030, "s", 0.0, 0.2,
-                            "pad/actuator gap delay of eq 5 on the pressurising flow")
+    gap_delay_s: float = _p(0.033, "s", 0.0, 0.2,
+                            "pad gap delay of eq 5; calibrated: identified d = 5 at 10 ms")
     leak_m3_per_s_pa: float = _p(3.3e-15, "m^3/(s Pa)", 0.0, 1e-11,
                                  "eq 7: holding leak, time constant Vw/(beta*kleak) = 2 min")
     pv_nonlinear: int = _p(0, "flag", 0, 1,

@@ -113,9 +113,10 @@ class ARXModel:
     # -- conversions ----------------------------------------------------------
     def to_dlti(self) -> signal.TransferFunction:
         """scipy ``TransferFunction`` in z (numerator and denominator in z^-1 order)."""
+        # in z^-1 both padded to one length are the z-polynomials times z^m
         num, den = self.B_full(), self.A()
         m = max(num.size, den.size)
-        return signal.TransferFunction(np.pad(num, (0, m - num.size)),
+        return signal.TransferFunction(np.trim_zeros(np.pad(num, (0, m - num.size)), "f"),
                                        np.pad(den, (0, m - den.size)), dt=self.ts_s)
 
     def to_control(self) -> Any:
@@ -134,10 +135,15 @@ class ARXModel:
         if den.size == 0 or num.size == 0:
             raise ValueError("transfer function needs a non-zero numerator and denominator")
         num, den = num / den[0], den / den[0]
+        # cancel common factors z^k (trailing zeros of both)
+        tz = min(num.size - np.trim_zeros(num, "b").size, den.size - np.trim_zeros(den, "b").size)
+        if tz:
+            num, den = num[:-tz], den[:-tz]
         rel = den.size - num.size          # relative degree: u(k - rel) first
         if rel < 1:
             raise ValueError("an ARX model needs a strictly proper transfer function")
-        return cls(den[1:], num, rel - 1, ts_s)
+        # A's trailing zero coefficients carry no information: drop them
+        return cls(np.trim_zeros(den[1:], "b"), num, rel - 1, ts_s)
 
 
 def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:

@@ -125,6 +125,19 @@ class Plant:
         self._bufq[:] = 0.0
         self._bufx[:] = 0.0
 
+    def retune(self, params: PlantParams) -> None:
+        """Swap in new parameter values mid-run, keeping the state (drift studies).
+
+        The time grid, the delays and the PWM carrier must stay as they are.
+        """
+        new = pack_params(params)
+        fixed = (K.P_H, K.P_NSUB, K.P_NPERIOD, K.P_NDQ, K.P_NDX)
+        if any(new[i] != self._P[i] for i in fixed):
+            raise ValueError("retune cannot change the time step, substeps, delays or the "
+                             "valve PWM frequency; build a new Plant for that")
+        self.params = params
+        self._P = new
+
     # -- stepping -------------------------------------------------------------
     def advance_into(self, motor_pwm: float, valve_pwm: float, n_ticks: int,
                      out: np.ndarray, row0: int) -> None:

@@ -1,0 +1,315 @@
+"""Identification data: one record of time, both PWM commands and wheel pressure.
+
+Readers for what benches record:
+
+* CSV with a header holding ``t``, ``motor_pwm``, ``valve_pwm``, ``pressure``
+  (or the unit-suffixed names ``t_s``, ``pressure_mpa`` that ``ehb`` writes);
+  time in s, PWM as duty in [0, 1], pressure in MPa;
+* ASAM MDF4 (``.mf4``, through asammdf), as dSPACE ControlDesk and Vector
+  CANape record; channels named as above, or mapped with ``--map``;
+* MATLAB ``.mat``: v5 through scipy, v7.3 (HDF5) through h5py; plain variables,
+  or a ControlDesk-style recording struct with ``X(1).Data`` the time and
+  ``Y(k).Name`` / ``Y(k).Data`` the signals.
+
+Every problem is reported as a ``DataError`` naming the file, the line or
+channel, and the fix.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SIGNALS = ("t", "motor_pwm", "valve_pwm", "pressure")
+#: accepted column names per signal (the first is canonical)
+ALIASES = {
+    "t": ("t", "t_s", "time", "time_s"),
+    "motor_pwm": ("motor_pwm",),
+    "valve_pwm": ("valve_pwm",),
+    "pressure": ("pressure", "pressure_mpa", "pressure_measured_mpa"),
+}
+
+
+class DataError(ValueError):
+    """A data file that cannot be used, with where and how to fix it."""
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A uniformly sampled record. Pressure in MPa, PWM duties, time in s."""
+
+    t: np.ndarray
+    motor_pwm: np.ndarray
+    valve_pwm: np.ndarray
+    pressure: np.ndarray
+    source: str = "<memory>"
+
+    @property
+    def dt_s(self) -> float:
+        return float(np.median(np.diff(self.t)))
+
+    def __len__(self) -> int:
+        return int(self.t.size)
+
+    def validate(self, rel_jitter: float = 0.01, max_pressure_mpa: float = 100.0) -> Dataset:
+        """Check the record; raise ``DataError`` naming the problem and its fix."""
+        src = self.source
+        n = self.t.size
+        if n < 10:
+            raise DataError(f"{src}: only {n} samples; identification needs a record of at "
+                            "least 10 samples (record longer)")
+        for name in SIGNALS:
+            arr = getattr(self, name)
+            if arr.shape != (n,):
+                raise DataError(f"{src}: signal {name} has {arr.size} samples, t has {n}")
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise DataError(f"{src}: signal {name} is not a finite number at sample "
+                                f"{bad[0]} (t index {bad[0]}); remove or fill the gap")
+        dt = np.diff(self.t)
+        bad = np.flatnonzero(dt <= 0)
+        if bad.size:
+            raise DataError(f"{src}: time does not increase at sample {bad[0] + 1} "
+                            f"(t = {self.t[bad[0] + 1]!r} after {self.t[bad[0]]!r}); sort the "
+                            "record or remove repeated samples")
+        med = float(np.median(dt))
+        jit = np.flatnonzero(np.abs(dt - med) > rel_jitter * med)
+        if jit.size:
+            raise DataError(f"{src}: irregular sampling at sample {jit[0] + 1}: step "
+                            f"{dt[jit[0]]:.6g} s against the usual {med:.6g} s; resample the "
+                            "record to a fixed rate first")
+        for name in ("motor_pwm", "valve_pwm"):
+            arr = getattr(self, name)
+            if np.any(arr < 0) or np.any(arr > 1):
+                k = int(np.flatnonzero((arr < 0) | (arr > 1))[0])
+                hint = " (in percent? divide by 100)" if np.nanmax(arr) <= 100 else ""
+                raise DataError(f"{src}: {name} = {arr[k]!r} at sample {k} is outside [0, 1]: "
+                                f"PWM must be a duty fraction{hint}")
+        pmax = float(np.max(np.abs(self.pressure)))
+        if pmax > max_pressure_mpa:
+            hint = " (in Pa? divide by 1e6; in bar? divide by 10)"
+            raise DataError(f"{src}: pressure reaches {pmax:.6g}, beyond {max_pressure_mpa:g} "
+                            f"MPa: pressure must be in MPa{hint}")
+        return self
+
+    def resample(self, ts_s: float) -> Dataset:
+        """Down-sample to ``ts_s`` (a whole multiple of ``dt_s``).
+
+        PWM commands are taken at the new sample instants (they are held between
+        controller ticks); the pressure is the mean of the ``ts/dt`` samples
+        centred on each instant, the oversampling average of a bench DAQ, which
+        lowers sensor noise without shifting the signal in time.
+        """
+        n = ts_s / self.dt_s
+        m = round(n)
+        if m < 1 or abs(n - m) > 1e-6 * n:
+            raise DataError(f"{self.source}: sample time {ts_s:g} s is not a whole multiple of "
+                            f"the record's {self.dt_s:g} s")
+        if m == 1:
+            return self
+        idx = np.arange(0, self.t.size - m + 1, m)
+        half = m // 2
+        pad = np.concatenate([np.full(half, self.pressure[0]), self.pressure,
+                              np.full(m, self.pressure[-1])])
+        csum = np.concatenate([[0.0], np.cumsum(pad)])
+        p = (csum[idx + m] - csum[idx]) / m
+        return Dataset(self.t[idx], self.motor_pwm[idx], self.valve_pwm[idx], p, self.source)
+
+
+def _pick(columns: dict[str, np.ndarray], mapping: dict[str, str], src: str) -> Dataset:
+    got: dict[str, np.ndarray] = {}
+    for sig in SIGNALS:
+        names = (mapping[sig],) if sig in mapping else ALIASES[sig]
+        for name in names:
+            if name in columns:
+                got[sig] = np.asarray(columns[name], dtype=float).ravel()
+                break
+        else:
+            raise DataError(
+                f"{src}: no channel {' or '.join(repr(n) for n in names)} for {sig}; "
+                f"found {', '.join(sorted(columns)) or 'none'}; name it with --map "
+                f"{sig}=CHANNEL")
+    return Dataset(got["t"], got["motor_pwm"], got["valve_pwm"], got["pressure"], src)
+
+
+def read_csv(path: Path, mapping: dict[str, str]) -> Dataset:
+    src = str(path)
+    with path.open(newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise DataError(f"{src}: the file is empty; it needs a header line "
+                        "t,motor_pwm,valve_pwm,pressure and data rows")
+    header = [h.strip() for h in rows[0]]
+    data = rows[1:]
+    if not data:
+        raise DataError(f"{src}: the file has a header but no data rows")
+    cols: dict[str, list[float]] = {h: [] for h in header}
+    for ln, row in enumerate(data, start=2):
+        if len(row) != len(header):
+            raise DataError(f"{src}: line {ln} has {len(row)} fields, the header {len(header)}")
+        for h, cell in zip(header, row, strict=True):
+            try:
+                cols[h].append(float(cell))
+            except ValueError:
+                raise DataError(f"{src}: line {ln}, column {h}: {cell!r} is not a number") \
+                    from None
+    return _pick({k: np.array(v) for k, v in cols.items()}, mapping, src)
+
+
+def read_mf4(path: Path, mapping: dict[str, str]) -> Dataset:
+    from asammdf import MDF
+
+    src = str(path)
+    try:
+        mdf = MDF(str(path))
+    except Exception as exc:
+        raise DataError(f"{src}: not a readable MDF file ({exc})") from None
+    try:
+        names = set(mdf.channels_db)
+        cols: dict[str, np.ndarray] = {}
+        t_ref: np.ndarray | None = None
+        for sig in ("motor_pwm", "valve_pwm", "pressure"):
+            cands = (mapping[sig],) if sig in mapping else ALIASES[sig]
+            for c in cands:
+                if c in names:
+                    s = mdf.get(c)
+                    cols[c] = np.asarray(s.samples, dtype=float)
+                    if t_ref is None:
+                        t_ref = np.asarray(s.timestamps, dtype=float)
+                    elif s.timestamps.size != t_ref.size or not np.allclose(s.timestamps, t_ref):
+                        raise DataError(f"{src}: channel {c} is sampled on other instants "
+                                        "than the first; record all on one raster")
+                    break
+        if t_ref is not None:
+            cols[mapping.get("t", "t")] = t_ref
+    finally:
+        mdf.close()
+    return _pick(cols, mapping, src)
+
+
+def _mat_struct_signals(rec: Any) -> dict[str, np.ndarray]:
+    """Signals of a ControlDesk-style recording struct: X(1).Data, Y(k).Name/Data."""
+    cols: dict[str, np.ndarray] = {}
+    X, Y = rec["X"], rec["Y"]
+    cols["t"] = np.asarray(X[0]["Data"], dtype=float).ravel()
+    for y in Y:
+        cols[str(y["Name"])] = np.asarray(y["Data"], dtype=float).ravel()
+    return cols
+
+
+def read_mat(path: Path, mapping: dict[str, str]) -> Dataset:
+    src = str(path)
+    with path.open("rb") as fh:
+        head = fh.read(128)
+    if b"MATLAB 7.3" in head or head[:8] == b"\x89HDF\r\n\x1a\n":
+        return _pick(_read_mat73(path, src), mapping, src)
+    from scipy.io import loadmat
+
+    try:
+        raw = loadmat(str(path), simplify_cells=True)
+    except Exception as exc:
+        raise DataError(f"{src}: not a readable MAT file ({exc})") from None
+    vars_ = {k: v for k, v in raw.items() if not k.startswith("__")}
+    cols: dict[str, np.ndarray] = {}
+    for k, v in vars_.items():
+        if isinstance(v, dict) and "X" in v and "Y" in v:
+            cols.update(_mat_struct_signals(_as_struct(v)))
+        elif isinstance(v, np.ndarray) and v.dtype.kind in "fiu":
+            cols[k] = np.asarray(v, dtype=float).ravel()
+    return _pick(cols, mapping, src)
+
+
+def _as_struct(v: dict[str, Any]) -> dict[str, Any]:
+    X = v["X"] if isinstance(v["X"], (list, np.ndarray)) else [v["X"]]
+    Y = v["Y"] if isinstance(v["Y"], (list, np.ndarray)) else [v["Y"]]
+    return {"X": list(X), "Y": list(Y)}
+
+
+def _read_mat73(path: Path, src: str) -> dict[str, np.ndarray]:
+    import h5py
+
+    cols: dict[str, np.ndarray] = {}
+    with h5py.File(path, "r") as f:
+        def text(ds: Any) -> str:
+            return "".join(chr(int(c)) for c in np.asarray(ds).ravel())
+
+        for key, item in f.items():
+            if key.startswith("#"):
+                continue
+            if isinstance(item, h5py.Dataset) and item.dtype.kind in "fiu":
+                cols[key] = np.asarray(item, dtype=float).ravel()
+            elif isinstance(item, h5py.Group) and "X" in item and "Y" in item:
+                # struct arrays in v7.3 store fields as arrays of object references
+                xd = item["X"]["Data"]
+                cols["t"] = np.asarray(f[xd[0, 0]] if xd.dtype.kind == "O" else xd,
+                                       dtype=float).ravel()
+                yn, ydat = item["Y"]["Name"], item["Y"]["Data"]
+                for k in range(yn.shape[0]):
+                    name = text(f[yn[k, 0]])
+                    cols[name] = np.asarray(f[ydat[k, 0]], dtype=float).ravel()
+    return cols
+
+
+def read_dataset(path: str | Path, mapping: dict[str, str] | None = None) -> Dataset:
+    """Read and validate a CSV, MF4 or MAT record; ``mapping`` maps signal -> channel."""
+    path = Path(path)
+    mapping = dict(mapping or {})
+    for sig in mapping:
+        if sig not in SIGNALS:
+            raise DataError(f"--map {sig}=...: unknown signal {sig!r}; signals are "
+                            f"{', '.join(SIGNALS)}")
+    if not path.exists():
+        raise DataError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise DataError(f"{path}: the file is empty")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        ds = read_csv(path, mapping)
+    elif suffix in (".mf4", ".mdf"):
+        ds = read_mf4(path, mapping)
+    elif suffix == ".mat":
+        ds = read_mat(path, mapping)
+    else:
+        raise DataError(f"{path}: unknown file type {suffix!r}; use .csv, .mf4 or .mat")
+    return ds.validate()
+
+
+def parse_map(items: list[str] | None) -> dict[str, str]:
+    """``["pressure=p_wheel_fl", ...]`` -> ``{"pressure": "p_wheel_fl"}``."""
+    out: dict[str, str] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise DataError(f"--map {item!r}: expected NAME=CHANNEL, e.g. pressure=p_wheel")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def write_csv_dataset(path: Path, ds: Dataset) -> Path:
+    from ehb.io import write_csv
+
+    return write_csv(path, {"t": ds.t, "motor_pwm": ds.motor_pwm, "valve_pwm": ds.valve_pwm,
+                            "pressure": ds.pressure})
+
+
+def write_mf4_dataset(path: Path, ds: Dataset) -> Path:
+    """Write the record as MDF 4.10 with channel names and units."""
+    from asammdf import MDF, Signal
+
+    mdf = MDF(version="4.10")
+    sigs = [Signal(ds.motor_pwm, ds.t, name="motor_pwm", unit="-",
+                   comment="motor PWM duty"),
+            Signal(ds.valve_pwm, ds.t, name="valve_pwm", unit="-",
+                   comment="reducing valve 6 PWM duty"),
+            Signal(ds.pressure, ds.t, name="pressure", unit="MPa",
+                   comment="wheel cylinder pressure (sensor)")]
+    mdf.append(sigs, comment="ehb virtual test bench")
+    tmp = path.with_name(f".tmp-{path.stem}.mf4")    # asammdf wants the .mf4 suffix
+    saved = Path(mdf.save(str(tmp), overwrite=True))
+    mdf.close()
+    saved.replace(path)
+    return path

@@ -1,0 +1,223 @@
+"""Identifying the two stages of the EHB the paper's way (eqs 9, 13-18).
+
+Pressurising (10 ms): Hammerstein-ARX ``A y(k) = B u(k-1-d)`` with ``u = f_m(v)``,
+fitted on the records in which valve 6 is closed and the motor runs.
+Depressurising (20 ms): the log model ``(1 - z^-1) ln y(k) = b uv(k-1-d)`` (eq 18)
+with ``uv = f_v(v)``, on the records in which the motor is off and the pressure
+is above ``floor_mpa``.
+
+The delay ``d`` is chosen by the smallest one-step prediction error over the
+candidates (Figure 7); the cross-correlation of the input and output increments
+is returned too. The fit is MATLAB ``compare``'s, on free-run simulation of
+records held out from estimation (every third record) when there are three or
+more, else on the estimation records (and said so).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ehb.ident.arx import ARXModel, fit_percent
+from ehb.ident.data import DataError, Dataset
+from ehb.ident.estimators import RLS, arx_regressors, batch_ls, stack_records
+from ehb.ident.hammerstein import estimate_motor_map, estimate_valve_map
+from ehb.maps import InputMap
+
+PRESSURIZE_TS_S = 0.01
+DEPRESSURIZE_TS_S = 0.02
+
+
+@dataclass(frozen=True)
+class StageResult:
+    """An identified stage: the model, its delay search, fit and input map."""
+
+    stage: str
+    model: ARXModel
+    fit_percent: float
+    fit_data: str
+    delay_errors: dict[int, float]
+    xcorr: np.ndarray
+    input_map: InputMap | None
+    records: list[tuple[np.ndarray, np.ndarray]] = field(repr=False)
+    validation: list[int] = field(repr=False)
+    method: str = "ls"
+
+    def to_dict(self) -> dict[str, Any]:
+        m = self.model
+        out: dict[str, Any] = {
+            "stage": self.stage,
+            "a": m.a.tolist(),
+            "b": m.b.tolist(),
+            "delay_samples": m.delay_samples,
+            "delay_s": m.delay_samples * m.ts_s,
+            "ts_s": m.ts_s,
+            "fit_percent": self.fit_percent,
+            "fit_data": self.fit_data,
+            "method": self.method,
+            "prediction_rms_by_delay": {str(k): v for k, v in self.delay_errors.items()},
+        }
+        if self.stage == "pressurize":
+            out["poles"] = [float(p.real) if abs(p.imag) < 1e-12 else [p.real, p.imag]
+                            for p in m.poles()]
+            out["static_gain"] = m.static_gain()
+        if self.input_map is not None:
+            out["input_map"] = {"v": self.input_map.v.tolist(), "u": self.input_map.u.tolist()}
+        return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal index ranges [i0, i1) where ``mask`` holds."""
+    m = np.concatenate([[False], mask, [False]]).astype(int)
+    d = np.diff(m)
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
+
+
+def pressurize_records(ds: Dataset, pre: int) -> list[tuple[int, int]]:
+    """Records for the pressurising model: valve closed, from ``pre`` samples
+    before the motor starts to the last sample with the motor on (+1)."""
+    out = []
+    for i0, i1 in _runs(ds.valve_pwm == 0.0):
+        on = np.flatnonzero(ds.motor_pwm[i0:i1] > 0.0)
+        if on.size == 0:
+            continue
+        a = max(i0, i0 + int(on[0]) - pre)
+        b = min(i1, i0 + int(on[-1]) + 2)
+        if b - a > pre + 5:
+            out.append((a, b))
+    return out
+
+
+def depressurize_records(ds: Dataset, floor_mpa: float, pre: int,
+                         settle: int) -> list[tuple[int, int]]:
+    """Records for the release model: motor off (for ``settle`` samples before the
+    record starts, so the pump's delayed flow has arrived), pressure above the
+    floor, the valve active somewhere in the record."""
+    out = []
+    for i0, i1 in _runs(ds.motor_pwm == 0.0):
+        i0 += settle
+        for j0, j1 in _runs(ds.pressure[i0:i1] > floor_mpa):
+            a, b = i0 + j0, i0 + j1
+            if b - a > pre + 5 and np.any(ds.valve_pwm[a:b] > 0.0):
+                out.append((a, b))
+    return out
+
+
+def _split(n: int) -> tuple[list[int], list[int], str]:
+    if n >= 3:
+        val = [i for i in range(n) if i % 3 == 2]
+        return [i for i in range(n) if i % 3 != 2], val, "validation"
+    return list(range(n)), list(range(n)), "estimation"
+
+
+def xcorr(records: list[tuple[np.ndarray, np.ndarray]], max_lag: int) -> np.ndarray:
+    """Normalised cross-correlation of input and output increments (Figure 7).
+
+    ``r(l) = sum_k du(k) dy(k+l)`` summed within each record (never across two),
+    for lags 0..``max_lag``; for step inputs it follows the impulse response, so
+    it stays near zero up to the dead time and rises after it.
+    """
+    num = np.zeros(max_lag + 1)
+    suu = syy = 0.0
+    for u, y in records:
+        du, dy = np.diff(u), np.diff(y)
+        suu += float(du @ du)
+        syy += float(dy @ dy)
+        for lag in range(min(max_lag + 1, du.size)):
+            num[lag] += float(du[:du.size - lag] @ dy[lag:])
+    return num / (np.sqrt(suu * syy) or 1.0)
+
+
+def _rls_theta(Phi: np.ndarray, Y: np.ndarray, lambda_f: float, P0: float) -> np.ndarray:
+    est = RLS(Phi.shape[1], lambda_f=lambda_f, P0=P0)
+    for phi, y in zip(Phi, Y, strict=True):
+        est.update(phi, y)
+    return est.theta
+
+
+def identify_pressurize(ds: Dataset, na: int = 2, nb: int = 2, delay: int | None = None,
+                        linear_input: bool = False, max_delay: int = 12,
+                        method: str = "ls") -> StageResult:
+    """The pressurising Hammerstein-ARX model at 10 ms (eq 17).
+
+    ``delay=None`` searches 0..``max_delay``; ``method`` is ``"ls"`` (batch) or
+    ``"rls"`` (eqs 15-16 with lambda_f = 1, P(0) = 10^6 I).
+    """
+    ds = ds.resample(PRESSURIZE_TS_S)
+    fmap: InputMap | None = None
+    if linear_input:
+        u_all = ds.motor_pwm
+    else:
+        fmap, _ = estimate_motor_map(ds)
+        u_all = np.asarray(fmap(ds.motor_pwm))
+    pre = max(na, nb + max_delay) + 2
+    spans = pressurize_records(ds, pre)
+    if not spans:
+        raise DataError(f"{ds.source}: no pressurising record (motor on with valve 6 closed)")
+    recs = [(u_all[a:b], ds.pressure[a:b]) for a, b in spans]
+    est_i, val_i, fit_data = _split(len(recs))
+    est = [recs[i] for i in est_i]
+    delays = [delay] if delay is not None else list(range(max_delay + 1))
+    errors: dict[int, float] = {}
+    thetas: dict[int, np.ndarray] = {}
+    for d in delays:
+        Phi, Y = stack_records(est, na, nb, d)
+        th = batch_ls(Phi, Y) if method == "ls" else _rls_theta(Phi, Y, 1.0, 1e6)
+        thetas[d] = th
+        errors[d] = float(np.sqrt(np.mean((Y - Phi @ th) ** 2)))
+    d_best = min(errors, key=lambda k: errors[k])
+    model = ARXModel.from_theta(thetas[d_best], na, d_best, PRESSURIZE_TS_S)
+    y_val = np.concatenate([recs[i][1] for i in val_i])
+    y_sim = np.concatenate([model.simulate(recs[i][0]) for i in val_i])
+    return StageResult("pressurize", model, fit_percent(y_val, y_sim), fit_data, errors,
+                       xcorr(est, max_delay + 5), fmap, recs, val_i, method)
+
+
+def simulate_log_model(model: ARXModel, u: np.ndarray, y0: float) -> np.ndarray:
+    """Free run of ``ln y(k) = ln y(k-1) + b uv(k-1-d)`` from ``y(0) = y0``."""
+    b, d = float(model.b[0]), model.delay_samples
+    inc = np.zeros(u.size)
+    inc[1 + d:] = b * u[:u.size - 1 - d]
+    return y0 * np.exp(np.cumsum(inc))
+
+
+def identify_depressurize(ds: Dataset, delay: int | None = None, linear_input: bool = False,
+                          max_delay: int = 6, floor_mpa: float = 0.3,
+                          settle_s: float = 0.2, method: str = "ls") -> StageResult:
+    """The release model ``(1 - z^-1) ln y(k) = b uv(k-1-d)`` at 20 ms (eq 18)."""
+    ds = ds.resample(DEPRESSURIZE_TS_S)
+    fmap: InputMap | None = None
+    if linear_input:
+        u_all = ds.valve_pwm
+    else:
+        fmap, _ = estimate_valve_map(ds)
+        u_all = np.asarray(fmap(ds.valve_pwm))
+    pre = max_delay + 2
+    spans = depressurize_records(ds, floor_mpa, pre, settle=round(settle_s / ds.dt_s))
+    if not spans:
+        raise DataError(f"{ds.source}: no release record (valve 6 active, motor off, "
+                        f"pressure above {floor_mpa:g} MPa)")
+    recs = [(u_all[a:b], ds.pressure[a:b]) for a, b in spans]
+    est_i, val_i, fit_data = _split(len(recs))
+    # Delta ln y(k) = b uv(k-1-d): an ARX in ln y with A = 1 - z^-1 fixed
+    est = [(u, np.log(y)) for u, y in (recs[i] for i in est_i)]
+    delays = [delay] if delay is not None else list(range(max_delay + 1))
+    errors: dict[int, float] = {}
+    b_by_d: dict[int, float] = {}
+    for d in delays:
+        parts = [arx_regressors(u, ly, 1, 1, d) for u, ly in est]
+        # drop the fixed A: target ln y(k) - ln y(k-1), regressor u(k-1-d)
+        Phi = np.concatenate([p[0][:, 1] for p in parts])[:, None]
+        Y = np.concatenate([p[1] + p[0][:, 0] for p in parts])
+        th = batch_ls(Phi, Y) if method == "ls" else _rls_theta(Phi, Y, 1.0, 1e6)
+        b_by_d[d] = float(th[0])
+        errors[d] = float(np.sqrt(np.mean((Y - Phi[:, 0] * th[0]) ** 2)))
+    d_best = min(errors, key=lambda k: errors[k])
+    model = ARXModel(np.array([-1.0]), np.array([b_by_d[d_best]]), d_best, DEPRESSURIZE_TS_S)
+    y_val = np.concatenate([recs[i][1] for i in val_i])
+    y_sim = np.concatenate([simulate_log_model(model, recs[i][0], recs[i][1][0]) for i in val_i])
+    return StageResult("depressurize", model, fit_percent(y_val, y_sim), fit_data, errors,
+                       xcorr([(u, -ly) for u, ly in est], max_delay + 5), fmap, recs, val_i,
+                       method)

@@ -1,0 +1,57 @@
+"""``ehb identify``: results as text, JSON and the paper's Figure 8 (and 5-7)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ehb.ident.identify import StageResult, simulate_log_model
+
+
+def describe(res: StageResult) -> str:
+    """A few lines a bench engineer reads: the model, delay and fit."""
+    m = res.model
+    lines = [f"{res.stage}: Ts = {m.ts_s:g} s, delay d = {m.delay_samples} "
+             f"({m.delay_samples * m.ts_s:.3f} s), fit {res.fit_percent:.1f} % "
+             f"({res.fit_data} data)"]
+    if res.stage == "pressurize":
+        a = " ".join(f"{c:+.4f} z^-{i + 1}" for i, c in enumerate(m.a))
+        b = " ".join(f"{c:+.4f} z^-{i}" for i, c in enumerate(m.b))
+        lines.append(f"  A(z^-1) = 1 {a}")
+        lines.append(f"  B(z^-1) = {b}    (input u(k-1-d))")
+        lines.append(f"  poles {', '.join(f'{p:.4f}' for p in m.poles())}, "
+                     f"static gain {m.static_gain():.2f} MPa per unit u")
+    else:
+        lines.append(f"  (1 - z^-1) ln y(k) = {m.b[0]:+.5f} uv(k-1-d)")
+    return "\n".join(lines)
+
+
+def plot_fit(res: StageResult, path: str | Path) -> Path:
+    """Measured and model pressure on the validation records (Figure 8)."""
+    from ehb.plot import plt, save
+
+    fig, ax = plt.subplots(figsize=(9, 4.2))
+    t0 = 0.0
+    ts = res.model.ts_s
+    for j, i in enumerate(res.validation):
+        u, y = res.records[i]
+        ysim = (res.model.simulate(u) if res.stage == "pressurize"
+                else simulate_log_model(res.model, u, y[0]))
+        t = t0 + np.arange(y.size) * ts
+        ax.plot(t, y, color="0.5", lw=1.0, label="measured" if j == 0 else None)
+        ax.plot(t, ysim, "r--", lw=1.2, label="identified model" if j == 0 else None)
+        t0 = t[-1] + 5 * ts
+    ax.set_xlabel("time within the validation records (s)")
+    ax.set_ylabel("wheel pressure (MPa)")
+    ax.set_title(f"{res.stage} model vs measurement: fit {res.fit_percent:.1f} % "
+                 f"({res.fit_data} data)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def result_json(res: StageResult) -> dict[str, Any]:
+    return res.to_dict()
