@@ -8,9 +8,19 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from ehb.ident import (FFRLS, PAPER_EQ17, PAPER_EQ18_B, PAPER_EQ18_DELAY_S, PAPER_FIT_PERCENT,
-                       RLS, ARXModel, arx_regressors, fit_percent, identify_depressurize,
-                       identify_pressurize)
+from ehb.ident import (
+    FFRLS,
+    PAPER_EQ17,
+    PAPER_EQ18_B,
+    PAPER_EQ18_DELAY_S,
+    PAPER_FIT_PERCENT,
+    RLS,
+    ARXModel,
+    arx_regressors,
+    fit_percent,
+    identify_depressurize,
+    identify_pressurize,
+)
 from ehb.ident.bench import BenchSettings, run_bench
 from ehb.ident.discretize import pressurize_tf, zoh_arx
 from ehb.params import PlantParams

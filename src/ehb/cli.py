@@ -198,7 +198,8 @@ def _identify_bench(args: argparse.Namespace) -> int:
     if args.out is not None:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        written = [write_csv_dataset(out / "bench.csv", ds), write_mf4_dataset(out / "bench.mf4", ds),
+        written = [write_csv_dataset(out / "bench.csv", ds),
+                   write_mf4_dataset(out / "bench.mf4", ds),
                    plot_fit(press, out / "fig8-pressurize-fit.png"),
                    plot_fit(rel, out / "depressurize-fit.png"),
                    write_json(out / "identified.json", result)]
