@@ -55,6 +55,10 @@ class Dataset:
     def __len__(self) -> int:
         return int(self.t.size)
 
+    def _where(self, k: int) -> str:
+        line = f", line {k + 2}" if self.source.lower().endswith(".csv") else ""
+        return f"sample {k}{line}"
+
     def validate(self, rel_jitter: float = 0.01, max_pressure_mpa: float = 100.0) -> Dataset:
         """Check the record; raise ``DataError`` naming the problem and its fix."""
         src = self.source
@@ -68,18 +72,19 @@ class Dataset:
                 raise DataError(f"{src}: signal {name} has {arr.size} samples, t has {n}")
             bad = np.flatnonzero(~np.isfinite(arr))
             if bad.size:
-                raise DataError(f"{src}: signal {name} is not a finite number at sample "
-                                f"{bad[0]} (t index {bad[0]}); remove or fill the gap")
+                raise DataError(f"{src}: signal {name} is not a finite number at "
+                                f"{self._where(int(bad[0]))}; remove or fill the gap")
         dt = np.diff(self.t)
         bad = np.flatnonzero(dt <= 0)
         if bad.size:
-            raise DataError(f"{src}: time does not increase at sample {bad[0] + 1} "
-                            f"(t = {self.t[bad[0] + 1]!r} after {self.t[bad[0]]!r}); sort the "
-                            "record or remove repeated samples")
+            k = int(bad[0]) + 1
+            raise DataError(f"{src}: time does not increase at {self._where(k)} "
+                            f"(t = {float(self.t[k])!r} after {float(self.t[k - 1])!r}); sort "
+                            "the record or remove repeated samples")
         med = float(np.median(dt))
         jit = np.flatnonzero(np.abs(dt - med) > rel_jitter * med)
         if jit.size:
-            raise DataError(f"{src}: irregular sampling at sample {jit[0] + 1}: step "
+            raise DataError(f"{src}: irregular sampling at {self._where(int(jit[0]) + 1)}: step "
                             f"{dt[jit[0]]:.6g} s against the usual {med:.6g} s; resample the "
                             "record to a fixed rate first")
         for name in ("motor_pwm", "valve_pwm"):
@@ -87,8 +92,8 @@ class Dataset:
             if np.any(arr < 0) or np.any(arr > 1):
                 k = int(np.flatnonzero((arr < 0) | (arr > 1))[0])
                 hint = " (in percent? divide by 100)" if np.nanmax(arr) <= 100 else ""
-                raise DataError(f"{src}: {name} = {arr[k]!r} at sample {k} is outside [0, 1]: "
-                                f"PWM must be a duty fraction{hint}")
+                raise DataError(f"{src}: {name} = {float(arr[k])!r} at {self._where(k)} is "
+                                f"outside [0, 1]: PWM must be a duty fraction{hint}")
         pmax = float(np.max(np.abs(self.pressure)))
         if pmax > max_pressure_mpa:
             hint = " (in Pa? divide by 1e6; in bar? divide by 10)"
