@@ -96,7 +96,7 @@ def test_valve_channel_runs_every_second_step() -> None:
         def reset(self) -> None:
             pass
 
-        def step(self, r: float, y: float) -> float:
+        def step(self, r: float, y: float, t_s: float = 0.0) -> float:
             calls.append(y)
             return 0.5
 

@@ -79,22 +79,26 @@ def test_compiled_and_plain_python_agree(params: PlantParams) -> None:
     np.testing.assert_allclose(y_jit, y_py, rtol=1e-10, atol=1e-9)
 
 
-_plant = Plant()
+_plants = {q: Plant(PlantParams().replace(motor={"drive_quadrants": q})) for q in (1, 2)}
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.integers(1, 120)),
                 min_size=1, max_size=25),
-       st.floats(0.0, 20.0))
+       st.floats(0.0, 20.0), st.sampled_from([1, 2]))
 def test_any_pwm_sequence_keeps_pressure_finite_and_non_negative(
-        seq: list[tuple[float, float, int]], p0: float) -> None:
-    _plant.reset(pressure_mpa=p0)
+        seq: list[tuple[float, float, int]], p0: float, quadrants: int) -> None:
+    plant = _plants[quadrants]
+    plant.reset(pressure_mpa=p0)
     for um, uv, n in seq:
-        c = _plant.advance(um, uv, n)
+        c = plant.advance(um, uv, n)
         for arr in (c.pressure_mpa, c.hose_pressure_mpa, c.motor_speed_rad_s,
-                    c.motor_current_a, c.motor_power_w):
+                    c.motor_current_a, c.motor_power_w, c.valve_power_w):
             assert np.all(np.isfinite(arr))
+        for arr in (c.pressure_mpa, c.hose_pressure_mpa, c.motor_speed_rad_s):
             assert np.all(arr >= 0.0)
+        if quadrants == 1:        # a single switch cannot reverse the current
+            assert np.all(c.motor_current_a >= 0.0)
         assert np.all((c.valve_position >= 0.0) & (c.valve_position <= 1.0))
 
 

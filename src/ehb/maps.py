@@ -79,6 +79,21 @@ class InputMap:
         """Largest PWM that still gives ``u = 0``."""
         return float(self._vi[0])
 
+    @property
+    def running_zero(self) -> float:
+        """The PWM where the first rising segment, extended, reaches ``u = 0``.
+
+        For the motor this is the drive that just balances running (Coulomb)
+        friction: below the breakaway PWM, so a stopped motor stays stopped,
+        while a running one slows as the linear model at ``u = 0`` says.
+        """
+        vi, ui = self._vi, self._ui
+        k = int(np.flatnonzero(ui > 0.0)[0])
+        if k + 1 >= ui.size or ui[k + 1] <= ui[k]:
+            return float(vi[k - 1]) if k > 0 else float(vi[0])
+        slope = (ui[k + 1] - ui[k]) / (vi[k + 1] - vi[k])
+        return float(max(0.0, min(vi[k] - ui[k] / slope, vi[k])))
+
     def __call__(self, v: float | np.ndarray) -> np.ndarray:
         """``u = f(v)``."""
         return np.interp(v, self.v, self.u)

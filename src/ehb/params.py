@@ -80,6 +80,8 @@ class MotorParams(_Section):
                                     "static friction: PWM below 0.3 gives no motion (Fig 5a)")
     inertia_kgm2: float = _p(6.2e-4, "kg m^2", 1e-6, 1.0,
                              "rotor, eccentric and plungers: 0.06 s mechanical time constant")
+    drive_quadrants: int = _p(2, "-", 1, 2,
+                              "2: half-bridge, current may reverse (eq 1); 1: single switch")
 
 
 @dataclass(frozen=True)

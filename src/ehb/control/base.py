@@ -42,6 +42,6 @@ class ChannelController(Protocol):
     def reset(self) -> None:
         """Forget all state."""
 
-    def step(self, pressure_ref_mpa: float, pressure_mpa: float) -> float:
-        """Linearised input ``u`` in [0, 1] for this period."""
+    def step(self, pressure_ref_mpa: float, pressure_mpa: float, t_s: float = 0.0) -> float:
+        """Linearised input ``u`` in [0, 1] for the period starting at ``t_s``."""
         ...

@@ -100,7 +100,7 @@ class MotorPID:
     def reset(self) -> None:
         self.pid.reset()
 
-    def step(self, pressure_ref_mpa: float, pressure_mpa: float) -> float:
+    def step(self, pressure_ref_mpa: float, pressure_mpa: float, t_s: float = 0.0) -> float:
         return self.pid.update(pressure_ref_mpa, pressure_mpa)
 
 
@@ -121,6 +121,6 @@ class ValvePI:
     def reset(self) -> None:
         self.pid.reset()
 
-    def step(self, pressure_ref_mpa: float, pressure_mpa: float) -> float:
+    def step(self, pressure_ref_mpa: float, pressure_mpa: float, t_s: float = 0.0) -> float:
         f = self.floor_mpa
         return self.pid.update(math.log(max(pressure_ref_mpa, f)), math.log(max(pressure_mpa, f)))

@@ -38,17 +38,26 @@ class MotorValveController:
         Hammerstein maps ``u = f(v)``; the PWM applied is ``f^-1(u)``.
     name : str
         Name for results and reports.
+    motor_idle_at_dead_zone : bool
+        While the motor channel is active and asks for ``u = 0``, apply the PWM
+        where the map's rising part extrapolates to zero (``running_zero``)
+        instead of 0: a running motor then slows as the channel's linear model
+        predicts (``u = 0`` is where the drive just balances friction), a
+        stopped one stays stopped. When the supervisor holds, the motor is off
+        (PWM 0) either way.
     """
 
     def __init__(self, motor: ChannelController, valve: ChannelController,
                  supervisor: ErrorDeadZone, motor_map: InputMap, valve_map: InputMap,
-                 name: str = "controller") -> None:
+                 name: str = "controller", motor_idle_at_dead_zone: bool = False) -> None:
         self.motor = motor
         self.valve = valve
         self.supervisor = supervisor
         self.motor_map = motor_map
         self.valve_map = valve_map
         self.name = name
+        self.motor_idle_at_dead_zone = motor_idle_at_dead_zone
+        self._v_idle = motor_map.running_zero if motor_idle_at_dead_zone else 0.0
         self.dt_s = motor.dt_s
         self.valve_every = whole_multiple(valve.dt_s, motor.dt_s, "valve channel period")
         self.reset()
@@ -63,19 +72,21 @@ class MotorValveController:
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
         mode = self.supervisor.mode(pressure_ref_mpa, pressure_mpa)
         if mode == MOTOR:
-            um = self.motor.step(pressure_ref_mpa, pressure_mpa)
+            um = self.motor.step(pressure_ref_mpa, pressure_mpa, t_s)
         else:
             if self.mode == MOTOR:
                 self.motor.reset()
             um = 0.0
         if mode == VALVE:
             if self._k % self.valve_every == 0:
-                self._uv = self.valve.step(pressure_ref_mpa, pressure_mpa)
+                self._uv = self.valve.step(pressure_ref_mpa, pressure_mpa, t_s)
         else:
             if self.mode == VALVE:
                 self.valve.reset()
             self._uv = 0.0
         self.mode = mode
         self._k += 1
-        return PwmCommand(self.motor_map.inverse_scalar(um),
-                          self.valve_map.inverse_scalar(self._uv))
+        vm = self.motor_map.inverse_scalar(um)
+        if mode == MOTOR and um <= 0.0:
+            vm = self._v_idle
+        return PwmCommand(vm, self.valve_map.inverse_scalar(self._uv))

@@ -32,7 +32,9 @@ def rhs(t: float, s: np.ndarray, motor_pwm: float, valve_open: float,
     if q < 0.0:
         q, pTi = 0.0, pH
     Tload = pu.displacement_m3_per_rad * pTi / pu.mech_efficiency
-    Im = max(0.0, (V - m.emf_constant_vs * w) / m.resistance_ohm)
+    Im = (V - m.emf_constant_vs * w) / m.resistance_ohm
+    if m.drive_quadrants == 1:
+        Im = max(0.0, Im)
     drive = m.emf_constant_vs * Im
     if w <= 0.0 and drive <= m.breakaway_torque_nm + Tload:
         dw = 0.0                                         # stuck (static friction)

@@ -6,7 +6,9 @@ each tick split into ``n_sub`` substeps of length ``h``. Per substep:
 * motor (eq 1) and pump (eq 2): semi-implicit Euler on the speed ``w`` with the
   back-EMF damping implicit; static (breakaway) and Coulomb friction; the rotor
   sticks at ``w = 0`` until ``Cemf*Im`` exceeds breakaway plus the pump load.
-  Single-quadrant drive: the current never goes negative.
+  A half-bridge drive (default, eq 1 as printed) lets the current reverse and
+  brake the motor; a single-switch drive (``drive_quadrants = 1``) clamps it at
+  zero, so the motor coasts when the PWM drops.
 * brake tube (eq 3): pump flow reaches the hose node after the tube and pad-gap
   delays (ring buffer, whole substeps). The paper's eq 5 delays the flow *into*
   the wheel cylinder; a pure delay on that pressure-driven flow is a delayed
@@ -38,8 +40,8 @@ import numpy as np
 # packed parameter indices
 (P_VS, P_RM, P_CE, P_KF, P_TC, P_TB, P_JM, P_D, P_ETA, P_KPL, P_RT, P_RH, P_CH,
  P_CW, P_KLW, P_PVNL, P_VSOFT, P_PSOFT, P_KV, P_THETA, P_TAUC, P_IPULL, P_IDROP,
- P_TOPEN, P_TCLOSE, P_PCOIL, P_H, P_NSUB, P_NPERIOD, P_NDQ, P_NDX) = range(31)
-N_P = 31
+ P_TOPEN, P_TCLOSE, P_PCOIL, P_H, P_NSUB, P_NPERIOD, P_NDQ, P_NDX, P_QUAD) = range(32)
+N_P = 32
 
 # state indices
 (S_W, S_PH, S_Y, S_I, S_X, S_STUCK, S_DUTY, S_KC, S_EMOT, S_EVAL, S_WHYD, S_IQ, S_IX,
@@ -84,6 +86,7 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
     n_period = int(P[P_NPERIOD])
     ndq = int(P[P_NDQ])
     ndx = int(P[P_NDX])
+    two_q = P[P_QUAD] > 1.5           # half-bridge: the current may reverse (eq 1)
 
     Tv = n_period * h
     Eh = math.exp(-h / tauc)
@@ -128,7 +131,7 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
             if stuck:
                 w = 0.0
             else:
-                if V > Ce * w:
+                if two_q or V > Ce * w:
                     # Jm dw/dt = Cemf*(V - Cemf*w)/Rm - kfric*w - Tc - Tload   (eq 1)
                     w = (Jm * w + h * (Ce * V / Rm - Tc - Tload)) / (Jm + h * bm)
                 else:
@@ -137,7 +140,7 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
                     w = 0.0
                     stuck = True
             Im = (V - Ce * w) / Rm
-            if Im < 0.0:
+            if Im < 0.0 and not two_q:
                 Im = 0.0
             q = D * w - kpl * pTi
             if q < 0.0:

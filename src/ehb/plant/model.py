@@ -82,6 +82,7 @@ def pack_params(params: PlantParams) -> np.ndarray:
     # delays are resolved to whole substeps
     P[K.P_NDQ] = round((ln.tube_delay_s + wh.gap_delay_s) / h)
     P[K.P_NDX] = round(ln.tube_delay_s / h)
+    P[K.P_QUAD] = float(m.drive_quadrants)
     return P
 
 

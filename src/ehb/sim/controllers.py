@@ -1,17 +1,32 @@
-"""Controllers by CLI name, wired to the built-in plant's nominal input maps.
+"""Controllers by CLI name, wired to the plant the paper's way.
 
-``pid``: motor PID and valve PI behind the split range (no dead zone);
-``pid-dz``: the same behind the error dead zone of eq 40 (km = kv = 5 %).
+``pid``, ``pid-dz``: motor PID and valve PI (no dead zone / behind eq 40).
+``gpc``, ``gpc-dz``: the constrained GPC pair (motor at 10 ms on eq 17's model,
+valve at 20 ms on eq 18's log model), without / with the error dead zone.
+``stgpc-dz``: the same with FFRLS self-tuning of the motor model.
+
+The GPC's models and input maps are what ``ehb identify --bench`` finds on the
+plant (identified once per parameter set and cached), so a user's parameter
+file gives controllers identified on that plant. The PID uses the plant's
+nominal maps (what a designer reads off the data sheets).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+import numpy as np
 
 from ehb.control.base import Controller
+from ehb.control.gpc import GPC, GPCSettings
 from ehb.control.pid import MotorPID, PIDSettings, ValvePI
+from ehb.control.selftuning import SelfTuningGPC
 from ehb.control.split import MotorValveController
 from ehb.control.supervisor import NO_DEAD_ZONE, ErrorDeadZone
+from ehb.ident.arx import ARXModel
+from ehb.maps import InputMap
 from ehb.params import PlantParams
 from ehb.plant.nominal import motor_map, valve_map
 
@@ -24,6 +39,41 @@ MOTOR_PID = PIDSettings(kp=0.2, ki=0.5, kd=0.01, dt_s=MOTOR_DT_S)
 #: valve PI gains on ln(MPa): the release loop d ln y/dt ~ -5.5 uv (eq 18)
 VALVE_PI = PIDSettings(kp=2.0, ki=4.0, kd=0.0, dt_s=VALVE_DT_S)
 
+#: The motor GPC. The paper chose Np = 8, Nu = 2 (Figure 20); on this plant that
+#: overshoots an 8 MPa step by about 4 %, because Nu = 2 plans a late cut that
+#: the delayed pump flow overruns. Nu = 1 with a horizon past the dead time and
+#: the motor's run-down (d + 1 .. d + 12, 60-170 ms) keeps it under 2 % at 1.1x
+#: the time-optimal rise (see ``ehb reproduce``). ``--np 8 --nu 2`` gives the
+#: paper's choice. T = (1 - 0.8 z^-1)^2 against sensor noise; the free response
+#: never falls (check valves).
+MOTOR_GPC = GPCSettings(Np=12, Nu=1, gamma=1.0, observer_pole=0.8, monotone="up")
+#: The valve GPC on the log model: Np near the delay (Figure 21), Nu = 1.
+VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8, monotone="down")
+
+
+@dataclass(frozen=True)
+class PlantModels:
+    """What identification gives the controllers: both models and both maps."""
+
+    motor_model: ARXModel
+    motor_map: InputMap
+    valve_model: ARXModel
+    valve_map: InputMap
+
+
+@lru_cache(maxsize=8)
+def identified_models(params: PlantParams, seed: int = 0) -> PlantModels:
+    """Run the virtual bench on ``params`` and identify both stages (cached)."""
+    from ehb.ident.bench import BenchSettings, run_bench
+    from ehb.ident.identify import identify_depressurize, identify_pressurize
+
+    ds = run_bench(params, BenchSettings(seed=seed))
+    press = identify_pressurize(ds)
+    rel = identify_depressurize(ds)
+    if press.input_map is None or rel.input_map is None:  # pragma: no cover - maps on
+        raise RuntimeError("identification returned no input map")
+    return PlantModels(press.model, press.input_map, rel.model, rel.input_map)
+
 
 def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
     """The baseline PID pair, optionally behind the eq-40 dead zone."""
@@ -34,16 +84,52 @@ def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
     )
 
 
-CONTROLLERS: dict[str, Callable[[PlantParams], Controller]] = {
-    "pid": lambda p: pid(p, dead_zone=False),
-    "pid-dz": lambda p: pid(p, dead_zone=True),
+def gpc(params: PlantParams, dead_zone: bool = False, self_tuning: bool = False,
+        motor: GPCSettings | None = None, valve: GPCSettings | None = None,
+        preview: Callable[[np.ndarray], np.ndarray] | None = None) -> MotorValveController:
+    """The GPC pair on the identified models, optionally self-tuning."""
+    models = identified_models(params)
+    ms = motor if motor is not None else MOTOR_GPC
+    vs = valve if valve is not None else VALVE_GPC
+    if preview is not None:
+        ms, vs = replace(ms, preview=True), replace(vs, preview=True)
+    if self_tuning:
+        if ms.preview:
+            raise ValueError("the self-tuning GPC has no reference preview")
+        motor_ch: GPC = SelfTuningGPC(models.motor_model, ms)
+    else:
+        motor_ch = GPC(models.motor_model, ms, preview=preview)
+    valve_ch = GPC(models.valve_model, vs, output="log", preview=preview)
+    name = ("st" if self_tuning else "") + "gpc" + ("-dz" if dead_zone else "")
+    return MotorValveController(motor_ch, valve_ch, ErrorDeadZone() if dead_zone else NO_DEAD_ZONE,
+                                models.motor_map, models.valve_map, name=name,
+                                motor_idle_at_dead_zone=True)
+
+
+CONTROLLERS: dict[str, Callable[..., Controller]] = {
+    "pid": lambda p, **kw: pid(p, dead_zone=False),
+    "pid-dz": lambda p, **kw: pid(p, dead_zone=True),
+    "gpc": lambda p, **kw: gpc(p, dead_zone=False, **kw),
+    "gpc-dz": lambda p, **kw: gpc(p, dead_zone=True, **kw),
+    "stgpc-dz": lambda p, **kw: gpc(p, dead_zone=True, self_tuning=True, **kw),
 }
 
 
-def make_controller(name: str, params: PlantParams, dead_zone: bool = False) -> Controller:
-    """Build a controller by CLI name; ``dead_zone`` turns ``pid`` into ``pid-dz``."""
+def make_controller(name: str, params: PlantParams, dead_zone: bool = False,
+                    motor_gpc: GPCSettings | None = None,
+                    preview: Callable[[np.ndarray], np.ndarray] | None = None) -> Controller:
+    """Build a controller by CLI name; ``dead_zone`` turns ``pid`` into ``pid-dz``.
+
+    ``motor_gpc`` overrides the motor GPC's settings (``--np``, ``--nu``,
+    ``--gamma``); ``preview`` gives GPCs the future reference.
+    """
     if dead_zone and not name.endswith("-dz"):
         name = f"{name}-dz"
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name](params)
+    if not name.startswith(("gpc", "stgpc")):
+        if motor_gpc is not None or preview is not None:
+            raise ValueError(f"--np/--nu/--gamma/--preview apply to the GPC controllers, "
+                             f"not {name}")
+        return CONTROLLERS[name](params)
+    return CONTROLLERS[name](params, motor=motor_gpc, preview=preview)

@@ -132,9 +132,9 @@ def slow_release(duration_s: float = 10.0) -> Maneuver:
 def track(duration_s: float = 10.0) -> Maneuver:
     """Rises, holds and falls over 10 s, shaped after Figure 22."""
     return Maneuver("track",
-                    np.array([0, 0.5, 1.0, 2.5, 3.0, 4.5, 5.0, 6.5, 7.0, 8.5, 9.0, 10.0]),
+                    np.array([0, 0.5, 0.6, 2.5, 2.6, 4.5, 4.6, 6.5, 6.6, 8.5, 8.6, 10.0]),
                     np.array([0, 0, 4, 4, 8, 8, 5, 5, 2, 2, 6, 6.0]), duration_s,
-                    "rises to 4 and 8 MPa, falls to 5 and 2 MPa, rise to 6 MPa")
+                    "steep rises to 4 and 8 MPa, falls to 5 and 2 MPa, rise to 6 MPa")
 
 
 #: CLI name -> builder taking ``duration_s`` (and ``target_mpa`` for ``step``)

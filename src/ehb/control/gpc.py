@@ -1,0 +1,389 @@
+"""Generalized predictive control for a CARIMA model, with input constraints (eqs 25-37).
+
+Symbols (NOTES.md §9): ``A``, ``B`` the ARX polynomials, ``d`` the delay,
+``Atilde = A*Delta``, ``E_j``, ``G_j`` the Diophantine solutions, ``F1`` the
+Np x Nu step-response matrix, ``F2`` and ``G`` the free-response matrices,
+``Np``, ``Nu`` the horizons, ``Gamma = gamma*I`` the control weights, ``DU`` the
+future input increments, ``W`` the reference over the horizon.
+
+CARIMA model, with ``B_full = z^-(1+d) B`` (our ARX convention, eq 17):
+
+    Atilde(z^-1) y(k) = B_full(z^-1) Du(k) + xi(k)                       (eq 25)
+    1 = Atilde E_j + z^-j G_j,   H_j = E_j B_full                        (eqs 26-28)
+    y(k+j) = G_j y(k) + H_j Du(k+j)         (split into future and past Du)
+    Y = F1 DU + F2 DU_past + G Y_past                                     (eq 30)
+    J = (Y - W)'(Y - W) + DU' Gamma DU                                    (eq 31)
+    0 <= u(k+i) <= 1  <=>  C DU <= L,  C = [-C0; C0]                      (eqs 35-36)
+
+The QP ``min 1/2 DU'H DU + f'DU`` has ``H = 2(F1'F1 + Gamma)`` and
+``f = 2 F1'(Y_free - W)`` (eq 37). In level coordinates ``v_i = u(k+i)`` the
+constraints are a box; ``step`` solves that box form in closed form for
+``Nu <= 2`` from precomputed matrices, ``qp`` gives the QP as data.
+
+Delay handling (NOTES.md §9): ``delay="standard"`` uses the model's delay and
+predicts from ``N1 = d + 1``; ``delay="paper"`` drops the delay from the
+controller's model and predicts from ``N1 = 1`` -- the reading under which the
+paper's Np = 1 overshoots by about 2 MPa (Figure 18).
+
+Noise (the motor PWM must not chatter on sensor noise): ``filter_tau_s`` runs
+the measurement through a first-order filter ``y_f = alpha y_f + (1 - alpha) y``
+and puts that filter into the controller's model (``A (1 - alpha z^-1)``,
+``(1 - alpha) B``), so the predictions account for its lag.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ehb.control.qp import QP, box2, solve_active_set, solve_box
+from ehb.ident.arx import ARXModel
+
+
+@dataclass(frozen=True)
+class GPCSettings:
+    """Horizons, weights and options of one GPC channel.
+
+    Parameters
+    ----------
+    Np : int
+        Prediction horizon (number of predicted samples).
+    Nu : int
+        Control horizon, 1..5, not more than ``Np``.
+    gamma : float
+        Control weight: ``Gamma = gamma * I``.
+    delay : str
+        ``"standard"`` or ``"paper"`` (see the module notes).
+    preview : bool
+        Use the known future reference over the horizon (else it is held).
+    filter_tau_s : float
+        Measurement filter time constant, 0 for none.
+    floor_mpa : float
+        For log-pressure channels: pressures below it are taken as it.
+    monotone : str
+        ``"up"``: floor the free response at the present output (the motor
+        channel: the pump cannot lower the pressure); ``"down"``: cap it (the
+        valve); ``"none"``.
+    observer_pole, observer_order : float, int
+        The CARIMA observer polynomial ``T = (1 - pole z^-1)^order`` (pole 0:
+        ``T = 1``). It filters the past in the predictor, so sensor noise moves
+        the input less; the response to the reference is unchanged.
+    """
+
+    Np: int = 8
+    Nu: int = 2
+    gamma: float = 0.01
+    delay: str = "standard"
+    preview: bool = False
+    filter_tau_s: float = 0.0
+    floor_mpa: float = 0.05
+    monotone: str = "none"
+    observer_pole: float = 0.0
+    observer_order: int = 2
+
+    def __post_init__(self) -> None:
+        if self.monotone not in ("none", "up", "down"):
+            raise ValueError(f"monotone must be 'none', 'up' or 'down', got {self.monotone!r}")
+        if int(self.Np) != self.Np or not 1 <= self.Np <= 200:
+            raise ValueError(f"Np must be a whole number in 1..200, got {self.Np!r}")
+        if int(self.Nu) != self.Nu or not 1 <= self.Nu <= 5:
+            raise ValueError(f"Nu must be a whole number in 1..5, got {self.Nu!r}")
+        if self.Nu > self.Np:
+            raise ValueError(f"Nu ({self.Nu}) must not exceed Np ({self.Np})")
+        if not (math.isfinite(self.gamma) and self.gamma >= 0.0):
+            raise ValueError(f"gamma must be a finite number >= 0, got {self.gamma!r}")
+        if self.delay not in ("standard", "paper"):
+            raise ValueError(f"delay must be 'standard' or 'paper', got {self.delay!r}")
+        if not (math.isfinite(self.filter_tau_s) and self.filter_tau_s >= 0.0):
+            raise ValueError(f"filter_tau_s must be >= 0, got {self.filter_tau_s!r}")
+        if not self.floor_mpa > 0.0:
+            raise ValueError(f"floor_mpa must be > 0, got {self.floor_mpa!r}")
+        if not 0.0 <= self.observer_pole < 1.0:
+            raise ValueError(f"observer_pole must lie in [0, 1), got {self.observer_pole!r}")
+        if int(self.observer_order) != self.observer_order or not 1 <= self.observer_order <= 4:
+            raise ValueError(f"observer_order must be 1..4, got {self.observer_order!r}")
+
+    def T(self) -> np.ndarray:
+        """The observer polynomial ``T = (1 - observer_pole z^-1)^observer_order``."""
+        t = np.array([1.0])
+        for _ in range(self.observer_order if self.observer_pole > 0 else 0):
+            t = np.convolve(t, [1.0, -self.observer_pole])
+        return t
+
+
+def _series(num: np.ndarray, den: np.ndarray, n: int) -> np.ndarray:
+    """First ``n`` coefficients of the power series ``num/den`` in z^-1 (den monic)."""
+    out = np.zeros(n)
+    rem = np.zeros(max(n, num.size) + den.size)
+    rem[:num.size] = num
+    for k in range(n):
+        out[k] = rem[k]
+        rem[k:k + den.size] -= out[k] * den
+    return out
+
+
+def diophantine(Atilde: np.ndarray, n: int,
+                T: np.ndarray | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """``E_j`` and ``G_j`` of ``T = Atilde E_j + z^-j G_j`` for j = 1..n (eq 26).
+
+    Recursively: ``E_j`` is the first j terms of ``T/Atilde``, and
+    ``G_j = z^j (T - Atilde E_j)``. With ``T = 1`` this is the textbook
+    recursion ``E_(j+1) = E_j + G_j[0] z^-j``.
+    """
+    at = np.asarray(Atilde, dtype=float)
+    if at[0] != 1.0:
+        raise ValueError("Atilde must be monic")
+    t = np.array([1.0]) if T is None else np.asarray(T, dtype=float)
+    e_all = _series(t, at, n)
+    E, G = [], []
+    for j in range(1, n + 1):
+        Ej = e_all[:j]
+        rest = np.zeros(max(t.size, at.size + j - 1))
+        rest[:t.size] += t
+        rest[:at.size + j - 1] -= np.convolve(at, Ej)
+        Gj = rest[j:]
+        E.append(Ej)
+        G.append(np.trim_zeros(Gj, "b") if np.any(Gj) else np.zeros(1))
+    return E, G
+
+
+@dataclass(frozen=True)
+class Predictor:
+    """``Y = F1 DU + F2 DU_f,past + G Y_f,past`` over rows j = N1 .. N1 + Np - 1.
+
+    With the observer polynomial ``T`` the past enters filtered, ``y_f = y/T``
+    and ``Du_f = Du/T``; with ``T = 1`` these are the raw past.
+    """
+
+    F1: np.ndarray
+    F2: np.ndarray
+    G: np.ndarray
+    N1: int
+    T: np.ndarray
+
+
+def predictor(model: ARXModel, Np: int, Nu: int, N1: int,
+              T: np.ndarray | None = None) -> Predictor:
+    """The prediction matrices of ``model`` (eq 30) from the Diophantine solution.
+
+    ``T = Atilde E_j + z^-j G_j`` and ``E_j B_full = F1_j T + z^-j F2_j``, so
+    ``y(k+j) = G_j y_f(k) + F2_j Du_f(k-1) + F1_j Du(k+j-1)`` (Clarke, Mohtadi
+    and Tuffs; Camacho and Bordons, the T polynomial).
+    """
+    t = np.array([1.0]) if T is None else np.asarray(T, dtype=float)
+    Bf = model.B_full()
+    at = np.convolve(model.A(), [1.0, -1.0])               # Atilde = A (1 - z^-1)
+    nrow = N1 + Np - 1
+    E, Gp = diophantine(at, nrow, t)
+    rows_G, rows_F2 = [], []
+    F1 = np.zeros((Np, Nu))
+    for row, j in enumerate(range(N1, N1 + Np)):
+        EB = np.convolve(E[j - 1], Bf)                      # E_j B_full
+        g_future = _series(EB, t, j + 1)                    # z^0 .. z^-j of E_j B/T
+        # E_j B = G'_j T + z^-(j+1) Gamma_j, with G'_j of degree j (Bf has z^-1 first)
+        rest = np.zeros(max(EB.size, t.size + j))
+        rest[:EB.size] += EB
+        rest[:t.size + j] -= np.convolve(g_future, t)
+        rows_F2.append(rest[j + 1:])
+        rows_G.append(Gp[j - 1])
+        # y(k+j) gets g_future[i] Du(k+j-i): the future moves Du(k+m), m = j - i
+        for m in range(Nu):
+            i = j - m
+            if 0 <= i <= j:
+                F1[row, m] = g_future[i]
+    n2 = max(1, max(r.size for r in rows_F2))
+    nG = max(r.size for r in rows_G)
+    F2 = np.zeros((Np, n2))
+    G = np.zeros((Np, nG))
+    for row in range(Np):
+        F2[row, :rows_F2[row].size] = rows_F2[row]
+        G[row, :rows_G[row].size] = rows_G[row]
+    return Predictor(F1, F2, G, N1, t)
+
+
+def with_filter(model: ARXModel, alpha: float) -> ARXModel:
+    """``model`` followed by the filter ``(1 - alpha) / (1 - alpha z^-1)``."""
+    A = np.convolve(model.A(), [1.0, -alpha])
+    return ARXModel(A[1:], (1.0 - alpha) * model.b, model.delay_samples, model.ts_s)
+
+
+class GPC:
+    """One GPC channel: reference and measurement in, linearised input ``u`` out.
+
+    Parameters
+    ----------
+    model : ARXModel
+        The plant model (pressure in MPa, or ``ln`` pressure for ``output="log"``).
+    settings : GPCSettings
+        Horizons, weights, options.
+    output : str
+        ``"linear"`` (pressurising, eq 17) or ``"log"`` (depressurising, eq 18).
+    preview : callable, optional
+        ``preview(t_array) -> reference`` for ``settings.preview``; ``step`` gets
+        the time ``t_s`` of the current sample to look it up.
+
+    Examples
+    --------
+    >>> from ehb.ident import PAPER_EQ17
+    >>> gpc = GPC(PAPER_EQ17, GPCSettings(Np=8, Nu=2))
+    >>> 0.0 <= gpc.step(8.0, 0.0) <= 1.0
+    True
+    """
+
+    def __init__(self, model: ARXModel, settings: GPCSettings | None = None,
+                 output: str = "linear",
+                 preview: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+        if output not in ("linear", "log"):
+            raise ValueError(f"output must be 'linear' or 'log', got {output!r}")
+        self.settings = settings if settings is not None else GPCSettings()
+        self.output = output
+        self.dt_s = model.ts_s
+        self._preview = preview
+        if self.settings.preview and preview is None:
+            raise ValueError("settings.preview needs a preview(t) function of the reference")
+        self.set_model(model)
+        self.reset()
+
+    # -- model and precomputation ----------------------------------------------
+    def set_model(self, model: ARXModel) -> None:
+        """Use ``model`` from the next step on (self-tuning calls this)."""
+        s = self.settings
+        self.model = model
+        ctl = model if s.delay == "standard" else replace(model, delay_samples=0)
+        self.alpha = math.exp(-model.ts_s / s.filter_tau_s) if s.filter_tau_s > 0 else 0.0
+        if self.alpha > 0.0:
+            ctl = with_filter(ctl, self.alpha)
+        self.ctl_model = ctl
+        N1 = ctl.delay_samples + 1
+        self.pred = predictor(ctl, s.Np, s.Nu, N1, s.T())
+        self._t_tail = self.pred.T[1:].tolist()
+        F1, F2, G = self.pred.F1, self.pred.F2, self.pred.G
+        Gamma = s.gamma * np.eye(s.Nu)
+        self.H = 2.0 * (F1.T @ F1 + Gamma)                   # eq 37
+        M = 2.0 * F1.T
+        # level coordinates: DU = D v - c,  c = [u_prev, 0, ...]
+        D = np.eye(s.Nu) - np.eye(s.Nu, k=-1)
+        self._D = D
+        self.Hv = D.T @ self.H @ D
+        self._PG = (D.T @ M @ G).tolist()
+        self._PF2 = (D.T @ M @ F2).tolist()
+        self._PW = D.T @ M
+        self._pw = self._PW.sum(axis=1).tolist()
+        self._pu = (D.T @ self.H[:, 0]).tolist()
+        self._hv = self.Hv.tolist()
+        self._na1 = G.shape[1]
+        self._nb = F2.shape[1]
+
+    def reset(self) -> None:
+        """Forget the past: the next step starts from rest at its measurement."""
+        self._yp: list[float] = []
+        self._dup = [0.0] * self._nb
+        self._y_now = 0.0
+        self.u_prev = 0.0
+        self._yf: float | None = None
+        self._t = 0.0
+
+    # -- one step ------------------------------------------------------------------
+    def _transform(self, pressure_mpa: float) -> float:
+        if self.output == "log":
+            return math.log(max(pressure_mpa, self.settings.floor_mpa))
+        return pressure_mpa
+
+    def _observe(self, pressure_mpa: float) -> None:
+        yt = self._transform(pressure_mpa)
+        if self.alpha > 0.0:
+            yt = yt if self._yf is None else self.alpha * self._yf + (1.0 - self.alpha) * yt
+            self._yf = yt
+        self._y_now = yt
+        tt = self._t_tail
+        if not self._yp:
+            # at rest: a flat past, filtered by T: y_f = y / T(1)
+            self._yp = [yt / (1.0 + sum(tt))] * self._na1
+            return
+        # y_f(k) = y(k) - t1 y_f(k-1) - t2 y_f(k-2) ...   (y_f = y/T)
+        for i, ti in enumerate(tt):
+            yt -= ti * self._yp[i]
+        self._yp.insert(0, yt)
+        self._yp.pop()
+
+    def _reference(self, pressure_ref_mpa: float) -> np.ndarray | float:
+        s = self.settings
+        if not s.preview:
+            return self._transform(pressure_ref_mpa)
+        t = self._t + (self.pred.N1 + np.arange(s.Np)) * self.dt_s
+        if self._preview is None:  # pragma: no cover - checked in __init__
+            raise ValueError("no reference preview function")
+        r = np.asarray(self._preview(t), dtype=float)
+        if self.output == "log":
+            return np.log(np.maximum(r, s.floor_mpa))
+        return r
+
+    def free_response(self) -> np.ndarray:
+        """``Y_free = F2 DU_past + G Y_past`` for the current past.
+
+        With ``monotone="up"`` it is floored at the present output: the pump's
+        check valves hold the pressure, so the motor channel's free response
+        cannot fall (the linear model would predict a decay after the motor
+        stops); ``"down"`` caps it for the valve, which cannot raise it.
+        """
+        yf = self.pred.F2 @ np.array(self._dup) + self.pred.G @ np.array(self._yp)
+        if self.settings.monotone == "up":
+            return np.maximum(yf, self._y_now)
+        if self.settings.monotone == "down":
+            return np.minimum(yf, self._y_now)
+        return yf
+
+    def qp(self, pressure_ref_mpa: float) -> QP:
+        """The current step's QP in DU as data (after ``_observe``)."""
+        s = self.settings
+        W = self._reference(pressure_ref_mpa)
+        f = 2.0 * self.pred.F1.T @ (self.free_response() - W)
+        C0 = np.tril(np.ones((s.Nu, s.Nu)))
+        A = np.vstack([-C0, C0])
+        b = np.concatenate([np.full(s.Nu, self.u_prev), np.full(s.Nu, 1.0 - self.u_prev)])
+        return QP(self.H, f, A, b)
+
+    def step(self, pressure_ref_mpa: float, pressure_mpa: float, t_s: float = 0.0) -> float:
+        """One control period at time ``t_s``; returns ``u(k)`` in [0, 1]."""
+        self._t = t_s
+        self._observe(pressure_mpa)
+        s = self.settings
+        up = self.u_prev
+        if s.Nu <= 2 and not s.preview and s.monotone == "none":
+            r = self._transform(pressure_ref_mpa)
+            yp, dup = self._yp, self._dup
+            fv = []
+            for i in range(s.Nu):
+                acc = -r * self._pw[i] - up * self._pu[i]
+                row = self._PG[i]
+                for j in range(self._na1):
+                    acc += row[j] * yp[j]
+                row = self._PF2[i]
+                for j in range(self._nb):
+                    acc += row[j] * dup[j]
+                fv.append(acc)
+            h = self._hv
+            if s.Nu == 1:
+                u = min(max(-fv[0] / h[0][0], 0.0), 1.0)
+            else:
+                u = box2(h[0][0], h[0][1], h[1][1], fv[0], fv[1])[0]
+        else:
+            qp = self.qp(pressure_ref_mpa)
+            if s.Nu <= 2:
+                fv = self._D.T @ (qp.f - self.H[:, 0] * up)
+                u = float(solve_box(self.Hv, fv)[0])
+            else:
+                u = up + float(solve_active_set(qp).x[0])
+            u = min(max(u, 0.0), 1.0)
+        if self._nb:
+            # Du_f(k) = Du(k) - t1 Du_f(k-1) - ...   (Du_f = Du/T)
+            duf = u - up
+            for i, ti in enumerate(self._t_tail):
+                duf -= ti * self._dup[i]
+            self._dup.insert(0, duf)
+            self._dup.pop()
+        self.u_prev = u
+        return u

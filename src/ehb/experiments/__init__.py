@@ -1,0 +1,1 @@
+"""Experiments that regenerate the paper's figures on the built-in plant."""
