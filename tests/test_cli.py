@@ -86,5 +86,13 @@ def test_reproduce_quick(tmp_path, capsys) -> None:
     results = json.loads((out / "results.json").read_text())
     for name, entry in results["experiments"].items():
         assert "error" not in entry, name
-        assert (out / entry["figure"]).read_bytes()[:8] == PNG_MAGIC
-        assert JSON_KEYS <= set(entry["pid"])
+        for f in entry["files"]:
+            assert (out / f).read_bytes()[:8] == PNG_MAGIC
+    for maneuver, runs in results["experiments"]["suite"]["values"].items():
+        assert JSON_KEYS <= set(runs["pid"]), maneuver
+    assert results["claims"] and all("passed" in c for c in results["claims"])
+    assert main(["reproduce", "--quick", "--quiet", "--figure", "19", "--out",
+                 str(tmp_path / "one")]) == 0
+    one = json.loads((tmp_path / "one" / "results.json").read_text())
+    assert list(one["experiments"]) == ["18"]
+    assert (tmp_path / "one" / "fig19.png").exists()

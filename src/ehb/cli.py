@@ -20,6 +20,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from ehb.control.gpc import GPCSettings
 from ehb.io import jsonable, write_csv, write_json
 from ehb.params import PlantParams
 from ehb.sim.controllers import CONTROLLERS, make_controller
@@ -52,12 +53,35 @@ def _positive_float(text: str) -> float:
 
 
 def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
-            seed: int = 0, dead_zone: bool = False) -> tuple[SimResult, dict[str, object]]:
-    """Simulate one controller through one maneuver; the result and its metrics."""
-    controller = make_controller(controller_name, params, dead_zone=dead_zone)
+            seed: int = 0, dead_zone: bool = False, motor_gpc: GPCSettings | None = None,
+            preview: bool = False) -> tuple[SimResult, dict[str, object]]:
+    """Simulate one controller through one maneuver; the result and its metrics.
+
+    Step maneuvers also report ``t90_optimal_s``: the t90 of the full-motor run
+    on the same plant (the physical limit).
+    """
+    controller = make_controller(controller_name, params, dead_zone=dead_zone,
+                                 motor_gpc=motor_gpc,
+                                 preview=maneuver.reference if preview else None)
     result = simulate(maneuver, controller, params, seed=seed)
-    metrics = compute_metrics(result, maneuver).to_dict()
+    metrics: dict[str, object] = compute_metrics(result, maneuver).to_dict()
+    if maneuver.is_step and maneuver.step_target_mpa is not None:
+        from ehb.experiments.gpc_figures import time_optimal_t90
+
+        metrics["t90_optimal_s"] = time_optimal_t90(params, maneuver.step_target_mpa)
     return result, metrics
+
+
+def _motor_gpc(args: argparse.Namespace) -> GPCSettings | None:
+    if args.np is None and args.nu is None and args.gamma is None:
+        return None
+    from dataclasses import replace
+
+    from ehb.sim.controllers import MOTOR_GPC
+
+    changes = {k: v for k, v in (("Np", args.np), ("Nu", args.nu), ("gamma", args.gamma))
+               if v is not None}
+    return replace(MOTOR_GPC, **changes)
 
 
 def write_run(out: Path, result: SimResult, metrics: dict[str, object]) -> list[Path]:
@@ -85,7 +109,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     params = _load_params(args.params)
     try:
         maneuver = make_maneuver(args.maneuver, args.duration, args.target)
-        result, metrics = run_one(maneuver, args.controller, params, args.seed, args.dead_zone)
+        result, metrics = run_one(maneuver, args.controller, params, args.seed, args.dead_zone,
+                                  _motor_gpc(args), args.preview)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.out is not None:
@@ -108,10 +133,15 @@ def _print_metrics(maneuver: str, controller: str, metrics: dict[str, object]) -
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from ehb.reproduce import run_suite
+    from ehb.reproduce import resolve_figures, run_suite
 
     params = _load_params(args.params)
-    return run_suite(Path(args.out), params, quick=args.quick, quiet=args.quiet)
+    try:
+        figures = resolve_figures(args.figure)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    return run_suite(Path(args.out), params, quick=args.quick, quiet=args.quiet,
+                     figures=figures)
 
 
 def cmd_params(args: argparse.Namespace) -> int:
@@ -139,6 +169,26 @@ def _delay_arg(text: str) -> int | None:
     if d < 0:
         raise argparse.ArgumentTypeError(f"delay must be >= 0 samples, got {d}")
     return d
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value >= 0.0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def _order_arg_np(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 1 <= n <= 200:
+        raise argparse.ArgumentTypeError(f"Np must lie in 1..200, got {n}")
+    return n
 
 
 def _order_arg(text: str) -> int:
@@ -234,6 +284,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--duration", type=_positive_float, metavar="S",
                      help="length of the run in seconds (default: the maneuver's)")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    sim.add_argument("--np", type=_order_arg_np, metavar="N",
+                     help="GPC prediction horizon of the motor channel (default 12)")
+    sim.add_argument("--nu", type=_order_arg, metavar="N",
+                     help="GPC control horizon of the motor channel, 1..5 (default 1)")
+    sim.add_argument("--gamma", type=_nonneg_float, metavar="G",
+                     help="GPC control weight of the motor channel (default 1.0)")
+    sim.add_argument("--preview", action="store_true",
+                     help="GPCs see the future reference (default: held constant)")
     sim.add_argument("--out", metavar="DIR",
                      help="write timeseries.csv, plot.png and metrics.json into DIR")
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
@@ -248,6 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--quick", action="store_true", help="shorter runs, for CI")
     rep.add_argument("--quiet", action="store_true", help="no progress output")
     rep.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
+    rep.add_argument("--figure", nargs="+", metavar="N",
+                     help="only these figures of the paper (18 19 20 21 22 23) or 'suite'")
     rep.set_defaults(func=cmd_reproduce)
 
     par = sub.add_parser("params", help="show or write the plant parameter set")

@@ -1,12 +1,13 @@
-"""The built-in experiment suite behind ``ehb reproduce``.
+"""The experiments behind ``ehb reproduce``.
 
-For now it runs every maneuver with the baseline controllers (``pid`` and
-``pid-dz``) on the built-in plant and writes one PNG per maneuver, the time
-series, ``results.json`` with every metric, and a summary table. The paper's
-figures join this suite as their issues land.
+* ``suite``: every maneuver with the PID and GPC controllers, one PNG each;
+* the paper's controller figures (18-23, ``ehb.experiments.gpc_figures``), each
+  with its claims judged from the run.
 
-One experiment failing does not lose the others: its error is recorded in
-``results.json`` and the exit status is non-zero.
+Everything measured goes to ``results.json``: per experiment its numbers and
+files, and a flat list of claims with the paper's statement, the measured value
+and pass or fail. One experiment failing does not lose the others: its error is
+recorded and the exit status is non-zero.
 """
 
 from __future__ import annotations
@@ -14,10 +15,12 @@ from __future__ import annotations
 import sys
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from ehb import __version__
+from ehb.experiments.gpc_figures import ALIASES, FIGURES, Experiment
 from ehb.io import write_csv, write_json
 from ehb.params import PlantParams
 from ehb.plot import plot_runs, save
@@ -26,59 +29,103 @@ from ehb.sim.loop import simulate
 from ehb.sim.maneuvers import MANEUVERS, make_maneuver
 from ehb.sim.metrics import compute_metrics
 
-SUITE_CONTROLLERS = ("pid", "pid-dz")
+SUITE_CONTROLLERS = ("pid", "pid-dz", "gpc-dz")
 SUMMARY_KEYS = ("overshoot_mpa", "rms_error_mpa", "motor_starts", "valve_switches", "energy_j")
 
 
-def run_suite(out: Path, params: PlantParams, *, quick: bool = False, quiet: bool = False) -> int:
-    """Run the suite into ``out``; 0 when every experiment ran, 1 otherwise."""
+def suite(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
+    """Every maneuver with the baseline and GPC controllers."""
+    exp = Experiment("suite", "all maneuvers with PID, PID + dead zone and GPC + dead zone")
+    for name in MANEUVERS:
+        maneuver = make_maneuver(name, duration_s=3.0 if quick else None)
+        runs = []
+        entry: dict[str, Any] = {}
+        for ctl_name in SUITE_CONTROLLERS:
+            result = simulate(maneuver, make_controller(ctl_name, params), params)
+            entry[ctl_name] = compute_metrics(result, maneuver).to_dict()
+            write_csv(out / f"{name}-{ctl_name}.csv", result.to_columns())
+            runs.append(result)
+        fig = save(plot_runs(runs, f"{name}: {maneuver.description}"), out / f"{name}.png")
+        exp.files.append(fig.name)
+        exp.values[name] = entry
+    return exp
+
+
+EXPERIMENTS: dict[str, Callable[[PlantParams, Path, bool], Experiment]] = {
+    "suite": suite, **FIGURES}
+
+
+def resolve_figures(names: list[str] | None) -> list[str] | None:
+    """Experiment keys for ``--figure`` values (19 -> 18, 23 -> 22); None for all."""
+    if not names:
+        return None
+    out: list[str] = []
+    for n in names:
+        key = ALIASES.get(n, n)
+        if key not in EXPERIMENTS:
+            known = sorted(set(EXPERIMENTS) | set(ALIASES), key=lambda s: (len(s), s))
+            raise ValueError(f"unknown figure {n!r}; available: {', '.join(known)}")
+        if key not in out:
+            out.append(key)
+    return out
+
+
+def run_suite(out: Path, params: PlantParams, *, quick: bool = False, quiet: bool = False,
+              figures: list[str] | None = None) -> int:
+    """Run the experiments into ``out``; 0 when every one ran, 1 otherwise."""
     out.mkdir(parents=True, exist_ok=True)
-    results: dict[str, Any] = {"ehb_version": __version__, "quick": quick, "experiments": {}}
+    keys = figures if figures is not None else list(EXPERIMENTS)
+    results: dict[str, Any] = {"ehb_version": __version__, "quick": quick,
+                               "experiments": {}, "claims": []}
     failed = []
     t_start = time.perf_counter()
-    names = list(MANEUVERS)
-    for i, name in enumerate(names, 1):
+    for i, key in enumerate(keys, 1):
         t0 = time.perf_counter()
-        entry: dict[str, Any] = {}
         try:
-            maneuver = make_maneuver(name, duration_s=3.0 if quick else None)
-            runs = []
-            for ctl_name in SUITE_CONTROLLERS:
-                result = simulate(maneuver, make_controller(ctl_name, params), params)
-                entry[ctl_name] = compute_metrics(result, maneuver).to_dict()
-                write_csv(out / f"{name}-{ctl_name}.csv", result.to_columns())
-                runs.append(result)
-            fig = save(plot_runs(runs, f"{name}: {maneuver.description}"), out / f"{name}.png")
-            entry["figure"] = fig.name
+            exp = EXPERIMENTS[key](params, out, quick)
+            entry = exp.to_dict()
+            for c in entry["claims"]:
+                results["claims"].append({"figure": key, **c})
         except Exception as exc:  # one experiment's failure must not lose the others
             entry = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
-            failed.append(name)
-        results["experiments"][name] = entry
+            failed.append(key)
+        entry["wall_time_s"] = time.perf_counter() - t0
+        results["experiments"][key] = entry
         if not quiet:
             status = "FAILED" if "error" in entry else "ok"
-            print(f"[{i}/{len(names)}] {name:14s} {status} ({time.perf_counter() - t0:.2f} s)",
+            print(f"[{i}/{len(keys)}] {key:6s} {status} ({entry['wall_time_s']:.2f} s)",
                   file=sys.stderr)
     results["wall_time_s"] = time.perf_counter() - t_start
     write_json(out / "results.json", results)
     if not quiet:
-        _summary(results["experiments"])
-        print(f"\nresults in {out}/ (results.json, one PNG per maneuver)")
+        _summary(results)
+        print(f"\nresults in {out}/ (results.json and one PNG per figure)")
     if failed:
         print(f"failed experiments: {', '.join(failed)}", file=sys.stderr)
         return 1
     return 0
 
 
-def _summary(experiments: dict[str, Any]) -> None:
-    print(f"\n{'maneuver':14s} {'controller':10s} " + " ".join(f"{k:>15s}" for k in SUMMARY_KEYS))
-    for name, entry in experiments.items():
+def _summary(results: dict[str, Any]) -> None:
+    suite_entry = results["experiments"].get("suite", {})
+    if "error" not in suite_entry and suite_entry:
+        print(f"\n{'maneuver':14s} {'controller':10s} "
+              + " ".join(f"{k:>15s}" for k in SUMMARY_KEYS))
+        for name, entry in suite_entry["values"].items():
+            for ctl in SUITE_CONTROLLERS:
+                row = entry[ctl]
+                cells = [f"{'-' if row[k] is None else f'{row[k]:.3g}':>15s}" for k in SUMMARY_KEYS]
+                print(f"{name:14s} {ctl:10s} " + " ".join(cells))
+    claims = results["claims"]
+    if claims:
+        print(f"\nclaims of the paper on this plant ({sum(c['passed'] for c in claims)}/"
+              f"{len(claims)} hold):")
+        for c in claims:
+            print(f"  [{'pass' if c['passed'] else 'FAIL'}] Fig {c['figure']}: {c['name']}")
+        bad = [c for c in claims if not c["passed"]]
+        if bad:
+            print("claims that failed: " + "; ".join(f"Fig {c['figure']} {c['name']}"
+                                                     for c in bad))
+    for key, entry in results["experiments"].items():
         if "error" in entry:
-            print(f"{name:14s} FAILED: {entry['error']}")
-            continue
-        for ctl in SUITE_CONTROLLERS:
-            row = entry[ctl]
-            cells = []
-            for k in SUMMARY_KEYS:
-                v = row[k]
-                cells.append(f"{'-' if v is None else f'{v:.3g}':>15s}")
-            print(f"{name:14s} {ctl:10s} " + " ".join(cells))
+            print(f"experiment {key} FAILED: {entry['error']}")
