@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from operator import mul
 
 import numpy as np
 
@@ -276,6 +277,7 @@ class GPC:
         self._hv = self.Hv.tolist()
         self._na1 = G.shape[1]
         self._nb = F2.shape[1]
+        self._fast = s.Nu <= 2 and not s.preview and s.monotone == "none"
 
     def reset(self) -> None:
         """Forget the past: the next step starts from rest at its measurement."""
@@ -352,24 +354,21 @@ class GPC:
         self._observe(pressure_mpa)
         s = self.settings
         up = self.u_prev
-        if s.Nu <= 2 and not s.preview and s.monotone == "none":
+        if self._fast:
+            # fv = D'M (G y_f + F2 Du_f - W) - D'H[:, 0] u_prev, from precomputed rows
             r = self._transform(pressure_ref_mpa)
             yp, dup = self._yp, self._dup
-            fv = []
-            for i in range(s.Nu):
-                acc = -r * self._pw[i] - up * self._pu[i]
-                row = self._PG[i]
-                for j in range(self._na1):
-                    acc += row[j] * yp[j]
-                row = self._PF2[i]
-                for j in range(self._nb):
-                    acc += row[j] * dup[j]
-                fv.append(acc)
+            g0, f0 = self._PG[0], self._PF2[0]
+            fv0 = (sum(map(mul, g0, yp)) + sum(map(mul, f0, dup))
+                   - r * self._pw[0] - up * self._pu[0])
             h = self._hv
-            if s.Nu == 1:
-                u = min(max(-fv[0] / h[0][0], 0.0), 1.0)
+            if len(h) == 1:
+                u = min(max(-fv0 / h[0][0], 0.0), 1.0)
             else:
-                u = box2(h[0][0], h[0][1], h[1][1], fv[0], fv[1])[0]
+                g1, f1 = self._PG[1], self._PF2[1]
+                fv1 = (sum(map(mul, g1, yp)) + sum(map(mul, f1, dup))
+                       - r * self._pw[1] - up * self._pu[1])
+                u = box2(h[0][0], h[0][1], h[1][1], fv0, fv1)[0]
         else:
             qp = self.qp(pressure_ref_mpa)
             if s.Nu <= 2:

@@ -111,13 +111,30 @@ def box2(h11: float, h12: float, h22: float, g1: float, g2: float) -> tuple[floa
     """The two-variable box QP in scalars (the GPC's hot path, Nu = 2).
 
     The unconstrained minimiser if it lies in the box; otherwise the minimum is
-    on the boundary, and the best of the four edges' own minimisers is exact.
+    on the boundary: first the edges the unconstrained point crosses are tried
+    with a KKT check, and failing that the best of the four edges' own
+    minimisers, which is exact.
     """
     det = h11 * h22 - h12 * h12
     v1 = (h12 * g2 - h22 * g1) / det
     v2 = (h12 * g1 - h11 * g2) / det
     if 0.0 <= v1 <= 1.0 and 0.0 <= v2 <= 1.0:
         return v1, v2
+    # Put a violated coordinate on its bound and minimise over the other: the
+    # other then meets its KKT condition by construction, so the pair is the
+    # optimum if the bound coordinate's gradient points out of the box.
+    if v1 < 0.0 or v1 > 1.0:
+        a = 0.0 if v1 < 0.0 else 1.0
+        c = min(max(-(g2 + h12 * a) / h22, 0.0), 1.0)
+        grad = g1 + h11 * a + h12 * c
+        if (grad >= 0.0) if a == 0.0 else (grad <= 0.0):
+            return a, c
+    if v2 < 0.0 or v2 > 1.0:
+        c = 0.0 if v2 < 0.0 else 1.0
+        a = min(max(-(g1 + h12 * c) / h11, 0.0), 1.0)
+        grad = g2 + h22 * c + h12 * a
+        if (grad >= 0.0) if c == 0.0 else (grad <= 0.0):
+            return a, c
     best = (0.0, 0.0)
     best_j = float("inf")
     for fix, val in ((0, 0.0), (0, 1.0), (1, 0.0), (1, 1.0)):

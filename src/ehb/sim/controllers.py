@@ -46,9 +46,9 @@ VALVE_PI = PIDSettings(kp=2.0, ki=4.0, kd=0.0, dt_s=VALVE_DT_S)
 #: the time-optimal rise (see ``ehb reproduce``). ``--np 8 --nu 2`` gives the
 #: paper's choice. T = (1 - 0.8 z^-1)^2 against sensor noise; the free response
 #: never falls (check valves).
-MOTOR_GPC = GPCSettings(Np=12, Nu=1, gamma=1.0, observer_pole=0.8, monotone="up")
+MOTOR_GPC = GPCSettings(Np=12, Nu=1, gamma=1.0, observer_pole=0.8, monotone="none")
 #: The valve GPC on the log model: Np near the delay (Figure 21), Nu = 1.
-VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8, monotone="down")
+VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8, monotone="none")
 
 
 @dataclass(frozen=True)
