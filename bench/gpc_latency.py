@@ -37,7 +37,8 @@ def record_measurements(params: PlantParams, n: int) -> list[tuple[float, float]
     pairs: list[tuple[float, float]] = []
     while len(pairs) < n:
         for name in ("track", "staircase", "step"):
-            r = simulate(make_maneuver(name), make_controller("gpc", params), params, seed=len(pairs))
+            ctl = make_controller("gpc", params)
+            r = simulate(make_maneuver(name), ctl, params, seed=len(pairs))
             k = np.arange(0, r.t.size - 1, 10)
             pairs += list(zip(r.pressure_ref[k].tolist(), r.pressure_measured[k].tolist(),
                               strict=True))
