@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from ehb.control.gpc import GPCSettings
 from ehb.io import jsonable, write_csv, write_json
@@ -42,14 +44,26 @@ def _load_params(path: str | None) -> PlantParams:
         raise UsageError(str(exc)) from None
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0.0 or value != value or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return value
+def _number(kind: type, lo: float, hi: float, what: str, open_lo: bool = False) -> Any:
+    """An argparse type: a ``kind`` (int or float) in [lo, hi] (or (lo, hi])."""
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            noun = "a whole number" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"expected {noun}, got {text!r}") from None
+        low_ok = value > lo if open_lo else value >= lo
+        if not (low_ok and value <= hi and math.isfinite(value)):   # also false for NaN
+            if hi == math.inf:
+                rule = f"be a finite number {'>' if open_lo else '>='} {lo:g}"
+            else:
+                rule = f"lie in {'(' if open_lo else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"{what} must {rule}, got {text!r}")
+        return value
+    return parse
+
+
+_positive_float = _number(float, 0.0, math.inf, "the value", open_lo=True)
 
 
 def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
@@ -161,44 +175,12 @@ def cmd_params(args: argparse.Namespace) -> int:
 def _delay_arg(text: str) -> int | None:
     if text == "auto":
         return None
-    try:
-        d = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 'auto' or a whole number, got {text!r}") \
-            from None
-    if d < 0:
-        raise argparse.ArgumentTypeError(f"delay must be >= 0 samples, got {d}")
-    return d
+    return int(_number(int, 0, 100, "the delay in samples")(text))
 
 
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value >= 0.0 and value != float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return value
-
-
-def _order_arg_np(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 1 <= n <= 200:
-        raise argparse.ArgumentTypeError(f"Np must lie in 1..200, got {n}")
-    return n
-
-
-def _order_arg(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if not 1 <= n <= 10:
-        raise argparse.ArgumentTypeError(f"model orders must lie in 1..10, got {n}")
-    return n
+_nonneg_float = _number(float, 0.0, math.inf, "the value")
+_order_arg_np = _number(int, 1, 200, "Np")
+_order_arg = _number(int, 1, 10, "a model or control order")
 
 
 def cmd_identify(args: argparse.Namespace) -> int:

@@ -14,14 +14,7 @@ from __future__ import annotations
 from ehb.control.base import ChannelController, PwmCommand
 from ehb.control.supervisor import MOTOR, VALVE, ErrorDeadZone
 from ehb.maps import InputMap
-
-
-def whole_multiple(slow_s: float, fast_s: float, what: str) -> int:
-    """``slow_s / fast_s`` as a whole number, or a ValueError naming ``what``."""
-    n = slow_s / fast_s
-    if n < 1.0 - 1e-9 or abs(n - round(n)) > 1e-9 * n:
-        raise ValueError(f"{what}: {slow_s:g} s is not a whole multiple of {fast_s:g} s")
-    return round(n)
+from ehb.ticks import whole_multiple
 
 
 class MotorValveController:

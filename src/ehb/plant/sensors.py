@@ -13,14 +13,12 @@ import math
 import numpy as np
 
 from ehb.params import SensorParams
+from ehb.ticks import whole_multiple
 
 
 def _ticks_per_sample(rate_hz: float, plant_dt_s: float, name: str) -> int:
-    n = 1.0 / rate_hz / plant_dt_s
-    if n < 1.0 - 1e-9 or abs(n - round(n)) > 1e-6 * n:
-        raise ValueError(f"{name} rate {rate_hz:g} Hz must divide the plant rate "
-                         f"{1 / plant_dt_s:g} Hz")
-    return round(n)
+    return whole_multiple(1.0 / rate_hz, plant_dt_s, f"{name} period (it must divide the "
+                          f"plant rate {1 / plant_dt_s:g} Hz)")
 
 
 class _SampledSensor:

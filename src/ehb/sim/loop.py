@@ -14,12 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ehb.control.base import Controller
-from ehb.control.split import whole_multiple
 from ehb.params import PlantParams
 from ehb.plant import kernel as K
 from ehb.plant.model import Plant
 from ehb.plant.sensors import PressureSensor
 from ehb.sim.maneuvers import Maneuver
+from ehb.ticks import whole_multiple
 
 
 @dataclass(frozen=True)
