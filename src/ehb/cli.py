@@ -22,9 +22,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ehb.control.base import Controller
 from ehb.control.gpc import GPCSettings
 from ehb.io import jsonable, write_csv, write_json
 from ehb.params import PlantParams
+from ehb.pedal.assist import BrakeAssist
+from ehb.pedal.profiles import PEDAL_MANEUVERS
 from ehb.sim.controllers import CONTROLLERS, make_controller
 from ehb.sim.loop import SimResult, simulate
 from ehb.sim.maneuvers import MANEUVERS, Maneuver, make_maneuver
@@ -68,17 +71,26 @@ _positive_float = _number(float, 0.0, math.inf, "the value", open_lo=True)
 
 def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             seed: int = 0, dead_zone: bool = False, motor_gpc: GPCSettings | None = None,
-            preview: bool = False) -> tuple[SimResult, dict[str, object]]:
+            preview: bool = False,
+            brake_assist: bool = False) -> tuple[SimResult, dict[str, object]]:
     """Simulate one controller through one maneuver; the result and its metrics.
 
     Step maneuvers also report ``t90_optimal_s``: the t90 of the full-motor run
     on the same plant (the physical limit).
     """
-    controller = make_controller(controller_name, params, dead_zone=dead_zone,
-                                 motor_gpc=motor_gpc,
-                                 preview=maneuver.reference if preview else None)
+    controller: Controller = make_controller(controller_name, params, dead_zone=dead_zone,
+                                             motor_gpc=motor_gpc,
+                                             preview=maneuver.reference if preview else None)
+    if brake_assist:
+        if maneuver.pedal is None:
+            raise ValueError("--brake-assist needs a pedal maneuver (pedal-...): it acts on "
+                             "the pedal speed")
+        controller = BrakeAssist(controller)
     result = simulate(maneuver, controller, params, seed=seed)
     metrics: dict[str, object] = compute_metrics(result, maneuver).to_dict()
+    if result.pedal is not None:
+        metrics["pedal_start_s"] = result.pedal.pedal_start_s
+        metrics["ba_trigger_s"] = result.ba_trigger_s
     if maneuver.is_step and maneuver.step_target_mpa is not None:
         from ehb.experiments.gpc_figures import time_optimal_t90
 
@@ -114,8 +126,8 @@ def write_run(out: Path, result: SimResult, metrics: dict[str, object]) -> list[
 def cmd_simulate(args: argparse.Namespace) -> int:
     if args.list:
         print("maneuvers:")
-        for name, build in MANEUVERS.items():
-            print(f"  {name:14s} {build().description}")
+        for name in [*MANEUVERS, *PEDAL_MANEUVERS]:
+            print(f"  {name:20s} {make_maneuver(name).description}")
         print("controllers:")
         for name in CONTROLLERS:
             print(f"  {name}")
@@ -124,7 +136,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     try:
         maneuver = make_maneuver(args.maneuver, args.duration, args.target)
         result, metrics = run_one(maneuver, args.controller, params, args.seed, args.dead_zone,
-                                  _motor_gpc(args), args.preview)
+                                  _motor_gpc(args), args.preview, args.brake_assist)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.out is not None:
@@ -254,8 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="run one controller through one maneuver",
                          description="Run one controller through one maneuver on the "
                                      "simulated plant and report its metrics.")
-    sim.add_argument("--maneuver", default="step", choices=list(MANEUVERS),
-                     help="reference profile (default: step)")
+    sim.add_argument("--maneuver", default="step", choices=[*MANEUVERS, *PEDAL_MANEUVERS],
+                     help="reference profile, or a driver pedal maneuver (default: step)")
     sim.add_argument("--controller", default="pid", choices=list(CONTROLLERS),
                      help="controller (default: pid)")
     sim.add_argument("--dead-zone", action="store_true",
@@ -274,6 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="GPC control weight of the motor channel (default 1.0)")
     sim.add_argument("--preview", action="store_true",
                      help="GPCs see the future reference (default: held constant)")
+    sim.add_argument("--brake-assist", action="store_true",
+                     help="add brake assist (eq 24) to the controller; pedal maneuvers only")
     sim.add_argument("--out", metavar="DIR",
                      help="write timeseries.csv, plot.png and metrics.json into DIR")
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")

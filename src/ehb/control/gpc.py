@@ -72,6 +72,11 @@ class GPCSettings:
         The CARIMA observer polynomial ``T = (1 - pole z^-1)^order`` (pole 0:
         ``T = 1``). It filters the past in the predictor, so sensor noise moves
         the input less; the response to the reference is unchanged.
+    hold_start : bool
+        On (re)start at pressure ``y`` take the past input as ``y/K`` (K the
+        model's static gain) instead of 0: the pump holds ``y`` behind its check
+        valves as the model would with that input, and the motor needs more than
+        it to turn against the pressure (the motor channel).
     """
 
     Np: int = 8
@@ -84,6 +89,7 @@ class GPCSettings:
     monotone: str = "none"
     observer_pole: float = 0.0
     observer_order: int = 2
+    hold_start: bool = False
 
     def __post_init__(self) -> None:
         if self.monotone not in ("none", "up", "down"):
@@ -258,6 +264,8 @@ class GPC:
         if self.alpha > 0.0:
             ctl = with_filter(ctl, self.alpha)
         self.ctl_model = ctl
+        sg = ctl.static_gain() if abs(float(np.sum(ctl.A()))) > 1e-12 else 0.0
+        self._gain = sg if math.isfinite(sg) else 0.0
         N1 = ctl.delay_samples + 1
         self.pred = predictor(ctl, s.Np, s.Nu, N1, s.T())
         self._t_tail = self.pred.T[1:].tolist()
@@ -304,6 +312,10 @@ class GPC:
         if not self._yp:
             # at rest: a flat past, filtered by T: y_f = y / T(1)
             self._yp = [yt / (1.0 + sum(tt))] * self._na1
+            if self.settings.hold_start and self._gain > 0.0:
+                # the pump behind closed check valves holds y as the model would
+                # with the input y/K: start from that input, not from zero
+                self.u_prev = min(max(yt / self._gain, 0.0), 1.0)
             return
         # y_f(k) = y(k) - t1 y_f(k-1) - t2 y_f(k-2) ...   (y_f = y/T)
         for i, ti in enumerate(tt):

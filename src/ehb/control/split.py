@@ -63,7 +63,7 @@ class MotorValveController:
         self.mode = 0
 
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
-        mode = self.supervisor.mode(pressure_ref_mpa, pressure_mpa)
+        mode = self.supervisor.mode(pressure_ref_mpa, pressure_mpa, self.mode)
         if mode == MOTOR:
             um = self.motor.step(pressure_ref_mpa, pressure_mpa, t_s)
         else:

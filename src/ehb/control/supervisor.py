@@ -23,11 +23,19 @@ VALVE = -1
 
 @dataclass(frozen=True)
 class ErrorDeadZone:
-    """Eq 40 with relative bands ``km``, ``kv`` (fractions of the reference)."""
+    """Eq 40 with relative bands ``km``, ``kv`` (fractions of the reference).
+
+    ``latch=True`` adds memory: an actuator that started stays on until the
+    error reaches zero (the pressure meets the reference) instead of stopping
+    as soon as the error is back inside the band. On a ramp the motor then runs
+    through instead of stopping and restarting every few percent (our option;
+    eq 40 as printed is ``latch=False``). Pass the previous mode to ``mode``.
+    """
 
     km: float = 0.05
     kv: float = 0.05
     floor_mpa: float = 0.0
+    latch: bool = False
 
     def __post_init__(self) -> None:
         for name in ("km", "kv"):
@@ -38,13 +46,15 @@ class ErrorDeadZone:
         if not (math.isfinite(self.floor_mpa) and self.floor_mpa >= 0.0):
             raise ValueError(f"dead zone floor_mpa must be >= 0, got {self.floor_mpa!r}")
 
-    def mode(self, pressure_ref_mpa: float, pressure_mpa: float) -> int:
+    def mode(self, pressure_ref_mpa: float, pressure_mpa: float, previous: int = HOLD) -> int:
         """``MOTOR``, ``VALVE`` or ``HOLD`` for this reference and measurement."""
         e = pressure_ref_mpa - pressure_mpa
         if e > max(self.km * pressure_ref_mpa, self.floor_mpa):
             return MOTOR
         if e < -max(self.kv * pressure_ref_mpa, self.floor_mpa):
             return VALVE
+        if self.latch and ((previous == MOTOR and e > 0.0) or (previous == VALVE and e < 0.0)):
+            return previous
         return HOLD
 
 

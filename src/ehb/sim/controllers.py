@@ -42,13 +42,20 @@ VALVE_PI = PIDSettings(kp=2.0, ki=4.0, kd=0.0, dt_s=VALVE_DT_S)
 #: The motor GPC. The paper chose Np = 8, Nu = 2 (Figure 20); on this plant that
 #: overshoots an 8 MPa step by about 4 %, because Nu = 2 plans a late cut that
 #: the delayed pump flow overruns. Nu = 1 with a horizon past the dead time and
-#: the motor's run-down (d + 1 .. d + 12, 60-170 ms) keeps it under 2 % at 1.1x
+#: the motor's run-down (d + 1 .. d + 13, 60-180 ms) keeps it under 2 % at 1.12x
 #: the time-optimal rise (see ``ehb reproduce``). ``--np 8 --nu 2`` gives the
-#: paper's choice. T = (1 - 0.8 z^-1)^2 against sensor noise; the free response
-#: never falls (check valves).
-MOTOR_GPC = GPCSettings(Np=12, Nu=1, gamma=1.0, observer_pole=0.8, monotone="none")
+#: paper's choice. T = (1 - 0.8 z^-1)^2 against sensor noise; on a restart the
+#: past input is the holding input y/K (``hold_start``).
+MOTOR_GPC = GPCSettings(Np=13, Nu=1, gamma=1.0, observer_pole=0.8, hold_start=True)
 #: The valve GPC on the log model: Np near the delay (Figure 21), Nu = 1.
 VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8, monotone="none")
+
+
+#: The dead zone of the "-dz" controllers: eq 40 with km = kv = 5 %, latched so
+#: that a started actuator runs until the pressure meets the reference (on a
+#: slow pedal ramp the motor runs through instead of restarting every 5 %).
+#: ``ErrorDeadZone(latch=False)`` is eq 40 as printed.
+DEAD_ZONE = ErrorDeadZone(latch=True)
 
 
 @dataclass(frozen=True)
@@ -79,7 +86,7 @@ def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
     """The baseline PID pair, optionally behind the eq-40 dead zone."""
     return MotorValveController(
         MotorPID(MOTOR_PID), ValvePI(VALVE_PI),
-        ErrorDeadZone() if dead_zone else NO_DEAD_ZONE,
+        DEAD_ZONE if dead_zone else NO_DEAD_ZONE,
         motor_map(params), valve_map(params), name="pid-dz" if dead_zone else "pid",
     )
 
@@ -101,7 +108,7 @@ def gpc(params: PlantParams, dead_zone: bool = False, self_tuning: bool = False,
         motor_ch = GPC(models.motor_model, ms, preview=preview)
     valve_ch = GPC(models.valve_model, vs, output="log", preview=preview)
     name = ("st" if self_tuning else "") + "gpc" + ("-dz" if dead_zone else "")
-    return MotorValveController(motor_ch, valve_ch, ErrorDeadZone() if dead_zone else NO_DEAD_ZONE,
+    return MotorValveController(motor_ch, valve_ch, DEAD_ZONE if dead_zone else NO_DEAD_ZONE,
                                 models.motor_map, models.valve_map, name=name,
                                 motor_idle_at_dead_zone=True)
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from ehb.control.base import Controller
 from ehb.params import PlantParams
+from ehb.pedal.chain import PedalSignals, pedal_chain
 from ehb.plant import kernel as K
 from ehb.plant.model import Plant
 from ehb.plant.sensors import PressureSensor
@@ -28,6 +29,8 @@ class SimResult:
 
     Pressures in MPa, PWM duties in [0, 1], speed rad/s, current A, power W.
     ``motor_pwm[k]``/``valve_pwm[k]`` are the commands applied from ``t[k]``.
+    Pedal maneuvers add the pedal chain's signals, the brake-assist flag per
+    tick and when it first fired.
     """
 
     t: np.ndarray
@@ -46,6 +49,9 @@ class SimResult:
     controller_dt_s: float
     maneuver: str
     controller: str
+    pedal: PedalSignals | None = None
+    brake_assist: np.ndarray | None = None
+    ba_trigger_s: float | None = None
 
     @property
     def power_w(self) -> np.ndarray:
@@ -54,7 +60,15 @@ class SimResult:
 
     def to_columns(self) -> dict[str, np.ndarray]:
         """The time series as named columns (CSV header names with units)."""
-        return {
+        extra: dict[str, np.ndarray] = {}
+        if self.pedal is not None:
+            extra = {"pedal_travel_mm": self.pedal.travel_true_mm,
+                     "pedal_travel_measured_mm": self.pedal.travel_raw_mm,
+                     "pedal_travel_filtered_mm": self.pedal.travel_mm,
+                     "pedal_speed_mm_s": self.pedal.speed_mm_s}
+        if self.brake_assist is not None:
+            extra["brake_assist"] = self.brake_assist
+        base = {
             "t_s": self.t,
             "pressure_ref_mpa": self.pressure_ref,
             "pressure_mpa": self.pressure,
@@ -67,6 +81,7 @@ class SimResult:
             "power_valve_w": self.power_valve_w,
             "valve_position": self.valve_position,
         }
+        return base | extra
 
 
 def simulate(maneuver: Maneuver, controller: Controller, params: PlantParams | None = None,
@@ -92,18 +107,31 @@ def simulate(maneuver: Maneuver, controller: Controller, params: PlantParams | N
     n_ctrl = whole_multiple(controller.dt_s, dt, "controller period vs plant tick")
     n = round(maneuver.duration_s / dt)
     t = np.arange(n + 1) * dt
-    ref = maneuver.reference(t)
+    pedal = None
+    if maneuver.pedal is not None:                    # driver -> sensor -> filter -> eq 22
+        pedal = pedal_chain(maneuver.pedal, t, params.sensor, dt, seed=seed)
+        ref = pedal.reference_mpa
+    else:
+        ref = maneuver.reference(t)
     sensor = PressureSensor(params.sensor, dt, np.random.default_rng(seed))
+    update_pedal = getattr(controller, "update_pedal", None) if pedal is not None else None
 
-    plant.reset(maneuver.initial_pressure_mpa)
+    # a pedal maneuver starts settled at the pressure its first reading asks for
+    p0 = float(ref[0]) if pedal is not None else maneuver.initial_pressure_mpa
+    plant.reset(p0)
     controller.reset()
     raw = K.empty_outputs(n + 1)
-    raw[0, K.O_Y] = raw[0, K.O_PH] = maneuver.initial_pressure_mpa * 1e6
+    raw[0, K.O_Y] = raw[0, K.O_PH] = p0 * 1e6
     ref_list = ref.tolist()
     cmds = []
+    ba = []
     for k in range(0, n, n_ctrl):
         y_meas = sensor.sample(raw[k, K.O_Y] * 1e-6, k)              # sensor
+        if update_pedal is not None and pedal is not None:          # pedal -> brake assist
+            update_pedal(float(pedal.travel_mm[k]), float(pedal.speed_mm_s[k]))
         cmd = controller.step(k * dt, ref_list[k], y_meas)            # reference -> controller
+        if update_pedal is not None:
+            ba.append(bool(getattr(controller, "active", False)))
         cmds.append(cmd)                                              # controller -> PWM
         plant.advance_into(cmd.motor_pwm, cmd.valve_pwm, min(n_ctrl, n - k), raw, k + 1)
     # commands held between controller ticks (the last one also at t[n])
@@ -118,5 +146,9 @@ def simulate(maneuver: Maneuver, controller: Controller, params: PlantParams | N
         power_valve_w=raw[:, K.O_PVAL].copy(), valve_position=raw[:, K.O_X].copy(),
         hydraulic_work_j=plant.hydraulic_work_j, dt_s=dt, controller_dt_s=controller.dt_s,
         maneuver=maneuver.name, controller=getattr(controller, "name", type(controller).__name__),
+        pedal=pedal,
+        brake_assist=(np.concatenate([np.repeat(np.array(ba, dtype=float), n_ctrl)[:n], [0.0]])
+                      if ba else None),
+        ba_trigger_s=getattr(controller, "first_trigger_s", None) if ba else None,
     )
 

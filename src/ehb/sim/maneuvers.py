@@ -15,6 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ehb.pedal.profiles import PEDAL_MANEUVERS, PedalProfile
+from ehb.pedal.reference import GaussianMap
+
 
 @dataclass(frozen=True)
 class Maneuver:
@@ -32,6 +35,10 @@ class Maneuver:
         Wheel pressure at t = 0 (the plant starts there, at rest).
     step_time_s, step_target_mpa : float or None
         For step maneuvers: when the step happens and to what pressure.
+    pedal : PedalProfile or None
+        For pedal maneuvers: the driver's travel; the loop then derives the
+        reference through the pedal sensor, filter and eq 22 (the knots hold
+        eq 22 of the true travel, for reference only).
     """
 
     name: str
@@ -42,6 +49,7 @@ class Maneuver:
     initial_pressure_mpa: float = 0.0
     step_time_s: float | None = None
     step_target_mpa: float | None = None
+    pedal: PedalProfile | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t_knots_s, dtype=float)
@@ -149,11 +157,28 @@ MANEUVERS: dict[str, Callable[..., Maneuver]] = {
 }
 
 
+def pedal_maneuver(name: str, duration_s: float | None = None) -> Maneuver:
+    """A driver-pedal maneuver (Figures 12, 16, 24-27) by name."""
+    profile, default_s, text = PEDAL_MANEUVERS[name]
+    dur = duration_s if duration_s is not None else default_s
+    t = np.arange(0.0, dur + 1e-9, 0.01)
+    ideal = GaussianMap()(profile.travel(t))
+    return Maneuver(name, t, ideal, dur, text, initial_pressure_mpa=float(ideal[0]),
+                    pedal=profile)
+
+
 def make_maneuver(name: str, duration_s: float | None = None,
                   target_mpa: float | None = None) -> Maneuver:
     """Build a maneuver by CLI name; unknown names raise with the list of known ones."""
+    if name in PEDAL_MANEUVERS:
+        if target_mpa is not None:
+            raise ValueError("--target applies to the step maneuver only")
+        if duration_s is not None and not (math.isfinite(duration_s) and 0 < duration_s <= 3600):
+            raise ValueError(f"duration must lie in (0, 3600] s, got {duration_s!r}")
+        return pedal_maneuver(name, duration_s)
     if name not in MANEUVERS:
-        raise ValueError(f"unknown maneuver {name!r}; known: {', '.join(MANEUVERS)}")
+        known = [*MANEUVERS, *PEDAL_MANEUVERS]
+        raise ValueError(f"unknown maneuver {name!r}; known: {', '.join(known)}")
     kwargs: dict[str, float] = {}
     if duration_s is not None:
         if not (math.isfinite(duration_s) and 0.0 < duration_s <= 3600.0):

@@ -3,10 +3,11 @@
 Definitions (all on the true wheel pressure, so that sensor noise does not
 inflate them; pass ``measured=True`` to use the sensor signal as a bench must):
 
-* overshoot: for every hold of the reference (constant for at least
-  ``min_hold_s``), the largest excursion past it in the direction of the change
-  that led into it; the largest over all holds, in MPa and in % of that change.
-  For a step this is the classic overshoot. ``None`` when there is no hold.
+* overshoot: for every hold of the reference (within 0.03 MPa for at least
+  0.3 s), the largest excursion past it in the direction of the change (of at
+  least 0.2 MPa) that led into it; the largest over all holds, in MPa and in %
+  of that change. For a step this is the classic overshoot. ``None`` when there
+  is no hold.
 * rise time 10-90 %, settling time (2 % band) and ``t90`` (first time at 90 %),
   step maneuvers only, measured from the step, with python-control's
   ``step_info`` definitions (first sample at or past the level; settled from the
@@ -59,37 +60,40 @@ def _starts(u: np.ndarray) -> int:
     return int(np.count_nonzero(on[1:] & ~on[:-1]) + (1 if on.size and on[0] else 0))
 
 
-def _hold_segments(ref: np.ndarray, min_len: int) -> list[tuple[int, int]]:
-    """Index ranges [i0, i1) where the reference is constant for >= min_len samples."""
-    const = np.abs(np.diff(ref)) < 1e-9
+def _hold_segments(ref: np.ndarray, min_len: int, tol: float) -> list[tuple[int, int]]:
+    """Index ranges [i0, i1) where the reference stays within ``tol`` of its value at
+    ``i0`` for at least ``min_len`` samples (a pedal-derived reference jitters)."""
     segs = []
-    i = 0
-    n = const.size
-    while i < n:
-        if const[i]:
-            j = i
-            while j < n and const[j]:
-                j += 1
-            if j + 1 - i >= min_len:
-                segs.append((i, j + 1))
+    i, n = 0, ref.size
+    while i < n - 1:
+        j = i + 1
+        while j < n and abs(ref[j] - ref[i]) <= tol:
+            j += 1
+        if j - i >= min_len:
+            segs.append((i, j))
             i = j
         else:
             i += 1
     return segs
 
 
-def overshoot(t: np.ndarray, ref: np.ndarray, y: np.ndarray,
-              min_hold_s: float = 0.3) -> tuple[float | None, float | None]:
-    """Largest overshoot past a held reference, in MPa and % of the change into it."""
+def overshoot(t: np.ndarray, ref: np.ndarray, y: np.ndarray, min_hold_s: float = 0.3,
+              tol_mpa: float = 0.03,
+              min_change_mpa: float = 0.2) -> tuple[float | None, float | None]:
+    """Largest overshoot past a held reference, in MPa and % of the change into it.
+
+    A hold is the reference staying within ``tol_mpa`` for ``min_hold_s``; only
+    changes of at least ``min_change_mpa`` into a hold count.
+    """
     dt = float(t[1] - t[0])
     best_mpa: float | None = None
     best_pct: float | None = None
     prev_level = float(ref[0])
-    for i0, i1 in _hold_segments(ref, max(2, round(min_hold_s / dt))):
-        level = float(ref[i0])
+    for i0, i1 in _hold_segments(ref, max(2, round(min_hold_s / dt)), tol_mpa):
+        level = float(np.median(ref[i0:i1]))
         change = level - prev_level
         prev_level = level
-        if i0 == 0 or abs(change) < 1e-9:
+        if i0 == 0 or abs(change) < min_change_mpa:
             continue        # no change leads into this hold
         os_mpa = max(0.0, float(np.max(np.sign(change) * (y[i0:i1] - level))))
         if best_mpa is None or os_mpa > best_mpa:

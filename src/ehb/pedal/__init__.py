@@ -1,0 +1,1 @@
+"""The pedal side: feel simulator, reference pressure, differentiator, brake assist."""

@@ -1,0 +1,64 @@
+"""Brake assist (eq 24): full motor power on a fast, deep pedal stroke.
+
+    um = 1                 while d1 > 10 mm/s and dmc > 8 mm            (eq 24)
+    um = pressure tracking otherwise
+
+It wraps any controller of the library: ``update_pedal`` gives it the filtered
+travel and speed (from the Levant differentiator) before each step; while it
+fires, the motor runs at full PWM and the valve stays closed; when it stops,
+the wrapped controller is reset and tracks from there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ehb.control.base import Controller, PwmCommand
+
+
+@dataclass(frozen=True)
+class AssistSettings:
+    """Thresholds of eq 24."""
+
+    speed_mm_s: float = 10.0
+    travel_mm: float = 8.0
+
+    def __post_init__(self) -> None:
+        if not (self.speed_mm_s > 0 and self.travel_mm >= 0):
+            raise ValueError("brake assist thresholds must be > 0 (speed) and >= 0 (travel)")
+
+
+class BrakeAssist:
+    """A controller that adds eq 24 to ``inner``."""
+
+    def __init__(self, inner: Controller, settings: AssistSettings | None = None) -> None:
+        self.inner = inner
+        self.settings = settings if settings is not None else AssistSettings()
+        self.name = f"{inner.name}+ba"
+        self.dt_s = inner.dt_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.travel_mm = 0.0
+        self.speed_mm_s = 0.0
+        self.active = False
+        self.first_trigger_s: float | None = None
+
+    def update_pedal(self, travel_mm: float, speed_mm_s: float) -> None:
+        """The latest filtered pedal travel (mm) and speed (mm/s)."""
+        self.travel_mm = travel_mm
+        self.speed_mm_s = speed_mm_s
+
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
+        s = self.settings
+        fire = self.speed_mm_s > s.speed_mm_s and self.travel_mm > s.travel_mm
+        if fire:
+            if self.first_trigger_s is None:
+                self.first_trigger_s = t_s
+            self.active = True
+            return PwmCommand(1.0, 0.0)
+        if self.active:
+            self.active = False
+            self.inner.reset()          # the wrapped law starts afresh from here
+        return self.inner.step(t_s, pressure_ref_mpa, pressure_mpa)
