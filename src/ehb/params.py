@@ -175,7 +175,8 @@ class SensorParams(_Section):
     pressure_range_mpa: float = _p(25.0, "MPa", 1.0, 100.0, "full-scale output of the sensor")
     pedal_rate_hz: float = _p(100.0, "Hz", 1.0, 1e4, "raw pedal angle sampled at 100 Hz (NOTES §1)")
     pedal_resolution_mm: float = _p(0.1, "mm", 0.0, 5.0, "about 0.1 mm of travel (NOTES §1)")
-    pedal_noise_mm: float = _p(0.02, "mm", 0.0, 5.0, "electrical noise before quantisation")
+    pedal_noise_mm: float = _p(0.04, "mm", 0.0, 5.0,
+                               "noise before quantisation: raw differences ~20 mm/s (Fig 15)")
     pedal_lever_mm: float = _p(60.0, "mm", 1.0, 500.0, "lp of eq 21: travel = pi*lp*angle/180")
 
 

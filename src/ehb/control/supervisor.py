@@ -25,17 +25,19 @@ VALVE = -1
 class ErrorDeadZone:
     """Eq 40 with relative bands ``km``, ``kv`` (fractions of the reference).
 
-    ``latch=True`` adds memory: an actuator that started stays on until the
+    ``latch_motor=True`` adds memory: a motor that started stays on until the
     error reaches zero (the pressure meets the reference) instead of stopping
     as soon as the error is back inside the band. On a ramp the motor then runs
-    through instead of stopping and restarting every few percent (our option;
-    eq 40 as printed is ``latch=False``). Pass the previous mode to ``mode``.
+    through instead of stopping and restarting every few percent;
+    ``latch_valve`` does the same for the valve (our options; eq 40 as printed
+    is both False). Pass the previous mode to ``mode``.
     """
 
     km: float = 0.05
     kv: float = 0.05
     floor_mpa: float = 0.0
-    latch: bool = False
+    latch_motor: bool = False
+    latch_valve: bool = False
 
     def __post_init__(self) -> None:
         for name in ("km", "kv"):
@@ -53,8 +55,10 @@ class ErrorDeadZone:
             return MOTOR
         if e < -max(self.kv * pressure_ref_mpa, self.floor_mpa):
             return VALVE
-        if self.latch and ((previous == MOTOR and e > 0.0) or (previous == VALVE and e < 0.0)):
-            return previous
+        if previous == MOTOR and self.latch_motor and e > 0.0:
+            return MOTOR
+        if previous == VALVE and self.latch_valve and e < 0.0:
+            return VALVE
         return HOLD
 
 

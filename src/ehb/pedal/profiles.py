@@ -61,8 +61,8 @@ PEDAL_MANEUVERS: dict[str, tuple[PedalProfile, float, str]] = {
     "pedal-slow-release": (_p([0, 1.0, 3.0, 4.0, 6.0, 7.0, 9.5, 10.0],
                               [15.0, 15.0, 12.0, 12.0, 8.5, 8.5, 0.0, 0.0]),
                            10.0, "slow pedal release from 15 mm with holds"),
-    "pedal-fast-apply": (_p([0, 0.7, 1.0, 3.0], [0, 0, 18.0, 18.0]), 3.0,
-                         "panic apply: pedal starts at 0.7 s, 18 mm in 0.3 s"),
+    "pedal-fast-apply": (_p([0, 0.7, 1.2, 3.0], [0, 0, 18.0, 18.0]), 3.0,
+                         "panic apply: pedal starts at 0.7 s, 18 mm in 0.5 s"),
     "pedal-fast-release": (_p([0, 1.0, 1.35, 3.0], [18.0, 18.0, 0.0, 0.0]), 3.0,
                            "fast release from 18 mm at up to 80 mm/s"),
 }

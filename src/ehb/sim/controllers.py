@@ -51,11 +51,15 @@ MOTOR_GPC = GPCSettings(Np=13, Nu=1, gamma=1.0, observer_pole=0.8, hold_start=Tr
 VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8, monotone="none")
 
 
-#: The dead zone of the "-dz" controllers: eq 40 with km = kv = 5 %, latched so
-#: that a started actuator runs until the pressure meets the reference (on a
-#: slow pedal ramp the motor runs through instead of restarting every 5 %).
+#: The dead zone of the "-dz" controllers: eq 40 with km = kv = 5 %, the motor
+#: latched so that once started it runs until the pressure meets the reference
+#: (on a slow pedal ramp it runs through instead of restarting every 5 %; the
+#: valve is not latched: its delayed release would undershoot and start the
+#: motor), and
+#: at least 0.05 MPa wide (2.5 sensor-noise sigmas: near a zero reference the
+#: relative band alone would let noise start the motor).
 #: ``ErrorDeadZone(latch=False)`` is eq 40 as printed.
-DEAD_ZONE = ErrorDeadZone(latch=True)
+DEAD_ZONE = ErrorDeadZone(latch_motor=True, floor_mpa=0.05)
 
 
 @dataclass(frozen=True)
