@@ -303,7 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--quiet", action="store_true", help="no progress output")
     rep.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
     rep.add_argument("--figure", nargs="+", metavar="N",
-                     help="only these figures of the paper (18 19 20 21 22 23) or 'suite'")
+                     help="only these figures of the paper (10-16, 18-27) or 'suite'")
     rep.set_defaults(func=cmd_reproduce)
 
     par = sub.add_parser("params", help="show or write the plant parameter set")

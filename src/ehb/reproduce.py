@@ -1,8 +1,9 @@
 """The experiments behind ``ehb reproduce``.
 
 * ``suite``: every maneuver with the PID and GPC controllers, one PNG each;
-* the paper's controller figures (18-23, ``ehb.experiments.gpc_figures``), each
-  with its claims judged from the run.
+* the paper's pedal figures (10-16, 24-27, ``ehb.experiments.pedal_figures``)
+  and controller figures (18-23, ``ehb.experiments.gpc_figures``), each with
+  its claims judged from the run.
 
 Everything measured goes to ``results.json``: per experiment its numbers and
 files, and a flat list of claims with the paper's statement, the measured value
@@ -20,7 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from ehb import __version__
-from ehb.experiments.gpc_figures import ALIASES, FIGURES, Experiment
+from ehb.experiments import gpc_figures, pedal_figures
+from ehb.experiments.gpc_figures import Experiment
 from ehb.io import write_csv, write_json
 from ehb.params import PlantParams
 from ehb.plot import plot_runs, save
@@ -52,7 +54,10 @@ def suite(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
 
 
 EXPERIMENTS: dict[str, Callable[[PlantParams, Path, bool], Experiment]] = {
-    "suite": suite, **FIGURES}
+    "suite": suite, **pedal_figures.FIGURES, **gpc_figures.FIGURES}
+EXPERIMENTS = dict(sorted(EXPERIMENTS.items(), key=lambda kv: (kv[0] != "suite",
+                                                               len(kv[0]), kv[0])))
+ALIASES = {**pedal_figures.ALIASES, **gpc_figures.ALIASES}
 
 
 def resolve_figures(names: list[str] | None) -> list[str] | None:

@@ -135,7 +135,8 @@ def fig13(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     def rms(a: np.ndarray) -> float:
         return float(np.sqrt(np.mean((a[win] - true_v[win]) ** 2)))
 
-    vals = {"kalman_q": q, "speed_rms_raw": rms(raw_v), "speed_rms_kf": rms(kf_v),
+    vals: dict[str, float | None] = {
+            "kalman_q": q, "speed_rms_raw": rms(raw_v), "speed_rms_kf": rms(kf_v),
             "speed_rms_ld": rms(ld_v), "lag_kf_s": _speed_lag(ts, true_v, kf_v),
             "lag_ld_s": _speed_lag(ts, true_v, ld_v),
             "travel_rms_kf": float(np.sqrt(np.mean((kf_d - true_d)[win] ** 2))),
@@ -190,13 +191,13 @@ def fig13(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     vals.update({"pedal_start_s": start, "ld_cross_10_s": t_cross,
                  "ld_cross_delay_s": None if t_cross is None else t_cross - start})
     exp.values.update(vals)
+    rms_ld, rms_kf = rms(ld_v), rms(kf_v)
+    lag_ld, lag_kf = _speed_lag(ts, true_v, ld_v), _speed_lag(ts, true_v, kf_v)
     exp.claims += [
         Claim("LD speed error (RMS) lower than the KF's", "LD usable, KF too noisy",
-              {"ld": vals["speed_rms_ld"], "kf": vals["speed_rms_kf"]},
-              vals["speed_rms_ld"] < vals["speed_rms_kf"]),
+              {"ld": rms_ld, "kf": rms_kf}, rms_ld < rms_kf),
         Claim("LD lags less than the KF", "KF has more delay",
-              {"ld_s": vals["lag_ld_s"], "kf_s": vals["lag_kf_s"]},
-              vals["lag_ld_s"] < vals["lag_kf_s"]),
+              {"ld_s": lag_ld, "kf_s": lag_kf}, lag_ld < lag_kf),
         Claim("LD crosses 10 mm/s within 0.15 s of pedal movement", "0.1 s (0.7 -> 0.8 s)",
               vals["ld_cross_delay_s"],
               t_cross is not None and t_cross - start <= 0.15),

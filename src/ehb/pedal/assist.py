@@ -7,6 +7,11 @@ It wraps any controller of the library: ``update_pedal`` gives it the filtered
 travel and speed (from the Levant differentiator) before each step; while it
 fires, the motor runs at full PWM and the valve stays closed; when it stops,
 the wrapped controller is reset and tracks from there.
+
+``stop_at_reference`` (our addition, default on) also ends the assist once the
+measured pressure reaches the driver's reference: the differentiator's speed
+decays slowly after the pedal stops (its rate is limited by alpha), and eq 24
+alone would keep the motor at full power well past the demanded pressure.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ class AssistSettings:
 
     speed_mm_s: float = 10.0
     travel_mm: float = 8.0
+    stop_at_reference: bool = True
 
     def __post_init__(self) -> None:
         if not (self.speed_mm_s > 0 and self.travel_mm >= 0):
@@ -53,6 +59,8 @@ class BrakeAssist:
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
         s = self.settings
         fire = self.speed_mm_s > s.speed_mm_s and self.travel_mm > s.travel_mm
+        if fire and s.stop_at_reference and pressure_mpa >= pressure_ref_mpa:
+            fire = False
         if fire:
             if self.first_trigger_s is None:
                 self.first_trigger_s = t_s
