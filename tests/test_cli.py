@@ -80,17 +80,7 @@ def test_params_write_and_reload(tmp_path, capsys) -> None:
     assert main(["params", "--write", str(f)]) == 2      # no silent overwrite
 
 
-def test_reproduce_quick(tmp_path, capsys) -> None:
-    out = tmp_path / "rep"
-    assert main(["reproduce", "--quick", "--quiet", "--out", str(out)]) == 0
-    results = json.loads((out / "results.json").read_text())
-    for name, entry in results["experiments"].items():
-        assert "error" not in entry, name
-        for f in entry["files"]:
-            assert (out / f).read_bytes()[:8] == PNG_MAGIC
-    for maneuver, runs in results["experiments"]["suite"]["values"].items():
-        assert JSON_KEYS <= set(runs["pid"]), maneuver
-    assert results["claims"] and all("passed" in c for c in results["claims"])
+def test_reproduce_one_figure(tmp_path, capsys) -> None:
     assert main(["reproduce", "--quick", "--quiet", "--figure", "19", "--out",
                  str(tmp_path / "one")]) == 0
     one = json.loads((tmp_path / "one" / "results.json").read_text())

@@ -1,14 +1,16 @@
 """The experiments behind ``ehb reproduce``.
 
 * ``suite``: every maneuver with the PID and GPC controllers, one PNG each;
-* the paper's pedal figures (10-16, 24-27, ``ehb.experiments.pedal_figures``)
+* the paper's identification figures (5-8, ``ehb.experiments.ident_figures``),
+  pedal figures (10-16, 24-27, ``ehb.experiments.pedal_figures``)
   and controller figures (18-23, ``ehb.experiments.gpc_figures``), each with
   its claims judged from the run.
 
 Everything measured goes to ``results.json``: per experiment its numbers and
 files, and a flat list of claims with the paper's statement, the measured value
-and pass or fail. One experiment failing does not lose the others: its error is
-recorded and the exit status is non-zero.
+and pass or fail; ``index.html`` shows it all with the figures. One experiment
+failing does not lose the others: its error is recorded in both and the exit
+status is non-zero.
 """
 
 from __future__ import annotations
@@ -21,11 +23,12 @@ from pathlib import Path
 from typing import Any
 
 from ehb import __version__
-from ehb.experiments import gpc_figures, pedal_figures
+from ehb.experiments import gpc_figures, ident_figures, pedal_figures
 from ehb.experiments.gpc_figures import Experiment
 from ehb.io import write_csv, write_json
 from ehb.params import PlantParams
 from ehb.plot import plot_runs, save
+from ehb.report_html import write_report
 from ehb.sim.controllers import make_controller
 from ehb.sim.loop import simulate
 from ehb.sim.maneuvers import MANEUVERS, make_maneuver
@@ -54,10 +57,10 @@ def suite(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
 
 
 EXPERIMENTS: dict[str, Callable[[PlantParams, Path, bool], Experiment]] = {
-    "suite": suite, **pedal_figures.FIGURES, **gpc_figures.FIGURES}
+    "suite": suite, **ident_figures.FIGURES, **pedal_figures.FIGURES, **gpc_figures.FIGURES}
 EXPERIMENTS = dict(sorted(EXPERIMENTS.items(), key=lambda kv: (kv[0] != "suite",
                                                                len(kv[0]), kv[0])))
-ALIASES = {**pedal_figures.ALIASES, **gpc_figures.ALIASES}
+ALIASES = {**ident_figures.ALIASES, **pedal_figures.ALIASES, **gpc_figures.ALIASES}
 
 
 def resolve_figures(names: list[str] | None) -> list[str] | None:
@@ -84,7 +87,12 @@ def run_suite(out: Path, params: PlantParams, *, quick: bool = False, quiet: boo
                                "experiments": {}, "claims": []}
     failed = []
     t_start = time.perf_counter()
-    for i, key in enumerate(keys, 1):
+    from tqdm import tqdm
+
+    bar = tqdm(keys, desc="ehb reproduce", unit="exp", disable=quiet, file=sys.stderr,
+               bar_format="{desc}: {n_fmt}/{total_fmt} [{elapsed}] {postfix}")
+    for key in bar:
+        bar.set_postfix_str(f"figure {key}" if key != "suite" else "maneuver suite")
         t0 = time.perf_counter()
         try:
             exp = EXPERIMENTS[key](params, out, quick)
@@ -96,15 +104,13 @@ def run_suite(out: Path, params: PlantParams, *, quick: bool = False, quiet: boo
             failed.append(key)
         entry["wall_time_s"] = time.perf_counter() - t0
         results["experiments"][key] = entry
-        if not quiet:
-            status = "FAILED" if "error" in entry else "ok"
-            print(f"[{i}/{len(keys)}] {key:6s} {status} ({entry['wall_time_s']:.2f} s)",
-                  file=sys.stderr)
+    bar.close()
     results["wall_time_s"] = time.perf_counter() - t_start
     write_json(out / "results.json", results)
+    report = write_report(out, results)
     if not quiet:
         _summary(results)
-        print(f"\nresults in {out}/ (results.json and one PNG per figure)")
+        print(f"\nreport: open {report} (figures and results.json beside it)")
     if failed:
         print(f"failed experiments: {', '.join(failed)}", file=sys.stderr)
         return 1
