@@ -37,12 +37,14 @@ def fig5(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     n = round(1.0 / ds.dt_s)
     for k, level in find_steps(ds.motor_pwm, ds.valve_pwm, round(0.2 / ds.dt_s)):
         seg = slice(k, min(k + n, len(ds)))
-        a.plot(ds.t[seg] - ds.t[k], ds.pressure[seg], lw=0.9, label=f"{level:.2f}")
+        a.plot(ds.t[seg] - ds.t[k], ds.pressure[seg], lw=0.9, label=f"{level:.2f}",
+               color=plt.cm.viridis(level))
     for k, level in find_steps(ds.valve_pwm, ds.motor_pwm, round(0.2 / ds.dt_s)):
         seg = slice(k - round(0.1 / ds.dt_s), min(k + n, len(ds)))
-        b.plot(ds.t[seg] - ds.t[k], ds.pressure[seg], lw=0.9, label=f"{level:.2f}")
-    a.set_title("Figure 5(a): motor PWM steps")
-    b.set_title("Figure 5(b): valve PWM steps from ~10 MPa")
+        b.plot(ds.t[seg] - ds.t[k], ds.pressure[seg], lw=0.9, label=f"{level:.2f}",
+               color=plt.cm.viridis(level))
+    a.set_title("Figure 5(a): motor PWM steps (cut at the 16 MPa bench limit)")
+    b.set_title("Figure 5(b): valve PWM steps, motor stopped")
     for ax in (a, b):
         ax.set_xlabel("time from the step (s)")
         ax.set_ylabel("wheel pressure (MPa)")
