@@ -258,6 +258,89 @@ def _identify_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rcp_maneuver(args: argparse.Namespace) -> Maneuver:
+    try:
+        return make_maneuver(args.maneuver, args.duration)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _bus(args: argparse.Namespace) -> Any:
+    import can
+
+    try:
+        return can.Bus(interface=args.interface, channel=args.channel,
+                       receive_own_messages=False)
+    except Exception as exc:  # python-can raises many kinds
+        raise UsageError(f"cannot open the CAN bus (interface {args.interface!r}, channel "
+                         f"{args.channel!r}): {exc}") from None
+
+
+def cmd_rcp(args: argparse.Namespace) -> int:
+    from ehb.rcp.nodes import ControllerNode, UnitNode, summary
+    from ehb.rcp.run import run_in_process
+
+    params = _load_params(args.params)
+    if args.role == "run":
+        maneuver = _rcp_maneuver(args)
+        try:
+            ctl = make_controller(args.controller, params)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        if args.brake_assist:
+            ctl = BrakeAssist(ctl)
+        bench = run_in_process(maneuver, ctl, params, seed=args.seed,
+                               unit_log=args.log, controller_log=args.controller_log)
+        metrics: dict[str, object] = compute_metrics(bench.result, maneuver).to_dict()
+        metrics.update(bench.summary())
+        if args.json:
+            print(json.dumps(jsonable(metrics)))
+        else:
+            _print_metrics(maneuver.name, f"{bench.result.controller} on the bench", metrics)
+        return 0
+    bus = _bus(args)
+    try:
+        if args.role == "plant":
+            duration = args.duration if args.duration is not None else 3600.0
+            pedal = None
+            p0 = 0.0
+            if args.maneuver is not None:
+                m = _rcp_maneuver(args)
+                pedal, p0 = m.pedal, m.initial_pressure_mpa
+            unit = UnitNode(bus, params, pedal=pedal, initial_pressure_mpa=p0, seed=args.seed,
+                            log=args.log)
+            rep = unit.run(duration)
+            ctrl_rep = None
+        else:
+            if args.controller is None:
+                raise UsageError("ehb rcp controller needs --controller NAME")
+            maneuver = _rcp_maneuver(args)
+            try:
+                ctl = make_controller(args.controller, params)
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+            node = ControllerNode(bus, ctl, maneuver, params, log=args.log)
+            ctrl_rep = node.run(maneuver.duration_s)
+            rep = None
+    finally:
+        bus.shutdown()
+    from ehb.rcp.nodes import NodeReport
+
+    out = summary(rep or NodeReport(), ctrl_rep or NodeReport())
+    if rep is not None and rep.pacing is not None:
+        out.update(rep.pacing.to_dict())
+    if ctrl_rep is not None and ctrl_rep.pacing is not None:
+        out.update(ctrl_rep.pacing.to_dict())
+    part = rep if rep is not None else ctrl_rep
+    if part is not None:
+        out["frames_received"] = part.frames_received
+        out["events"] = [f"{t:.3f} s: {e}" for t, e in part.events[:50]]
+        if rep is not None and rep.rows:
+            out["final_pressure_mpa"] = rep.rows[-1][0]
+    print(json.dumps(jsonable(out)))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ehb", description="Electro-hydraulic brake pressure control (Xiong et al. 2018).")
@@ -348,6 +431,40 @@ data: CSV with a header t,motor_pwm,valve_pwm,pressure (t in s, PWM duty in
     idf.add_argument("--params", metavar="FILE", help="with --bench: plant parameters (TOML)")
     idf.add_argument("--seed", type=int, default=0, help="with --bench: sensor-noise seed")
     idf.set_defaults(func=cmd_identify)
+
+    rcp = sub.add_parser("rcp", help="the real-time bench over CAN",
+                         description="Controller and simulated hydraulic unit as separate "
+                                     "real-time parts over CAN (python-can).")
+    rsub = rcp.add_subparsers(dest="role", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
+    common.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    common.add_argument("--duration", type=_positive_float, metavar="S",
+                        help="length of the run (default: the maneuver's; plant: 1 h)")
+    common.add_argument("--log", metavar="FILE.mf4", help="log this part to ASAM MDF4")
+    bus_args = argparse.ArgumentParser(add_help=False)
+    bus_args.add_argument("--interface", required=True,
+                          help="python-can interface: socketcan, pcan, vector, kvaser, virtual, "
+                               "udp_multicast, ...")
+    bus_args.add_argument("--channel", required=True, help="python-can channel")
+    man_choices = [*MANEUVERS, *PEDAL_MANEUVERS]
+    rp = rsub.add_parser("plant", parents=[common, bus_args],
+                         help="the simulated unit, paced in real time (1 kHz)")
+    rp.add_argument("--maneuver", choices=man_choices,
+                    help="for pedal maneuvers: the driver whose pedal angle the unit sends")
+    rc = rsub.add_parser("controller", parents=[common, bus_args],
+                         help="a controller of the library closing the loop over the bus")
+    rc.add_argument("--controller", choices=list(CONTROLLERS))
+    rc.add_argument("--maneuver", default="step", choices=man_choices)
+    rr = rsub.add_parser("run", parents=[common],
+                         help="both parts on a virtual bus in one process (tests, demos)")
+    rr.add_argument("--controller", default="gpc-dz", choices=list(CONTROLLERS))
+    rr.add_argument("--maneuver", default="step", choices=man_choices)
+    rr.add_argument("--brake-assist", action="store_true", help="wrap the controller in eq 24")
+    rr.add_argument("--controller-log", metavar="FILE.mf4", help="log the controller to MDF4")
+    rr.add_argument("--json", action="store_true",
+                    help="print the metrics (as ehb simulate) and the bench's counters")
+    rcp.set_defaults(func=cmd_rcp)
     return parser
 
 

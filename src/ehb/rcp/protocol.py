@@ -1,0 +1,105 @@
+"""The bench's CAN messages: DBC through cantools, AUTOSAR-E2E-style protection.
+
+``ehb_bench.dbc`` (shipped with the package) describes two messages:
+``CtrlCmd`` (0x100, controller -> unit: motor and valve PWM, mode) and
+``UnitStatus`` (0x200, unit -> controller: wheel pressure, pedal angle, motor
+current, status). Both carry an alive counter (4 bits, +1 per frame) and a
+CRC-8 SAE J1850 over the data ID and payload bytes 1-7, as AUTOSAR's E2E
+profile 1 does (polynomial 0x1D, initial value and final XOR 0xFF; the
+AUTOSAR CRC library's check value for "123456789" is 0x4B).
+
+``E2EChecker`` classifies each received frame: ``OK``, ``WRONG_CRC``,
+``REPEATED`` (same counter again) or ``WRONG_SEQUENCE`` (a counter skipped).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from typing import Any
+
+import can
+import cantools
+
+CTRL_ID = 0x100
+STATUS_ID = 0x200
+
+OK, WRONG_CRC, REPEATED, WRONG_SEQUENCE = "ok", "wrong_crc", "repeated", "wrong_sequence"
+
+STATUS_OK, STATUS_SAFE, STATUS_FALLBACK = 0, 1, 2
+
+
+def _crc_table() -> list[int]:
+    table = []
+    for byte in range(256):
+        crc = byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+        table.append(crc)
+    return table
+
+
+_TABLE = _crc_table()
+
+
+def crc8_sae_j1850(data: bytes) -> int:
+    """CRC-8 SAE J1850: poly 0x1D, init 0xFF, final XOR 0xFF."""
+    crc = 0xFF
+    for b in data:
+        crc = _TABLE[crc ^ b]
+    return crc ^ 0xFF
+
+
+def e2e_crc(data_id: int, payload: bytes) -> int:
+    """The frame CRC over the data ID (low, high byte) and payload bytes 1-7."""
+    return crc8_sae_j1850(bytes([data_id & 0xFF, (data_id >> 8) & 0xFF]) + payload[1:8])
+
+
+@lru_cache(maxsize=1)
+def database() -> Any:
+    """The bench DBC, loaded once."""
+    text = resources.files("ehb.rcp").joinpath("ehb_bench.dbc").read_text(encoding="utf-8")
+    return cantools.database.load_string(text, database_format="dbc")
+
+
+class E2EProtector:
+    """Encodes a message with a running counter and the CRC."""
+
+    def __init__(self, name: str) -> None:
+        self.msg = database().get_message_by_name(name)
+        self.counter = 0
+
+    def frame(self, **signals: float) -> can.Message:
+        data = bytearray(self.msg.encode({"Crc": 0, "Counter": self.counter, **signals},
+                                         scaling=True, strict=True))
+        data[0] = e2e_crc(self.msg.frame_id, bytes(data))
+        self.counter = (self.counter + 1) & 0x0F
+        return can.Message(arbitration_id=self.msg.frame_id, data=bytes(data),
+                           is_extended_id=False)
+
+
+@dataclass
+class E2EChecker:
+    """Checks CRC and counter of received frames of one message."""
+
+    frame_id: int
+    last_counter: int | None = None
+
+    def check(self, data: bytes) -> str:
+        if len(data) != 8 or data[0] != e2e_crc(self.frame_id, data):
+            return WRONG_CRC
+        counter = data[1] & 0x0F
+        last, self.last_counter = self.last_counter, counter
+        if last is None:
+            return OK
+        if counter == last:
+            return REPEATED
+        if counter != (last + 1) & 0x0F:
+            return WRONG_SEQUENCE
+        return OK
+
+
+def decode(frame_id: int, data: bytes) -> dict[str, float]:
+    """The physical signal values of a frame (cantools)."""
+    return dict(database().decode_message(frame_id, data, scaling=True, decode_choices=False))
