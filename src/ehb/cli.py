@@ -278,6 +278,7 @@ def _bus(args: argparse.Namespace) -> Any:
 
 def cmd_rcp(args: argparse.Namespace) -> int:
     from ehb.rcp.nodes import ControllerNode, UnitNode, summary
+    from ehb.rcp.pacing import NoGC
     from ehb.rcp.run import run_in_process
 
     params = _load_params(args.params)
@@ -309,7 +310,8 @@ def cmd_rcp(args: argparse.Namespace) -> int:
                 pedal, p0 = m.pedal, m.initial_pressure_mpa
             unit = UnitNode(bus, params, pedal=pedal, initial_pressure_mpa=p0, seed=args.seed,
                             log=args.log)
-            rep = unit.run(duration)
+            with NoGC():
+                rep = unit.run(duration)
             ctrl_rep = None
         else:
             if args.controller is None:
@@ -320,7 +322,8 @@ def cmd_rcp(args: argparse.Namespace) -> int:
             except ValueError as exc:
                 raise UsageError(str(exc)) from None
             node = ControllerNode(bus, ctl, maneuver, params, log=args.log)
-            ctrl_rep = node.run(maneuver.duration_s)
+            with NoGC():
+                ctrl_rep = node.run(maneuver.duration_s)
             rep = None
     finally:
         bus.shutdown()

@@ -71,6 +71,38 @@ class PacingStats:
                 "missed_deadlines": self.missed, "pacing": self.method}
 
 
+class NoGC:
+    """Context: the cyclic garbage collector off (and a short GIL switch
+    interval) while a paced loop runs.
+
+    A full collection walks every container object and can stall a thread for
+    tens of milliseconds, longer than a 1 kHz tick; reference counting still
+    frees memory meanwhile, and the collector runs once at the end.
+    """
+
+    def __enter__(self) -> NoGC:
+        import gc
+        import sys
+
+        self._was = gc.isenabled()
+        self._switch = sys.getswitchinterval()
+        gc.collect()
+        gc.disable()
+        # hand the interpreter lock between the bench's threads every 0.2 ms
+        # (default 5 ms: one busy thread could hold a 1 kHz one for 5 ticks)
+        sys.setswitchinterval(2e-4)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import gc
+        import sys
+
+        sys.setswitchinterval(self._switch)
+        if self._was:
+            gc.enable()
+        gc.collect()
+
+
 class Pacer:
     """Waits for deadlines ``t0 + k * period_s``; records the lateness of each."""
 

@@ -26,7 +26,7 @@ import numpy as np
 from ehb.control.base import Controller
 from ehb.params import PlantParams
 from ehb.rcp.nodes import BenchPlant, ControllerNode, NodeReport, UnitNode, shared_start, summary
-from ehb.rcp.pacing import Pacer
+from ehb.rcp.pacing import NoGC, Pacer
 from ehb.sim.loop import SimResult
 from ehb.sim.maneuvers import Maneuver
 
@@ -94,11 +94,12 @@ def run_in_process(maneuver: Maneuver, controller: Controller,
         if faults is not None:
             threads.append(threading.Thread(target=faults, args=(buses[2], stop),
                                             name="ehb-faults", daemon=True))
-        for th in threads:
-            th.start()
-        threads[0].join()
-        stop.set()
-        threads[1].join()
+        with NoGC():
+            for th in threads:
+                th.start()
+            threads[0].join()
+            stop.set()
+            threads[1].join()
     finally:
         for b in buses:
             b.shutdown()
