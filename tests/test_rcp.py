@@ -17,7 +17,7 @@ import pytest
 from ehb.ident.data import read_dataset
 from ehb.params import PlantParams
 from ehb.rcp.nodes import ControllerNode, UnitNode, shared_start
-from ehb.rcp.pacing import Pacer
+from ehb.rcp.pacing import NoGC, Pacer
 from ehb.rcp.protocol import (
     CTRL_ID,
     OK,
@@ -92,15 +92,16 @@ def _nodes(params, maneuver, unit_s, ctrl_s, inject=None, log=None):
     unit = UnitNode(buses[0], params, control_period_s=0.01, log=log)
     ctrl = ControllerNode(buses[1], make_controller("pid", params), maneuver, params)
     pu, pc = Pacer(unit.dt_s), Pacer(ctrl.dt_s)
-    shared_start(pu, pc)
     th = [threading.Thread(target=unit.run, args=(unit_s, None, pu)),
           threading.Thread(target=ctrl.run, args=(ctrl_s, None, pc))]
     if inject is not None:
         th.append(threading.Thread(target=inject, args=(buses[2], pu)))
-    for x in th:
-        x.start()
-    for x in th:
-        x.join()
+    with NoGC():
+        shared_start(pu, pc)
+        for x in th:
+            x.start()
+        for x in th:
+            x.join()
     for b in buses:
         b.shutdown()
     return unit.report, ctrl.report

@@ -83,7 +83,6 @@ def run_in_process(maneuver: Maneuver, controller: Controller,
                         control_period_s=controller.dt_s, seed=seed, log=unit_log)
         ctrl = ControllerNode(buses[1], controller, maneuver, params, log=controller_log)
         pu, pc = Pacer(unit.dt_s), Pacer(ctrl.dt_s)
-        shared_start(pu, pc)
         stop = threading.Event()
         threads = [threading.Thread(target=unit.run, args=(maneuver.duration_s, stop, pu),
                                     name="ehb-unit"),
@@ -95,6 +94,7 @@ def run_in_process(maneuver: Maneuver, controller: Controller,
             threads.append(threading.Thread(target=faults, args=(buses[2], stop),
                                             name="ehb-faults", daemon=True))
         with NoGC():
+            shared_start(pu, pc)           # after the collector ran, not before
             for th in threads:
                 th.start()
             threads[0].join()
