@@ -141,6 +141,7 @@ class UnitNode:
             pacer: Pacer | None = None) -> NodeReport:
         rep = self.report
         pacer = pacer if pacer is not None else Pacer(self.dt_s)
+        _drain(self.bus)              # frames from before this part started are stale
         if not pacer.started:
             pacer.start()
         status_tx = E2EProtector("UnitStatus")
@@ -257,6 +258,7 @@ class ControllerNode:
             pacer: Pacer | None = None) -> NodeReport:
         rep = self.report
         pacer = pacer if pacer is not None else Pacer(self.dt_s)
+        _drain(self.bus)              # frames from before this part started are stale
         if not pacer.started:
             pacer.start()
         tx = E2EProtector("CtrlCmd")
@@ -314,6 +316,14 @@ class ControllerNode:
         if self.log is not None:
             self.log.close()
         return rep
+
+
+def _drain(bus: can.BusABC) -> int:
+    """Discard what is queued on ``bus``; the number of frames dropped."""
+    n = 0
+    while bus.recv(timeout=0.0) is not None:
+        n += 1
+    return n
 
 
 def shared_start(*pacers: Pacer, lead_s: float = 0.05) -> None:
