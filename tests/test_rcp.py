@@ -149,6 +149,52 @@ def test_stale_counter_sends_the_unit_safe(params: PlantParams) -> None:
     assert unit.frames_bad >= 1
 
 
+class DroppingBus:
+    """A bus whose ``send`` loses the frames sent in [t0, t1) of its pacer's time."""
+
+    def __init__(self, bus, clock, t0: float, t1: float) -> None:
+        self.bus, self.clock, self.t0, self.t1 = bus, clock, t0, t1
+        self.dropped = 0
+
+    def send(self, msg) -> None:
+        if self.t0 <= self.clock() < self.t1:
+            self.dropped += 1
+            return
+        self.bus.send(msg)
+
+    def recv(self, timeout=None):
+        return self.bus.recv(timeout=timeout)
+
+
+def test_dropped_command_frames_send_the_unit_safe(params: PlantParams) -> None:
+    # two command frames lost on the wire (20 ms, less than the 30 ms timeout):
+    # the next frame's counter has skipped, and that alone makes the unit safe
+    channel = f"t-{uuid.uuid4().hex[:8]}"
+    buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+             for _ in range(2)]
+    pu, pc = Pacer(1e-3), Pacer(0.01)
+    unit = UnitNode(buses[0], params, control_period_s=0.01)
+    lossy = DroppingBus(buses[1], pc.now_s, 0.495, 0.515)
+    ctrl = ControllerNode(lossy, make_controller("pid", params),  # type: ignore[arg-type]
+                          make_maneuver("step", duration_s=1.0), params)
+    th = [threading.Thread(target=unit.run, args=(1.0, None, pu)),
+          threading.Thread(target=ctrl.run, args=(1.05, None, pc))]
+    with NoGC():
+        shared_start(pu, pc)
+        for x in th:
+            x.start()
+        for x in th:
+            x.join()
+    for b in buses:
+        b.shutdown()
+    assert lossy.dropped == 2
+    t_bad = _first(unit.report.events, "bad command frame: wrong_sequence")
+    t_safe = _first(unit.report.events, "safe state: bad")
+    assert t_bad is not None and 0.52 - 1e-9 <= t_bad <= 0.52 + 0.003   # the next frame
+    assert t_safe == t_bad
+    assert _first(unit.report.events, "command timeout") is None
+
+
 def test_controller_killed_mid_run(params: PlantParams, tmp_path) -> None:
     # the controller stops at 0.4 s: the unit is safe within 3 control periods
     # (30 ms, plus a tick), latches the fallback 0.5 s later, and the log shows it
