@@ -85,20 +85,28 @@ def test_self_tuning_survives_a_stuck_sensor(params: PlantParams) -> None:
     assert st.skipped + st.rejected > 0
 
 
-def test_self_tuning_follows_a_softer_fluid(params: PlantParams) -> None:
-    # bulk modulus 30 % lower than the plant the models were identified on: the
-    # self-tuning GPC's model moves toward the model identified on the new plant
+def test_self_tuning_on_a_softer_fluid_stays_bounded(params: PlantParams) -> None:
+    # bulk modulus 30 % lower than the plant the models were identified on. In
+    # closed loop the fast (motor) pole moves toward the model identified on the
+    # new plant; the slow pole is poorly excited by short motor bursts, so the
+    # parameter bands must hold it (measured: it does not converge, see README)
     soft = params.replace(wheel={"bulk_modulus_pa": 0.7 * params.wheel.bulk_modulus_pa})
     stored = identified_models(params).motor_model
     truth = identified_models(soft).motor_model
     ctl = make_controller("stgpc-dz", params)
     st = ctl.motor
-    r_err0 = abs(stored.poles()[0] - truth.poles()[0])
-    for _ in range(3):
-        simulate(make_maneuver("staircase"), ctl, soft)
-        ctl.motor = st          # keep what was learnt across runs (reset keeps it)
-    assert st.accepted > 100
-    assert abs(st.model.poles()[0] - truth.poles()[0]) < 0.7 * r_err0
+    assert isinstance(st, SelfTuningGPC)
+    for name in ("staircase", "track", "slow-apply") * 2:
+        r = simulate(make_maneuver(name), ctl, soft)
+        assert np.all(np.isfinite(r.pressure)) and np.all(r.motor_pwm <= 1.0)
+    assert st.accepted > 50
+    fast = np.sort(st.model.poles().real)[0]
+    fast0, fast_true = np.sort(stored.poles().real)[0], np.sort(truth.poles().real)[0]
+    assert abs(fast - fast_true) < 0.5 * abs(fast0 - fast_true)
+    dev = np.abs(np.sort(st.model.poles().real) - np.sort(stored.poles().real))
+    assert np.all(dev <= st.tuning.pole_band + 1e-12)
+    lo, hi = st.tuning.gain_band
+    assert lo <= st.model.static_gain() / stored.static_gain() <= hi
 
 
 def test_gpc_dz_slow_release_never_starts_the_motor(params: PlantParams) -> None:

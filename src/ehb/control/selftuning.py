@@ -13,8 +13,10 @@ update never destabilise the loop:
 * excitation: nothing is learnt while neither the input nor the output moves;
 * the covariance trace is capped (``RLS.trace_max``);
 * a candidate model is used only if its poles are real-positive, inside
-  ``max_pole_radius`` and its static gain within ``gain_band`` of the stored
-  model's; otherwise the last good model stays;
+  ``max_pole_radius``, each within ``pole_band`` of the stored model's, and
+  its static gain within ``gain_band`` of the stored gain (the drift a warm or
+  aerated fluid and worn pads cause, not more); otherwise the last good model
+  stays;
 * after ``max_rejections`` rejections in a row the estimator falls back to the
   stored model.
 """
@@ -40,7 +42,8 @@ class SelfTuningSettings:
     min_pressure_mpa: float = 0.3
     max_error_mpa: float = 0.5
     max_pole_radius: float = 0.999
-    gain_band: tuple[float, float] = (0.5, 2.0)
+    gain_band: tuple[float, float] = (0.8, 1.25)
+    pole_band: float = 0.035
     max_rejections: int = 50
 
     def __post_init__(self) -> None:
@@ -81,6 +84,9 @@ class SelfTuningGPC(GPC):
         if np.any(np.abs(poles.imag) > 1e-9) or np.any(poles.real <= 0.0):
             return False
         if np.max(np.abs(poles)) >= self.tuning.max_pole_radius:
+            return False
+        stored = np.sort(self.stored.poles().real)
+        if np.any(np.abs(np.sort(poles.real) - stored) > self.tuning.pole_band):
             return False
         if np.sum(cand.b) <= 0.0:
             return False
