@@ -3,11 +3,12 @@
     ehb simulate --maneuver NAME --controller NAME [--dead-zone] [--params FILE]
                  [--target MPA] [--duration S] [--seed N] [--out DIR] [--json]
     ehb simulate --list
-    ehb reproduce [--out DIR] [--quick] [--quiet]
+    ehb reproduce [--out DIR] [--quick] [--quiet] [--figure N ...]
     ehb params [--write FILE]
     ehb identify DATA --stage pressurize|depressurize [--na N --nb N --delay auto|N]
                  [--linear-input] [--map NAME=CHANNEL ...] [--method ls|rls] [--json]
     ehb identify --bench [--out DIR] [--json] [--params FILE] [--seed N]
+    ehb rcp plant|controller --interface I --channel C ...; ehb rcp run ...
 
 Bad names and values exit with status 2 and a message saying what is allowed.
 """
@@ -16,12 +17,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
+from ehb.cli_common import (
+    UsageError,
+    delay_arg,
+    load_params,
+    nonneg_float,
+    order_arg,
+    order_arg_np,
+    positive_float,
+    print_metrics,
+)
 from ehb.control.base import Controller
 from ehb.control.gpc import GPCSettings
 from ehb.io import jsonable, write_csv, write_json
@@ -34,39 +43,16 @@ from ehb.sim.maneuvers import MANEUVERS, Maneuver, make_maneuver
 from ehb.sim.metrics import compute_metrics
 
 
-class UsageError(Exception):
-    """Bad input from the user: reported with exit status 2."""
+def cmd_identify(args: argparse.Namespace) -> int:
+    from ehb.cli_identify import cmd_identify as run
+
+    return run(args)
 
 
-def _load_params(path: str | None) -> PlantParams:
-    if path is None:
-        return PlantParams()
-    try:
-        return PlantParams.from_toml(path)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+def cmd_rcp(args: argparse.Namespace) -> int:
+    from ehb.cli_rcp import cmd_rcp as run
 
-
-def _number(kind: type, lo: float, hi: float, what: str, open_lo: bool = False) -> Any:
-    """An argparse type: a ``kind`` (int or float) in [lo, hi] (or (lo, hi])."""
-    def parse(text: str) -> Any:
-        try:
-            value = kind(text)
-        except ValueError:
-            noun = "a whole number" if kind is int else "a number"
-            raise argparse.ArgumentTypeError(f"expected {noun}, got {text!r}") from None
-        low_ok = value > lo if open_lo else value >= lo
-        if not (low_ok and value <= hi and math.isfinite(value)):   # also false for NaN
-            if hi == math.inf:
-                rule = f"be a finite number {'>' if open_lo else '>='} {lo:g}"
-            else:
-                rule = f"lie in {'(' if open_lo else '['}{lo:g}, {hi:g}]"
-            raise argparse.ArgumentTypeError(f"{what} must {rule}, got {text!r}")
-        return value
-    return parse
-
-
-_positive_float = _number(float, 0.0, math.inf, "the value", open_lo=True)
+    return run(args)
 
 
 def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
@@ -132,7 +118,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         for name in CONTROLLERS:
             print(f"  {name}")
         return 0
-    params = _load_params(args.params)
+    params = load_params(args.params)
     try:
         maneuver = make_maneuver(args.maneuver, args.duration, args.target)
         result, metrics = run_one(maneuver, args.controller, params, args.seed, args.dead_zone,
@@ -147,21 +133,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(jsonable(metrics)))
     else:
-        _print_metrics(result.maneuver, result.controller, metrics)
+        print_metrics(result.maneuver, result.controller, metrics)
     return 0
-
-
-def _print_metrics(maneuver: str, controller: str, metrics: dict[str, object]) -> None:
-    print(f"{maneuver} / {controller}")
-    for key, value in metrics.items():
-        shown = "-" if value is None else (f"{value:.4g}" if isinstance(value, float) else value)
-        print(f"  {key:20s} {shown}")
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from ehb.reproduce import resolve_figures, run_suite
 
-    params = _load_params(args.params)
+    params = load_params(args.params)
     try:
         figures = resolve_figures(args.figure)
     except ValueError as exc:
@@ -171,7 +150,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_params(args: argparse.Namespace) -> int:
-    params = _load_params(args.params)
+    params = load_params(args.params)
     if args.write:
         path = Path(args.write)
         if path.exists() and not args.force:
@@ -181,166 +160,6 @@ def cmd_params(args: argparse.Namespace) -> int:
         return 0
     for name, value, unit, why in params.table():
         print(f"{name:42s} {value:<12.6g} {unit:14s} {why}")
-    return 0
-
-
-def _delay_arg(text: str) -> int | None:
-    if text == "auto":
-        return None
-    return int(_number(int, 0, 100, "the delay in samples")(text))
-
-
-_nonneg_float = _number(float, 0.0, math.inf, "the value")
-_order_arg_np = _number(int, 1, 200, "Np")
-_order_arg = _number(int, 1, 10, "a model or control order")
-
-
-def cmd_identify(args: argparse.Namespace) -> int:
-    from ehb.ident.data import DataError, parse_map, read_dataset
-    from ehb.ident.identify import identify_depressurize, identify_pressurize
-    from ehb.ident.report import describe
-
-    if args.bench:
-        if args.data is not None:
-            raise UsageError("give either DATA or --bench, not both")
-        return _identify_bench(args)
-    if args.data is None:
-        raise UsageError("give a data file (CSV, MF4 or MAT) or --bench")
-    if args.stage is None:
-        raise UsageError("--stage pressurize|depressurize is required with a data file")
-    try:
-        ds = read_dataset(args.data, parse_map(args.map))
-        if args.stage == "pressurize":
-            res = identify_pressurize(ds, na=args.na, nb=args.nb, delay=args.delay,
-                                      linear_input=args.linear_input, method=args.method)
-        else:
-            if args.na != 2 or args.nb != 2:
-                raise UsageError("--na/--nb apply to the pressurising model; the release "
-                                 "model of eq 18 has fixed orders")
-            res = identify_depressurize(ds, delay=args.delay, linear_input=args.linear_input,
-                                        method=args.method)
-    except DataError as exc:
-        raise UsageError(str(exc)) from None
-    if args.json:
-        print(json.dumps(jsonable(res.to_dict())))
-    else:
-        print(describe(res))
-    return 0
-
-
-def _identify_bench(args: argparse.Namespace) -> int:
-    from ehb.ident.bench import BenchSettings, run_bench
-    from ehb.ident.data import write_csv_dataset, write_mf4_dataset
-    from ehb.ident.identify import identify_depressurize, identify_pressurize
-    from ehb.ident.report import describe, plot_fit
-
-    params = _load_params(args.params)
-    ds = run_bench(params, BenchSettings(seed=args.seed))
-    press = identify_pressurize(ds, method=args.method)
-    rel = identify_depressurize(ds, method=args.method)
-    result = {"pressurize": press.to_dict(), "depressurize": rel.to_dict()}
-    if args.out is not None:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        written = [write_csv_dataset(out / "bench.csv", ds),
-                   write_mf4_dataset(out / "bench.mf4", ds),
-                   plot_fit(press, out / "fig8-pressurize-fit.png"),
-                   plot_fit(rel, out / "depressurize-fit.png"),
-                   write_json(out / "identified.json", result)]
-        if not args.json:
-            for p in written:
-                print(f"wrote {p}")
-    if args.json:
-        print(json.dumps(jsonable(result)))
-    else:
-        print(describe(press))
-        print(describe(rel))
-    return 0
-
-
-def _rcp_maneuver(args: argparse.Namespace) -> Maneuver:
-    try:
-        return make_maneuver(args.maneuver, args.duration)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-
-
-def _bus(args: argparse.Namespace) -> Any:
-    import can
-
-    try:
-        return can.Bus(interface=args.interface, channel=args.channel,
-                       receive_own_messages=False)
-    except Exception as exc:  # python-can raises many kinds
-        raise UsageError(f"cannot open the CAN bus (interface {args.interface!r}, channel "
-                         f"{args.channel!r}): {exc}") from None
-
-
-def cmd_rcp(args: argparse.Namespace) -> int:
-    from ehb.rcp.nodes import ControllerNode, UnitNode, summary
-    from ehb.rcp.pacing import NoGC
-    from ehb.rcp.run import run_in_process
-
-    params = _load_params(args.params)
-    if args.role == "run":
-        maneuver = _rcp_maneuver(args)
-        try:
-            ctl = make_controller(args.controller, params)
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
-        if args.brake_assist:
-            ctl = BrakeAssist(ctl)
-        bench = run_in_process(maneuver, ctl, params, seed=args.seed,
-                               unit_log=args.log, controller_log=args.controller_log)
-        metrics: dict[str, object] = compute_metrics(bench.result, maneuver).to_dict()
-        metrics.update(bench.summary())
-        if args.json:
-            print(json.dumps(jsonable(metrics)))
-        else:
-            _print_metrics(maneuver.name, f"{bench.result.controller} on the bench", metrics)
-        return 0
-    bus = _bus(args)
-    try:
-        if args.role == "plant":
-            duration = args.duration if args.duration is not None else 3600.0
-            pedal = None
-            p0 = 0.0
-            if args.maneuver is not None:
-                m = _rcp_maneuver(args)
-                pedal, p0 = m.pedal, m.initial_pressure_mpa
-            unit = UnitNode(bus, params, pedal=pedal, initial_pressure_mpa=p0, seed=args.seed,
-                            log=args.log)
-            with NoGC():
-                rep = unit.run(duration)
-            ctrl_rep = None
-        else:
-            if args.controller is None:
-                raise UsageError("ehb rcp controller needs --controller NAME")
-            maneuver = _rcp_maneuver(args)
-            try:
-                ctl = make_controller(args.controller, params)
-            except ValueError as exc:
-                raise UsageError(str(exc)) from None
-            node = ControllerNode(bus, ctl, maneuver, params, log=args.log)
-            with NoGC():
-                ctrl_rep = node.run(maneuver.duration_s)
-            rep = None
-    finally:
-        bus.shutdown()
-    from ehb.rcp.nodes import NodeReport
-
-    out = summary(rep or NodeReport(), ctrl_rep or NodeReport())
-    if rep is not None and rep.pacing is not None:
-        out.update(rep.pacing.to_dict())
-    if ctrl_rep is not None and ctrl_rep.pacing is not None:
-        out.update(ctrl_rep.pacing.to_dict())
-    part = rep if rep is not None else ctrl_rep
-    if part is not None:
-        out["frames_received"] = part.frames_received
-        out["events"] = [f"{t:.3f} s: {e}" for t, e in part.events[:50]]
-        if rep is not None and rep.rows:
-            out["final_pressure_mpa"] = rep.rows[-1][0]
-    print(json.dumps(jsonable(out)))
     return 0
 
 
@@ -359,16 +178,16 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--dead-zone", action="store_true",
                      help="put the controller behind the eq-40 error dead zone (pid -> pid-dz)")
     sim.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
-    sim.add_argument("--target", type=_positive_float, metavar="MPA",
+    sim.add_argument("--target", type=positive_float, metavar="MPA",
                      help="step target pressure in MPa (step only; default 8)")
-    sim.add_argument("--duration", type=_positive_float, metavar="S",
+    sim.add_argument("--duration", type=positive_float, metavar="S",
                      help="length of the run in seconds (default: the maneuver's)")
     sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
-    sim.add_argument("--np", type=_order_arg_np, metavar="N",
+    sim.add_argument("--np", type=order_arg_np, metavar="N",
                      help="GPC prediction horizon of the motor channel (default 12)")
-    sim.add_argument("--nu", type=_order_arg, metavar="N",
+    sim.add_argument("--nu", type=order_arg, metavar="N",
                      help="GPC control horizon of the motor channel, 1..5 (default 1)")
-    sim.add_argument("--gamma", type=_nonneg_float, metavar="G",
+    sim.add_argument("--gamma", type=nonneg_float, metavar="G",
                      help="GPC control weight of the motor channel (default 1.0)")
     sim.add_argument("--preview", action="store_true",
                      help="GPCs see the future reference (default: held constant)")
@@ -416,10 +235,10 @@ data: CSV with a header t,motor_pwm,valve_pwm,pressure (t in s, PWM duty in
   recorded channel. Uniform sampling at 10 ms or a divisor of it (1 ms, ...).""")
     idf.add_argument("data", nargs="?", help="CSV, MF4 or MAT record")
     idf.add_argument("--stage", choices=["pressurize", "depressurize"])
-    idf.add_argument("--na", type=_order_arg, default=2, help="A's order (default 2)")
-    idf.add_argument("--nb", type=_order_arg, default=2,
+    idf.add_argument("--na", type=order_arg, default=2, help="A's order (default 2)")
+    idf.add_argument("--nb", type=order_arg, default=2,
                      help="B's coefficients after the delay (default 2)")
-    idf.add_argument("--delay", type=_delay_arg, default=None, metavar="auto|N",
+    idf.add_argument("--delay", type=delay_arg, default=None, metavar="auto|N",
                      help="delay d in samples, or auto (default): least prediction error")
     idf.add_argument("--linear-input", action="store_true",
                      help="the PWM columns are already linearised inputs u (no map)")
@@ -442,7 +261,7 @@ data: CSV with a header t,motor_pwm,valve_pwm,pressure (t in s, PWM duty in
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
     common.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
-    common.add_argument("--duration", type=_positive_float, metavar="S",
+    common.add_argument("--duration", type=positive_float, metavar="S",
                         help="length of the run (default: the maneuver's; plant: 1 h)")
     common.add_argument("--log", metavar="FILE.mf4", help="log this part to ASAM MDF4")
     bus_args = argparse.ArgumentParser(add_help=False)

@@ -1,0 +1,100 @@
+"""``ehb rcp``: the real-time bench parts and the in-process run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from ehb.cli_common import UsageError, load_params, print_metrics
+from ehb.io import jsonable
+from ehb.pedal.assist import BrakeAssist
+from ehb.sim.controllers import make_controller
+from ehb.sim.maneuvers import Maneuver, make_maneuver
+from ehb.sim.metrics import compute_metrics
+
+
+def _rcp_maneuver(args: argparse.Namespace) -> Maneuver:
+    try:
+        return make_maneuver(args.maneuver, args.duration)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _bus(args: argparse.Namespace) -> Any:
+    import can
+
+    try:
+        return can.Bus(interface=args.interface, channel=args.channel,
+                       receive_own_messages=False)
+    except Exception as exc:  # python-can raises many kinds
+        raise UsageError(f"cannot open the CAN bus (interface {args.interface!r}, channel "
+                         f"{args.channel!r}): {exc}") from None
+
+
+def cmd_rcp(args: argparse.Namespace) -> int:
+    from ehb.rcp.nodes import ControllerNode, UnitNode, summary
+    from ehb.rcp.pacing import NoGC
+    from ehb.rcp.run import run_in_process
+
+    params = load_params(args.params)
+    if args.role == "run":
+        maneuver = _rcp_maneuver(args)
+        try:
+            ctl = make_controller(args.controller, params)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        if args.brake_assist:
+            ctl = BrakeAssist(ctl)
+        bench = run_in_process(maneuver, ctl, params, seed=args.seed,
+                               unit_log=args.log, controller_log=args.controller_log)
+        metrics: dict[str, object] = compute_metrics(bench.result, maneuver).to_dict()
+        metrics.update(bench.summary())
+        if args.json:
+            print(json.dumps(jsonable(metrics)))
+        else:
+            print_metrics(maneuver.name, f"{bench.result.controller} on the bench", metrics)
+        return 0
+    bus = _bus(args)
+    try:
+        if args.role == "plant":
+            duration = args.duration if args.duration is not None else 3600.0
+            pedal = None
+            p0 = 0.0
+            if args.maneuver is not None:
+                m = _rcp_maneuver(args)
+                pedal, p0 = m.pedal, m.initial_pressure_mpa
+            unit = UnitNode(bus, params, pedal=pedal, initial_pressure_mpa=p0, seed=args.seed,
+                            log=args.log)
+            with NoGC():
+                rep = unit.run(duration)
+            ctrl_rep = None
+        else:
+            if args.controller is None:
+                raise UsageError("ehb rcp controller needs --controller NAME")
+            maneuver = _rcp_maneuver(args)
+            try:
+                ctl = make_controller(args.controller, params)
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+            node = ControllerNode(bus, ctl, maneuver, params, log=args.log)
+            with NoGC():
+                ctrl_rep = node.run(maneuver.duration_s)
+            rep = None
+    finally:
+        bus.shutdown()
+    from ehb.rcp.nodes import NodeReport
+
+    out = summary(rep or NodeReport(), ctrl_rep or NodeReport())
+    if rep is not None and rep.pacing is not None:
+        out.update(rep.pacing.to_dict())
+    if ctrl_rep is not None and ctrl_rep.pacing is not None:
+        out.update(ctrl_rep.pacing.to_dict())
+    part = rep if rep is not None else ctrl_rep
+    if part is not None:
+        out["frames_received"] = part.frames_received
+        out["events"] = [f"{t:.3f} s: {e}" for t, e in part.events[:50]]
+        if rep is not None and rep.rows:
+            out["final_pressure_mpa"] = rep.rows[-1][0]
+    print(json.dumps(jsonable(out)))
+    return 0
