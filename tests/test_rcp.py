@@ -84,14 +84,16 @@ def test_bench_matches_simulation(params: PlantParams) -> None:
     assert s["frames_sent"] > 1500
 
 
-def _nodes(params, maneuver, unit_s, ctrl_s, inject=None, log=None):
-    """Unit and controller in threads on a fresh virtual bus; an optional injector."""
+def _nodes(params, maneuver, unit_s, ctrl_s, inject=None, log=None, wrap_ctrl_bus=None):
+    """Unit and controller in threads on a fresh virtual bus; an optional injector,
+    and an optional wrapper around the controller's bus (``wrap(bus, pacer)``)."""
     channel = f"t-{uuid.uuid4().hex[:8]}"
     buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
              for _ in range(3)]
+    pu, pc = Pacer(1e-3), Pacer(0.01)
+    ctrl_bus = buses[1] if wrap_ctrl_bus is None else wrap_ctrl_bus(buses[1], pc)
     unit = UnitNode(buses[0], params, control_period_s=0.01, log=log)
-    ctrl = ControllerNode(buses[1], make_controller("pid", params), maneuver, params)
-    pu, pc = Pacer(unit.dt_s), Pacer(ctrl.dt_s)
+    ctrl = ControllerNode(ctrl_bus, make_controller("pid", params), maneuver, params)
     th = [threading.Thread(target=unit.run, args=(unit_s, None, pu)),
           threading.Thread(target=ctrl.run, args=(ctrl_s, None, pc))]
     if inject is not None:
@@ -169,30 +171,20 @@ class DroppingBus:
 def test_dropped_command_frames_send_the_unit_safe(params: PlantParams) -> None:
     # two command frames lost on the wire (20 ms, less than the 30 ms timeout):
     # the next frame's counter has skipped, and that alone makes the unit safe
-    channel = f"t-{uuid.uuid4().hex[:8]}"
-    buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-             for _ in range(2)]
-    pu, pc = Pacer(1e-3), Pacer(0.01)
-    unit = UnitNode(buses[0], params, control_period_s=0.01)
-    lossy = DroppingBus(buses[1], pc.now_s, 0.495, 0.515)
-    ctrl = ControllerNode(lossy, make_controller("pid", params),  # type: ignore[arg-type]
-                          make_maneuver("step", duration_s=1.0), params)
-    th = [threading.Thread(target=unit.run, args=(1.0, None, pu)),
-          threading.Thread(target=ctrl.run, args=(1.05, None, pc))]
-    with NoGC():
-        shared_start(pu, pc)
-        for x in th:
-            x.start()
-        for x in th:
-            x.join()
-    for b in buses:
-        b.shutdown()
-    assert lossy.dropped == 2
-    t_bad = _first(unit.report.events, "bad command frame: wrong_sequence")
-    t_safe = _first(unit.report.events, "safe state: bad")
+    lossy: list[DroppingBus] = []
+
+    def wrap(bus, pacer):
+        lossy.append(DroppingBus(bus, pacer.now_s, 0.495, 0.515))
+        return lossy[0]
+
+    unit, _ = _nodes(params, make_maneuver("step", duration_s=1.0), 1.0, 1.05,
+                     wrap_ctrl_bus=wrap)
+    assert lossy[0].dropped == 2
+    t_bad = _first(unit.events, "bad command frame: wrong_sequence")
+    t_safe = _first(unit.events, "safe state: bad")
     assert t_bad is not None and 0.52 - 1e-9 <= t_bad <= 0.52 + 0.003   # the next frame
     assert t_safe == t_bad
-    assert _first(unit.report.events, "command timeout") is None
+    assert _first(unit.events, "command timeout") is None
 
 
 def test_controller_killed_mid_run(params: PlantParams, tmp_path) -> None:

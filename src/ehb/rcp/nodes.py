@@ -140,10 +140,7 @@ class UnitNode:
     def run(self, duration_s: float, stop: threading.Event | None = None,
             pacer: Pacer | None = None) -> NodeReport:
         rep = self.report
-        pacer = pacer if pacer is not None else Pacer(self.dt_s)
-        _drain(self.bus)              # frames from before this part started are stale
-        if not pacer.started:
-            pacer.start()
+        pacer = _ready(self.bus, pacer, self.dt_s)
         status_tx = E2EProtector("UnitStatus")
         checker = E2EChecker(CTRL_ID)
         self.plant.reset(self.p0)
@@ -257,10 +254,7 @@ class ControllerNode:
     def run(self, duration_s: float, stop: threading.Event | None = None,
             pacer: Pacer | None = None) -> NodeReport:
         rep = self.report
-        pacer = pacer if pacer is not None else Pacer(self.dt_s)
-        _drain(self.bus)              # frames from before this part started are stale
-        if not pacer.started:
-            pacer.start()
+        pacer = _ready(self.bus, pacer, self.dt_s)
         tx = E2EProtector("CtrlCmd")
         checker = E2EChecker(STATUS_ID)
         self.controller.reset()
@@ -316,6 +310,15 @@ class ControllerNode:
         if self.log is not None:
             self.log.close()
         return rep
+
+
+def _ready(bus: can.BusABC, pacer: Pacer | None, dt_s: float) -> Pacer:
+    """Drop the frames queued before this part started (stale), start its pacer."""
+    _drain(bus)
+    pacer = pacer if pacer is not None else Pacer(dt_s)
+    if not pacer.started:
+        pacer.start()
+    return pacer
 
 
 def _drain(bus: can.BusABC) -> int:
