@@ -12,7 +12,7 @@ command is held. An inactive channel is reset and outputs zero.
 from __future__ import annotations
 
 from ehb.control.base import ChannelController, PwmCommand
-from ehb.control.supervisor import MOTOR, VALVE, ErrorDeadZone
+from ehb.control.supervisor import HOLD, MOTOR, VALVE, ErrorDeadZone
 from ehb.maps import InputMap
 from ehb.ticks import whole_multiple
 
@@ -61,9 +61,20 @@ class MotorValveController:
         self._k = 0
         self._uv = 0.0
         self.mode = 0
+        self._asks = 0
+        self._asked = HOLD
 
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
         mode = self.supervisor.mode(pressure_ref_mpa, pressure_mpa, self.mode)
+        sup = self.supervisor
+        if mode != self.mode and mode != HOLD and sup.confirm > 1:
+            # a marginal start must be asked for on `confirm` steps in a row
+            self._asks = self._asks + 1 if mode == self._asked else 1
+            self._asked = mode
+            if self._asks < sup.confirm and sup.marginal(pressure_ref_mpa, pressure_mpa):
+                mode = self.mode if self.mode != MOTOR and self.mode != VALVE else HOLD
+        else:
+            self._asks, self._asked = 0, HOLD
         if mode == MOTOR:
             um = self.motor.step(pressure_ref_mpa, pressure_mpa, t_s)
         else:

@@ -31,6 +31,11 @@ class ErrorDeadZone:
     through instead of stopping and restarting every few percent;
     ``latch_valve`` does the same for the valve (our options; eq 40 as printed
     is both False). Pass the previous mode to ``mode``.
+
+    ``confirm = n > 1`` (our option; eq 40: 1) lets a *marginal* start (an
+    error below twice the band) through only when it is asked for on n
+    consecutive steps, so one noisy sample cannot start an actuator; a large
+    error acts at once. ``MotorValveController`` applies it (it keeps the count).
     """
 
     km: float = 0.05
@@ -38,6 +43,7 @@ class ErrorDeadZone:
     floor_mpa: float = 0.0
     latch_motor: bool = False
     latch_valve: bool = False
+    confirm: int = 1
 
     def __post_init__(self) -> None:
         for name in ("km", "kv"):
@@ -47,6 +53,14 @@ class ErrorDeadZone:
                                  f"0.05), got {value!r}")
         if not (math.isfinite(self.floor_mpa) and self.floor_mpa >= 0.0):
             raise ValueError(f"dead zone floor_mpa must be >= 0, got {self.floor_mpa!r}")
+        if int(self.confirm) != self.confirm or not 1 <= self.confirm <= 10:
+            raise ValueError(f"dead zone confirm must be 1..10 steps, got {self.confirm!r}")
+
+    def marginal(self, pressure_ref_mpa: float, pressure_mpa: float) -> bool:
+        """Whether the error is below twice the band it crossed."""
+        e = abs(pressure_ref_mpa - pressure_mpa)
+        k = self.km if pressure_ref_mpa >= pressure_mpa else self.kv
+        return e < 2.0 * max(k * pressure_ref_mpa, self.floor_mpa)
 
     def mode(self, pressure_ref_mpa: float, pressure_mpa: float, previous: int = HOLD) -> int:
         """``MOTOR``, ``VALVE`` or ``HOLD`` for this reference and measurement."""

@@ -10,7 +10,12 @@ and quantisation. Two experiments, run back to back in one recording:
   a full valve release back to zero (Figures 5a, 6a, 7, 8);
 * valve steps: the motor raises the pressure to ``release_from_mpa`` and stops,
   a short hold, then valve PWM steps to each level in ``VALVE_LEVELS`` for
-  ``step_s``, then a full release (Figures 5b, 6b).
+  ``step_s``, then a full release (Figures 5b, 6b);
+* valve PRBS: from the same start, the valve PWM switches between 0 and
+  ``prbs_level`` at random multiples of the 20 ms carrier period for
+  ``prbs_s`` (a two-level PRBS in PWM is one in the linearised input too).
+  The motor stage gets no PRBS: with the pump's check valves the pressure
+  cannot follow a falling motor input, so steps from rest are its experiment.
 """
 
 from __future__ import annotations
@@ -42,6 +47,9 @@ class BenchSettings:
     release_s: float = 1.5
     release_from_mpa: float = 8.0
     max_pressure_mpa: float = 16.0
+    prbs_s: float = 1.5
+    prbs_level: float = 0.5
+    prbs_runs: int = 3
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -96,6 +104,18 @@ def run_bench(params: PlantParams | None = None,
         rec.until(1.0, s.release_from_mpa, limit_s=3.0, every_s=0.02)
         rec.run(0.0, 0.0, s.rest_s)
         rec.run(0.0, level, s.step_s)
+        rec.run(0.0, 1.0, s.release_s)
+    rng = np.random.default_rng(s.seed + 500)
+    for _ in range(s.prbs_runs if s.prbs_s > 0 else 0):
+        rec.until(1.0, s.release_from_mpa, limit_s=3.0, every_s=0.02)
+        rec.run(0.0, 0.0, s.rest_s)
+        elapsed = 0.0
+        level = s.prbs_level
+        while elapsed < s.prbs_s - 1e-9:
+            hold = 0.02 * int(rng.integers(1, 6))       # 20-100 ms
+            rec.run(0.0, level, hold)
+            level = 0.0 if level > 0 else s.prbs_level
+            elapsed += hold
         rec.run(0.0, 1.0, s.release_s)
     y_true = np.concatenate([[y0], *rec.y])
     um = np.concatenate([*rec.um, rec.um[-1][-1:]])

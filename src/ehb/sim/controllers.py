@@ -57,9 +57,10 @@ VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8, monotone="non
 #: valve is not latched: its delayed release would undershoot and start the
 #: motor), and
 #: at least 0.05 MPa wide (2.5 sensor-noise sigmas: near a zero reference the
-#: relative band alone would let noise start the motor).
+#: relative band alone would let noise start the motor); a marginal start must
+#: be asked for on 2 steps in a row (one noisy sample cannot start the motor).
 #: ``ErrorDeadZone(latch=False)`` is eq 40 as printed.
-DEAD_ZONE = ErrorDeadZone(latch_motor=True, floor_mpa=0.05)
+DEAD_ZONE = ErrorDeadZone(latch_motor=True, floor_mpa=0.05, confirm=2)
 
 
 @dataclass(frozen=True)
