@@ -112,3 +112,18 @@ def test_channel_rates_must_be_whole_multiples() -> None:
         MotorValveController(MotorPID(PIDSettings(0.2, 0.5, 0.0, 0.01)),
                              ValvePI(PIDSettings(2.0, 4.0, 0.0, 0.015)), NO_DEAD_ZONE,
                              InputMap.dead_zone(0.3), InputMap.dead_zone(0.1, 0.9))
+
+
+def test_marginal_start_needs_confirmation() -> None:
+    # confirm=2: an error just past the band (one noisy sample) starts nothing,
+    # the same error on two steps does, a large error acts at once
+    dz = ErrorDeadZone(km=0.05, kv=0.05, confirm=2)
+    ctl = _split(dz)
+    assert ctl.step(0.0, 4.0, 3.78).motor_pwm == 0.0        # e = 0.22 > 0.2, marginal
+    assert ctl.step(0.01, 4.0, 3.9).motor_pwm == 0.0        # back inside: forgotten
+    assert ctl.step(0.02, 4.0, 3.78).motor_pwm == 0.0
+    assert ctl.step(0.03, 4.0, 3.78).motor_pwm > 0.0        # asked twice: starts
+    fresh = _split(dz)
+    assert fresh.step(0.0, 4.0, 3.0).motor_pwm > 0.0        # e = 1.0 > 2 x band: at once
+    with pytest.raises(ValueError, match="confirm"):
+        ErrorDeadZone(confirm=0)
