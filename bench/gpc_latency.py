@@ -107,7 +107,7 @@ def main() -> None:
           f"daqp / ehb: {np.median(td) / np.median(lat_us):.1f}x")
 
     print("closed loop on the nonlinear plant, 10 s, simulated s per wall s:")
-    for name, motor in (("gpc-dz (default, Np 12 Nu 1)", None),
+    for name, motor in (("gpc-dz (default, Np 13 Nu 1)", None),
                         ("gpc-dz (paper, Np 8 Nu 2)", settings)):
         for man in ("step", "track"):
             m = make_maneuver(man, duration_s=10.0)
