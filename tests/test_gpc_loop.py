@@ -144,3 +144,13 @@ def test_cli_gpc_bad_settings_exit_2(argv, words, capsys) -> None:
     err = capsys.readouterr().err
     for w in words:
         assert w in err
+
+
+def test_reference_preview_cuts_the_ramp_lag(capsys) -> None:
+    # a known future reference (an ACC or ESC request) lets the GPC lead the ramp
+    rms = {}
+    for flags in ([], ["--preview"]):
+        assert main(["simulate", "--maneuver", "ramp", "--controller", "gpc", "--json",
+                     *flags]) == 0
+        rms[bool(flags)] = json.loads(capsys.readouterr().out)["rms_error_mpa"]
+    assert rms[True] < 0.5 * rms[False]
