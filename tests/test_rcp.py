@@ -272,3 +272,19 @@ def test_two_processes_over_udp_multicast_in_a_private_netns(tmp_path) -> None:
     # the controller exited: the unit went safe on the timeout, then to fallback
     assert any("command timeout" in e for e in plant["events"])
     assert plant["fallback"] is True
+
+
+def test_pedal_maneuver_over_the_bus(params: PlantParams) -> None:
+    # the unit sends the pedal angle; the controller derives the reference
+    # through eq 21, the Levant differentiator and eq 22, as in ehb simulate
+    from ehb.pedal.reference import GaussianMap
+
+    m = make_maneuver("pedal-slow-apply", duration_s=3.0)
+    bench = run_in_process(m, make_controller("gpc-dz", params), params)
+    r = bench.result
+    assert m.pedal is not None
+    ideal = GaussianMap()(m.pedal.travel(r.t))
+    assert np.max(np.abs(r.pressure_ref - ideal)) < 0.3
+    sim = simulate(m, make_controller("gpc-dz", params), params)
+    n = min(sim.t.size, r.t.size)
+    assert np.sqrt(np.mean((sim.pressure[:n] - r.pressure[:n]) ** 2)) < 0.1
