@@ -9,7 +9,6 @@ folder opens offline as it is.
 from __future__ import annotations
 
 import html
-import json
 from pathlib import Path
 from typing import Any
 
@@ -169,6 +168,3 @@ def referenced_files(index_html: Path) -> list[str]:
     text = index_html.read_text(encoding="utf-8")
     return sorted(set(re.findall(r"(?:src|href)='([^'#:]+)'", text)))
 
-
-def load_results(out: Path) -> dict[str, Any]:
-    return json.loads((out / "results.json").read_text(encoding="utf-8"))

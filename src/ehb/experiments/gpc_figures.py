@@ -28,7 +28,7 @@ from ehb.plant.model import Plant
 from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC, gpc, make_controller
 from ehb.sim.loop import SimResult, simulate
 from ehb.sim.maneuvers import Maneuver, make_maneuver
-from ehb.sim.metrics import compute_metrics, step_times
+from ehb.sim.metrics import compute_metrics
 
 #: the valve is kept out of pressurising-only runs: it may act only if the
 #: pressure exceeds the reference by half of it
@@ -254,11 +254,6 @@ def fig22(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
                              "overshoot_pct": met.overshoot_pct},
                             ratio <= 1.15 and (met.overshoot_pct or 0.0) < 2.0))
     return exp
-
-
-def step_t90(result: SimResult, target_mpa: float, step_time_s: float) -> float | None:
-    """t90 of a step run (first time at 90 % of the target, from the step)."""
-    return step_times(result.t, result.pressure, step_time_s, target_mpa)[2]
 
 
 FIGURES = {"18": fig18, "20": fig20, "21": fig21, "22": fig22}

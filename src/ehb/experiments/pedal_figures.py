@@ -20,7 +20,7 @@ from ehb.params import PlantParams
 from ehb.pedal.assist import BrakeAssist
 from ehb.pedal.chain import pedal_chain
 from ehb.pedal.filters import KalmanFilter2, LevantDifferentiator, run_filter, tune_kalman
-from ehb.pedal.pfs import PFSParams, fit_springs, vbb_force_data, vbb_pressure, vbb_pressure_data
+from ehb.pedal.pfs import fit_springs, vbb_force_data, vbb_pressure, vbb_pressure_data
 from ehb.pedal.profiles import PEDAL_MANEUVERS
 from ehb.pedal.reference import GaussianMap
 from ehb.sim.controllers import make_controller
@@ -135,10 +135,11 @@ def fig13(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     def rms(a: np.ndarray) -> float:
         return float(np.sqrt(np.mean((a[win] - true_v[win]) ** 2)))
 
+    rms_ld, rms_kf = rms(ld_v), rms(kf_v)
+    lag_ld, lag_kf = _speed_lag(ts, true_v, ld_v), _speed_lag(ts, true_v, kf_v)
     vals: dict[str, float | None] = {
-            "kalman_q": q, "speed_rms_raw": rms(raw_v), "speed_rms_kf": rms(kf_v),
-            "speed_rms_ld": rms(ld_v), "lag_kf_s": _speed_lag(ts, true_v, kf_v),
-            "lag_ld_s": _speed_lag(ts, true_v, ld_v),
+            "kalman_q": q, "speed_rms_raw": rms(raw_v), "speed_rms_kf": rms_kf,
+            "speed_rms_ld": rms_ld, "lag_kf_s": lag_kf, "lag_ld_s": lag_ld,
             "travel_rms_kf": float(np.sqrt(np.mean((kf_d - true_d)[win] ** 2))),
             "travel_rms_ld": float(np.sqrt(np.mean((ld_d - true_d)[win] ** 2))),
             "levant_admissible_C": ld.settings.admissible_C()}
@@ -191,8 +192,6 @@ def fig13(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     vals.update({"pedal_start_s": start, "ld_cross_10_s": t_cross,
                  "ld_cross_delay_s": None if t_cross is None else t_cross - start})
     exp.values.update(vals)
-    rms_ld, rms_kf = rms(ld_v), rms(kf_v)
-    lag_ld, lag_kf = _speed_lag(ts, true_v, ld_v), _speed_lag(ts, true_v, kf_v)
     exp.claims += [
         Claim("LD speed error (RMS) lower than the KF's", "LD usable, KF too noisy",
               {"ld": rms_ld, "kf": rms_kf}, rms_ld < rms_kf),
@@ -301,5 +300,3 @@ def fig24(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
 
 FIGURES = {"10": fig10, "13": fig13, "16": fig16, "24": fig24}
 ALIASES = {"11": "10", "14": "13", "15": "13", "25": "24", "26": "24", "27": "24"}
-
-__all__ = ["ALIASES", "FIGURES", "PFSParams"]

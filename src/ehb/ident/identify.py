@@ -130,11 +130,16 @@ def xcorr(records: list[tuple[np.ndarray, np.ndarray]], max_lag: int) -> np.ndar
     return num / (np.sqrt(suu * syy) or 1.0)
 
 
-def _rls_theta(Phi: np.ndarray, Y: np.ndarray, lambda_f: float, P0: float) -> np.ndarray:
-    est = RLS(Phi.shape[1], lambda_f=lambda_f, P0=P0)
-    for phi, y in zip(Phi, Y, strict=True):
-        est.update(phi, y)
-    return est.theta
+def _estimate(Phi: np.ndarray, Y: np.ndarray, method: str) -> np.ndarray:
+    """``theta`` by batch LS (``"ls"``) or RLS with lambda_f = 1, P(0) = 10^6 I (``"rls"``)."""
+    if method == "ls":
+        return batch_ls(Phi, Y)
+    if method == "rls":
+        est = RLS(Phi.shape[1], lambda_f=1.0, P0=1e6)
+        for phi, y in zip(Phi, Y, strict=True):
+            est.update(phi, y)
+        return est.theta
+    raise ValueError(f"unknown estimation method {method!r}; use 'ls' or 'rls'")
 
 
 def identify_pressurize(ds: Dataset, na: int = 2, nb: int = 2, delay: int | None = None,
@@ -164,7 +169,7 @@ def identify_pressurize(ds: Dataset, na: int = 2, nb: int = 2, delay: int | None
     thetas: dict[int, np.ndarray] = {}
     for d in delays:
         Phi, Y = stack_records(est, na, nb, d)
-        th = batch_ls(Phi, Y) if method == "ls" else _rls_theta(Phi, Y, 1.0, 1e6)
+        th = _estimate(Phi, Y, method)
         thetas[d] = th
         errors[d] = float(np.sqrt(np.mean((Y - Phi @ th) ** 2)))
     d_best = min(errors, key=lambda k: errors[k])
@@ -211,7 +216,7 @@ def identify_depressurize(ds: Dataset, delay: int | None = None, linear_input: b
         # drop the fixed A: target ln y(k) - ln y(k-1), regressor u(k-1-d)
         Phi = np.concatenate([p[0][:, 1] for p in parts])[:, None]
         Y = np.concatenate([p[1] + p[0][:, 0] for p in parts])
-        th = batch_ls(Phi, Y) if method == "ls" else _rls_theta(Phi, Y, 1.0, 1e6)
+        th = _estimate(Phi, Y, method)
         b_by_d[d] = float(th[0])
         errors[d] = float(np.sqrt(np.mean((Y - Phi[:, 0] * th[0]) ** 2)))
     d_best = min(errors, key=lambda k: errors[k])

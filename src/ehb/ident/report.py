@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -52,6 +51,3 @@ def plot_fit(res: StageResult, path: str | Path) -> Path:
     fig.tight_layout()
     return save(fig, path)
 
-
-def result_json(res: StageResult) -> dict[str, Any]:
-    return res.to_dict()
