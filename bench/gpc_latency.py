@@ -59,7 +59,7 @@ def main() -> None:
     lat = np.empty(len(pairs))
     for i, (r, y) in enumerate(pairs):
         t0 = time.perf_counter_ns()
-        gpc.step(r, y)
+        gpc.step(0.0, r, y)
         lat[i] = time.perf_counter_ns() - t0
     lat_us = lat[100:] / 1e3
 
@@ -67,12 +67,11 @@ def main() -> None:
     ref = GPC(model, settings)
     qps, ours = [], []
     for r, y in pairs:
-        saved = (list(ref._yp), list(ref._dup), ref.u_prev, ref._y_now)
+        saved = (list(ref._yp), list(ref._dup), ref.u_prev)
         ref._observe(y)
         qps.append((ref.qp(r), ref.u_prev))
-        ref._yp, ref._dup, ref.u_prev, ref._y_now = (list(saved[0]), list(saved[1]),
-                                                     saved[2], saved[3])
-        ours.append(ref.step(r, y) - saved[2])
+        ref._yp, ref._dup, ref.u_prev = list(saved[0]), list(saved[1]), saved[2]
+        ours.append(ref.step(0.0, r, y) - saved[2])
     ours_arr = np.array(ours)
     n = settings.Nu
     qp0 = qps[0][0]

@@ -27,33 +27,33 @@ def test_pid_by_hand() -> None:
     s = PIDSettings(kp=0.2, ki=0.5, kd=0.01, dt_s=0.01, derivative_filter_s=0.0)
     pid = PID(s)
     # first step: no derivative yet; u = kp*e + ki*e*dt
-    assert pid.update(2.0, 0.0) == pytest.approx(0.2 * 2 + 0.5 * 2 * 0.01)
+    assert pid.step(0.0, 2.0, 0.0) == pytest.approx(0.2 * 2 + 0.5 * 2 * 0.01)
     # second: derivative on measurement -kd*(1.0 - 0.0)/dt = -1.0
     expected = 0.2 * 1.0 + (0.5 * 2 * 0.01 + 0.5 * 1.0 * 0.01) - 0.01 * 1.0 / 0.01
-    assert pid.update(2.0, 1.0) == pytest.approx(max(0.0, expected))
+    assert pid.step(0.0, 2.0, 1.0) == pytest.approx(max(0.0, expected))
 
 
 def test_no_derivative_kick_on_reference_step() -> None:
     s = PIDSettings(kp=0.0, ki=0.0, kd=1.0, dt_s=0.01, derivative_filter_s=0.0)
     pid = PID(s)
-    pid.update(0.0, 0.5)
-    assert pid.update(8.0, 0.5) == 0.0       # reference jumps, measurement does not
+    pid.step(0.0, 0.0, 0.5)
+    assert pid.step(0.0, 8.0, 0.5) == 0.0       # reference jumps, measurement does not
 
 
 def test_anti_windup() -> None:
     s = PIDSettings(kp=1.0, ki=10.0, kd=0.0, dt_s=0.01)
     pid = PID(s)
     for _ in range(500):
-        assert pid.update(8.0, 0.0) == 1.0   # saturated for 5 s
+        assert pid.step(0.0, 8.0, 0.0) == 1.0   # saturated for 5 s
     assert pid.integral <= 1.0
     # once the error reverses, the output leaves saturation at once
-    assert pid.update(0.0, 0.5) < 0.5
+    assert pid.step(0.0, 0.0, 0.5) < 0.5
 
 
 def test_valve_pi_opens_for_zero_reference() -> None:
     v = ValvePI(PIDSettings(kp=2.0, ki=4.0, kd=0.0, dt_s=0.02))
-    assert v.step(0.0, 5.0) == 1.0
-    assert v.step(5.0, 5.0) < 1.0
+    assert v.step(0.0, 0.0, 5.0) == 1.0
+    assert v.step(0.02, 5.0, 5.0) < 1.0
 
 
 def test_supervisor_eq40_by_hand() -> None:
@@ -96,7 +96,7 @@ def test_valve_channel_runs_every_second_step() -> None:
         def reset(self) -> None:
             pass
 
-        def step(self, r: float, y: float, t_s: float = 0.0) -> float:
+        def step(self, t_s: float, r: float, y: float) -> float:
             calls.append(y)
             return 0.5
 

@@ -35,7 +35,7 @@ def test_camacho_bordons_gain_by_hand() -> None:
     gpc = GPC(CB_MODEL, GPCSettings(Np=3, Nu=3, gamma=lam))
     # one step from rest at y = 0 with w = 0.1 (small: the constraints stay inactive);
     # from rest the free response is zero, so DU = K w
-    u = gpc.step(0.1, 0.0)
+    u = gpc.step(0.0, 0.1, 0.0)
     du_hand = K @ np.full(3, 0.1)
     assert u == pytest.approx(du_hand[0], abs=1e-12)
 
@@ -150,7 +150,7 @@ def test_box_closed_form_against_daqp() -> None:
 def test_gpc_output_always_within_limits(seq, Nu: int, pole: float) -> None:
     gpc = GPC(PAPER_EQ17, GPCSettings(Np=8, Nu=Nu, gamma=0.05, observer_pole=pole))
     for r, y in seq:
-        u = gpc.step(r, y)
+        u = gpc.step(0.0, r, y)
         assert 0.0 <= u <= 1.0
 
 
@@ -161,19 +161,16 @@ def test_fast_path_equals_the_qp() -> None:
         fast = GPC(PAPER_EQ17, GPCSettings(Np=8, Nu=Nu, gamma=0.3, observer_pole=0.8))
         for _ in range(300):
             r, y = float(rng.uniform(0, 10)), float(rng.uniform(0, 10))
-            saved = (list(fast._yp), list(fast._dup), fast.u_prev, fast._y_now)
+            saved = (list(fast._yp), list(fast._dup), fast.u_prev)
             fast._observe(y)
             du = solve_active_set(fast.qp(r)).x[0]          # the QP as data, in DU
-            fast._yp, fast._dup, fast.u_prev, fast._y_now = (list(saved[0]), list(saved[1]),
-                                                             saved[2], saved[3])
-            u = fast.step(r, y)                              # the closed form
+            fast._yp, fast._dup, fast.u_prev = list(saved[0]), list(saved[1]), saved[2]
+            u = fast.step(0.0, r, y)                           # the closed form
             assert u == pytest.approx(saved[2] + du, abs=1e-9)
 
 
 def test_settings_are_checked() -> None:
     with pytest.raises(ValueError, match=r"Nu \(3\) must not exceed Np \(2\)"):
         GPCSettings(Np=2, Nu=3)
-    with pytest.raises(ValueError, match="delay"):
-        GPCSettings(delay="late")
     with pytest.raises(ValueError, match="preview"):
         GPC(PAPER_EQ17, GPCSettings(preview=True))

@@ -1,6 +1,6 @@
 """Generalized predictive control for a CARIMA model, with input constraints (eqs 25-37).
 
-Symbols (NOTES.md §9): ``A``, ``B`` the ARX polynomials, ``d`` the delay,
+Symbols (docs/model.md §14): ``A``, ``B`` the ARX polynomials, ``d`` the delay,
 ``Atilde = A*Delta``, ``E_j``, ``G_j`` the Diophantine solutions, ``F1`` the
 Np x Nu step-response matrix, ``F2`` and ``G`` the free-response matrices,
 ``Np``, ``Nu`` the horizons, ``Gamma = gamma*I`` the control weights, ``DU`` the
@@ -8,11 +8,12 @@ future input increments, ``W`` the reference over the horizon.
 
 CARIMA model, with ``B_full = z^-(1+d) B`` (our ARX convention, eq 17):
 
-    Atilde(z^-1) y(k) = B_full(z^-1) Du(k) + xi(k)                       (eq 25)
-    1 = Atilde E_j + z^-j G_j,   H_j = E_j B_full                        (eqs 26-28)
-    y(k+j) = G_j y(k) + H_j Du(k+j)         (split into future and past Du)
-    Y = F1 DU + F2 DU_past + G Y_past                                     (eq 30)
-    J = (Y - W)'(Y - W) + DU' Gamma DU                                    (eq 31)
+    A(z^-1) y(k) = B_full(z^-1) u(k) + xi(k)                             (eq 25)
+    Atilde(z^-1) y(k) = B_full(z^-1) Du(k) + xi(k)                       (eq 26)
+    y(k+j) = G_j y(k) + H_j Du(k+j)         (split into future and past Du; eq 27)
+    1 = Atilde E_j + z^-j G_j,   H_j = E_j B_full                        (eq 28)
+    J = (Y - W)'(Y - W) + DU' Gamma DU                                    (eq 32)
+    Y = F1 DU + F2 DU_past + G Y_past                                     (eq 33)
     0 <= u(k+i) <= 1  <=>  C DU <= L,  C = [-C0; C0]                      (eqs 35-36)
 
 The QP ``min 1/2 DU'H DU + f'DU`` has ``H = 2(F1'F1 + Gamma)`` and
@@ -20,54 +21,52 @@ The QP ``min 1/2 DU'H DU + f'DU`` has ``H = 2(F1'F1 + Gamma)`` and
 constraints are a box; ``step`` solves that box form in closed form for
 ``Nu <= 2`` from precomputed matrices, ``qp`` gives the QP as data.
 
-Delay handling (NOTES.md §9): ``delay="standard"`` uses the model's delay and
-predicts from ``N1 = d + 1``; ``delay="paper"`` drops the delay from the
-controller's model and predicts from ``N1 = 1`` -- the reading under which the
-paper's Np = 1 overshoots by about 2 MPa (Figure 18).
+Delay handling (docs/model.md §14): the controller uses the model's delay and
+predicts from ``N1 = d + 1``, the first sample the present input can move.
 
-Noise (the motor PWM must not chatter on sensor noise): ``filter_tau_s`` runs
-the measurement through a first-order filter ``y_f = alpha y_f + (1 - alpha) y``
-and puts that filter into the controller's model (``A (1 - alpha z^-1)``,
-``(1 - alpha) B``), so the predictions account for its lag.
+Noise (the motor PWM must not chatter on sensor noise): the observer polynomial
+``T = (1 - observer_pole z^-1)^observer_order`` filters the past in the
+predictor (``y_f = y/T``, ``Du_f = Du/T``), so noise moves the input less; the
+response to the reference is unchanged.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from operator import mul
 
 import numpy as np
 
 from ehb.control.qp import QP, box2, solve_active_set, solve_box
-from ehb.ident.arx import ARXModel
+from ehb.lti import ARXModel
+
+#: the horizons' limits, checked by ``GPCSettings`` and by the CLI's ``--np``/``--nu``
+NP_MIN, NP_MAX = 1, 200
+NU_MIN, NU_MAX = 1, 5
 
 
 @dataclass(frozen=True)
 class GPCSettings:
     """Horizons, weights and options of one GPC channel.
 
+    The defaults are a generic channel with the paper's horizons (Np = 8,
+    Nu = 2, Figure 20); ehb's controllers use ``ehb.sim.controllers.MOTOR_GPC``
+    and ``VALVE_GPC``, which the CLI's help reads.
+
     Parameters
     ----------
     Np : int
-        Prediction horizon (number of predicted samples).
+        Prediction horizon (number of predicted samples), ``NP_MIN..NP_MAX``.
     Nu : int
-        Control horizon, 1..5, not more than ``Np``.
+        Control horizon, ``NU_MIN..NU_MAX``, not more than ``Np``.
     gamma : float
         Control weight: ``Gamma = gamma * I``.
-    delay : str
-        ``"standard"`` or ``"paper"`` (see the module notes).
     preview : bool
         Use the known future reference over the horizon (else it is held).
-    filter_tau_s : float
-        Measurement filter time constant, 0 for none.
     floor_mpa : float
         For log-pressure channels: pressures below it are taken as it.
-    monotone : str
-        ``"up"``: floor the free response at the present output (the motor
-        channel: the pump cannot lower the pressure); ``"down"``: cap it (the
-        valve); ``"none"``.
     observer_pole, observer_order : float, int
         The CARIMA observer polynomial ``T = (1 - pole z^-1)^order`` (pole 0:
         ``T = 1``). It filters the past in the predictor, so sensor noise moves
@@ -82,30 +81,21 @@ class GPCSettings:
     Np: int = 8
     Nu: int = 2
     gamma: float = 0.01
-    delay: str = "standard"
     preview: bool = False
-    filter_tau_s: float = 0.0
     floor_mpa: float = 0.05
-    monotone: str = "none"
     observer_pole: float = 0.0
     observer_order: int = 2
     hold_start: bool = False
 
     def __post_init__(self) -> None:
-        if self.monotone not in ("none", "up", "down"):
-            raise ValueError(f"monotone must be 'none', 'up' or 'down', got {self.monotone!r}")
-        if int(self.Np) != self.Np or not 1 <= self.Np <= 200:
-            raise ValueError(f"Np must be a whole number in 1..200, got {self.Np!r}")
-        if int(self.Nu) != self.Nu or not 1 <= self.Nu <= 5:
-            raise ValueError(f"Nu must be a whole number in 1..5, got {self.Nu!r}")
+        if int(self.Np) != self.Np or not NP_MIN <= self.Np <= NP_MAX:
+            raise ValueError(f"Np must be a whole number in {NP_MIN}..{NP_MAX}, got {self.Np!r}")
+        if int(self.Nu) != self.Nu or not NU_MIN <= self.Nu <= NU_MAX:
+            raise ValueError(f"Nu must be a whole number in {NU_MIN}..{NU_MAX}, got {self.Nu!r}")
         if self.Nu > self.Np:
             raise ValueError(f"Nu ({self.Nu}) must not exceed Np ({self.Np})")
         if not (math.isfinite(self.gamma) and self.gamma >= 0.0):
             raise ValueError(f"gamma must be a finite number >= 0, got {self.gamma!r}")
-        if self.delay not in ("standard", "paper"):
-            raise ValueError(f"delay must be 'standard' or 'paper', got {self.delay!r}")
-        if not (math.isfinite(self.filter_tau_s) and self.filter_tau_s >= 0.0):
-            raise ValueError(f"filter_tau_s must be >= 0, got {self.filter_tau_s!r}")
         if not self.floor_mpa > 0.0:
             raise ValueError(f"floor_mpa must be > 0, got {self.floor_mpa!r}")
         if not 0.0 <= self.observer_pole < 1.0:
@@ -134,7 +124,7 @@ def _series(num: np.ndarray, den: np.ndarray, n: int) -> np.ndarray:
 
 def diophantine(Atilde: np.ndarray, n: int,
                 T: np.ndarray | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """``E_j`` and ``G_j`` of ``T = Atilde E_j + z^-j G_j`` for j = 1..n (eq 26).
+    """``E_j`` and ``G_j`` of ``T = Atilde E_j + z^-j G_j`` for j = 1..n (eq 28).
 
     Recursively: ``E_j`` is the first j terms of ``T/Atilde``, and
     ``G_j = z^j (T - Atilde E_j)``. With ``T = 1`` this is the textbook
@@ -174,7 +164,7 @@ class Predictor:
 
 def predictor(model: ARXModel, Np: int, Nu: int, N1: int,
               T: np.ndarray | None = None) -> Predictor:
-    """The prediction matrices of ``model`` (eq 30) from the Diophantine solution.
+    """The prediction matrices of ``model`` (eq 33) from the Diophantine solution.
 
     ``T = Atilde E_j + z^-j G_j`` and ``E_j B_full = F1_j T + z^-j F2_j``, so
     ``y(k+j) = G_j y_f(k) + F2_j Du_f(k-1) + F1_j Du(k+j-1)`` (Clarke, Mohtadi
@@ -211,12 +201,6 @@ def predictor(model: ARXModel, Np: int, Nu: int, N1: int,
     return Predictor(F1, F2, G, N1, t)
 
 
-def with_filter(model: ARXModel, alpha: float) -> ARXModel:
-    """``model`` followed by the filter ``(1 - alpha) / (1 - alpha z^-1)``."""
-    A = np.convolve(model.A(), [1.0, -alpha])
-    return ARXModel(A[1:], (1.0 - alpha) * model.b, model.delay_samples, model.ts_s)
-
-
 class GPC:
     """One GPC channel: reference and measurement in, linearised input ``u`` out.
 
@@ -236,7 +220,7 @@ class GPC:
     --------
     >>> from ehb.ident import PAPER_EQ17
     >>> gpc = GPC(PAPER_EQ17, GPCSettings(Np=8, Nu=2))
-    >>> 0.0 <= gpc.step(8.0, 0.0) <= 1.0
+    >>> 0.0 <= gpc.step(0.0, 8.0, 0.0) <= 1.0
     True
     """
 
@@ -259,15 +243,10 @@ class GPC:
         """Use ``model`` from the next step on (self-tuning calls this)."""
         s = self.settings
         self.model = model
-        ctl = model if s.delay == "standard" else replace(model, delay_samples=0)
-        self.alpha = math.exp(-model.ts_s / s.filter_tau_s) if s.filter_tau_s > 0 else 0.0
-        if self.alpha > 0.0:
-            ctl = with_filter(ctl, self.alpha)
-        self.ctl_model = ctl
-        sg = ctl.static_gain() if abs(float(np.sum(ctl.A()))) > 1e-12 else 0.0
+        sg = model.static_gain() if abs(float(np.sum(model.A()))) > 1e-12 else 0.0
         self._gain = sg if math.isfinite(sg) else 0.0
-        N1 = ctl.delay_samples + 1
-        self.pred = predictor(ctl, s.Np, s.Nu, N1, s.T())
+        N1 = model.delay_samples + 1
+        self.pred = predictor(model, s.Np, s.Nu, N1, s.T())
         self._t_tail = self.pred.T[1:].tolist()
         F1, F2, G = self.pred.F1, self.pred.F2, self.pred.G
         Gamma = s.gamma * np.eye(s.Nu)
@@ -285,15 +264,13 @@ class GPC:
         self._hv = self.Hv.tolist()
         self._na1 = G.shape[1]
         self._nb = F2.shape[1]
-        self._fast = s.Nu <= 2 and not s.preview and s.monotone == "none"
+        self._fast = s.Nu <= 2 and not s.preview
 
     def reset(self) -> None:
         """Forget the past: the next step starts from rest at its measurement."""
         self._yp: list[float] = []
         self._dup = [0.0] * self._nb
-        self._y_now = 0.0
         self.u_prev = 0.0
-        self._yf: float | None = None
         self._t = 0.0
 
     # -- one step ------------------------------------------------------------------
@@ -304,10 +281,6 @@ class GPC:
 
     def _observe(self, pressure_mpa: float) -> None:
         yt = self._transform(pressure_mpa)
-        if self.alpha > 0.0:
-            yt = yt if self._yf is None else self.alpha * self._yf + (1.0 - self.alpha) * yt
-            self._yf = yt
-        self._y_now = yt
         tt = self._t_tail
         if not self._yp:
             # at rest: a flat past, filtered by T: y_f = y / T(1)
@@ -336,19 +309,8 @@ class GPC:
         return r
 
     def free_response(self) -> np.ndarray:
-        """``Y_free = F2 DU_past + G Y_past`` for the current past.
-
-        With ``monotone="up"`` it is floored at the present output: the pump's
-        check valves hold the pressure, so the motor channel's free response
-        cannot fall (the linear model would predict a decay after the motor
-        stops); ``"down"`` caps it for the valve, which cannot raise it.
-        """
-        yf = self.pred.F2 @ np.array(self._dup) + self.pred.G @ np.array(self._yp)
-        if self.settings.monotone == "up":
-            return np.maximum(yf, self._y_now)
-        if self.settings.monotone == "down":
-            return np.minimum(yf, self._y_now)
-        return yf
+        """``Y_free = F2 DU_past + G Y_past`` for the current past."""
+        return self.pred.F2 @ np.array(self._dup) + self.pred.G @ np.array(self._yp)
 
     def qp(self, pressure_ref_mpa: float) -> QP:
         """The current step's QP in DU as data (after ``_observe``)."""
@@ -360,7 +322,7 @@ class GPC:
         b = np.concatenate([np.full(s.Nu, self.u_prev), np.full(s.Nu, 1.0 - self.u_prev)])
         return QP(self.H, f, A, b)
 
-    def step(self, pressure_ref_mpa: float, pressure_mpa: float, t_s: float = 0.0) -> float:
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> float:
         """One control period at time ``t_s``; returns ``u(k)`` in [0, 1]."""
         self._t = t_s
         self._observe(pressure_mpa)

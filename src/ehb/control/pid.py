@@ -49,7 +49,7 @@ class PIDSettings:
 
 
 class PID:
-    """A PID law on (setpoint, measurement), output clamped to [0, 1].
+    """A PID law on (t, setpoint, measurement), output clamped to [0, 1].
 
     ``reverse=True`` makes the output rise when the measurement is above the
     setpoint (the release valve).
@@ -69,8 +69,8 @@ class PID:
         self._last: float | None = None
         self._deriv = 0.0
 
-    def update(self, setpoint: float, measurement: float) -> float:
-        """One step of the law; returns ``u`` in [0, 1]."""
+    def step(self, t_s: float, setpoint: float, measurement: float) -> float:
+        """One step of the law at ``t_s`` (unused: the law counts steps); ``u`` in [0, 1]."""
         s = self.settings
         e = self.sign * (setpoint - measurement)
         # derivative on measurement: -Kd*dy/dt (no kick on reference steps)
@@ -100,8 +100,8 @@ class MotorPID:
     def reset(self) -> None:
         self.pid.reset()
 
-    def step(self, pressure_ref_mpa: float, pressure_mpa: float, t_s: float = 0.0) -> float:
-        return self.pid.update(pressure_ref_mpa, pressure_mpa)
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> float:
+        return self.pid.step(t_s, pressure_ref_mpa, pressure_mpa)
 
 
 class ValvePI:
@@ -121,6 +121,7 @@ class ValvePI:
     def reset(self) -> None:
         self.pid.reset()
 
-    def step(self, pressure_ref_mpa: float, pressure_mpa: float, t_s: float = 0.0) -> float:
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> float:
         f = self.floor_mpa
-        return self.pid.update(math.log(max(pressure_ref_mpa, f)), math.log(max(pressure_mpa, f)))
+        return self.pid.step(t_s, math.log(max(pressure_ref_mpa, f)),
+                             math.log(max(pressure_mpa, f)))

@@ -1,4 +1,4 @@
-"""Self-tuning GPC: FFRLS updates the channel's model online (NOTES.md §5, §9).
+"""Self-tuning GPC: FFRLS updates the channel's model online (docs/model.md §12, §15).
 
 Every step of the active motor channel feeds the regressor
 ``phi(k) = [-y(k-1), -y(k-2), u(k-1-d), u(k-2-d)]`` and ``y(k)`` to an FFRLS
@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ehb.control.gpc import GPC, GPCSettings
-from ehb.ident.arx import ARXModel
-from ehb.ident.estimators import FFRLS
+from ehb.lti import ARXModel
+from ehb.rls import FFRLS
 
 
 @dataclass(frozen=True)
@@ -132,9 +132,9 @@ class SelfTuningGPC(GPC):
             self._since_recompute = 0
             self.set_model(ARXModel.from_theta(self.estimator.theta, m.na, d, m.ts_s))
 
-    def step(self, pressure_ref_mpa: float, pressure_mpa: float, t_s: float = 0.0) -> float:
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> float:
         self._learn(pressure_mpa)
-        u = super().step(pressure_ref_mpa, pressure_mpa, t_s)
+        u = super().step(t_s, pressure_ref_mpa, pressure_mpa)
         self._hist_y.append(pressure_mpa)
         self._hist_u.append(u)
         keep = self.stored.nb + self.stored.delay_samples + 2

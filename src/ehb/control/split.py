@@ -11,7 +11,7 @@ command is held. An inactive channel is reset and outputs zero.
 
 from __future__ import annotations
 
-from ehb.control.base import ChannelController, PwmCommand
+from ehb.control.base import ChannelController, PedalInput, PwmCommand
 from ehb.control.supervisor import HOLD, MOTOR, VALVE, ErrorDeadZone
 from ehb.maps import InputMap
 from ehb.ticks import whole_multiple
@@ -64,7 +64,9 @@ class MotorValveController:
         self._asks = 0
         self._asked = HOLD
 
-    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
+             pedal: PedalInput | None = None) -> PwmCommand:
+        """One motor period (the pedal is not used: pressure tracking only)."""
         mode = self.supervisor.mode(pressure_ref_mpa, pressure_mpa, self.mode)
         sup = self.supervisor
         if mode != self.mode and mode != HOLD and sup.confirm > 1:
@@ -76,14 +78,14 @@ class MotorValveController:
         else:
             self._asks, self._asked = 0, HOLD
         if mode == MOTOR:
-            um = self.motor.step(pressure_ref_mpa, pressure_mpa, t_s)
+            um = self.motor.step(t_s, pressure_ref_mpa, pressure_mpa)
         else:
             if self.mode == MOTOR:
                 self.motor.reset()
             um = 0.0
         if mode == VALVE:
             if self._k % self.valve_every == 0:
-                self._uv = self.valve.step(pressure_ref_mpa, pressure_mpa, t_s)
+                self._uv = self.valve.step(t_s, pressure_ref_mpa, pressure_mpa)
         else:
             if self.mode == VALVE:
                 self.valve.reset()

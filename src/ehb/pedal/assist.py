@@ -3,10 +3,12 @@
     um = 1                 while d1 > 10 mm/s and dmc > 8 mm            (eq 24)
     um = pressure tracking otherwise
 
-It wraps any controller of the library: ``update_pedal`` gives it the filtered
-travel and speed (from the Levant differentiator) before each step; while it
-fires, the motor runs at full PWM and the valve stays closed; when it stops,
-the wrapped controller is reset and tracks from there.
+It wraps any controller of the library. Each step receives the pedal chain's
+filtered travel and speed (the Levant differentiator's, as the ``pedal``
+argument of the controller contract, ``ehb.control.base``); while it fires,
+the motor runs at full PWM, the valve stays closed and the command says
+``brake_assist=True``; when it stops, the wrapped controller is reset and
+tracks from there. Without a pedal input it never fires.
 
 ``stop_at_reference`` (our addition, default on) also ends the assist once the
 measured pressure reaches the driver's reference: the differentiator's speed
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ehb.control.base import Controller, PwmCommand
+from ehb.control.base import Controller, PedalInput, PwmCommand
 
 
 @dataclass(frozen=True)
@@ -46,27 +48,20 @@ class BrakeAssist:
 
     def reset(self) -> None:
         self.inner.reset()
-        self.travel_mm = 0.0
-        self.speed_mm_s = 0.0
         self.active = False
-        self.first_trigger_s: float | None = None
 
-    def update_pedal(self, travel_mm: float, speed_mm_s: float) -> None:
-        """The latest filtered pedal travel (mm) and speed (mm/s)."""
-        self.travel_mm = travel_mm
-        self.speed_mm_s = speed_mm_s
-
-    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
+             pedal: PedalInput | None = None) -> PwmCommand:
         s = self.settings
-        fire = self.speed_mm_s > s.speed_mm_s and self.travel_mm > s.travel_mm
+        # um = 1 while d1 > 10 mm/s and dmc > 8 mm   (eq 24)
+        fire = (pedal is not None and pedal.speed_mm_s > s.speed_mm_s
+                and pedal.travel_mm > s.travel_mm)
         if fire and s.stop_at_reference and pressure_mpa >= pressure_ref_mpa:
             fire = False
         if fire:
-            if self.first_trigger_s is None:
-                self.first_trigger_s = t_s
             self.active = True
-            return PwmCommand(1.0, 0.0)
+            return PwmCommand(1.0, 0.0, brake_assist=True)
         if self.active:
             self.active = False
             self.inner.reset()          # the wrapped law starts afresh from here
-        return self.inner.step(t_s, pressure_ref_mpa, pressure_mpa)
+        return self.inner.step(t_s, pressure_ref_mpa, pressure_mpa, pedal)
