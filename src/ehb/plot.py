@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from ehb.sim.loop import SimResult  # noqa: E402
+from ehb.results import SimResult  # noqa: E402
 
 
 def plot_runs(results: Sequence[SimResult], title: str = "") -> Figure:

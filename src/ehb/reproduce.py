@@ -24,7 +24,7 @@ from typing import Any
 
 from ehb import __version__
 from ehb.experiments import gpc_figures, ident_figures, pedal_figures
-from ehb.experiments.gpc_figures import Experiment
+from ehb.experiments.claims import Experiment
 from ehb.io import write_csv, write_json
 from ehb.params import PlantParams
 from ehb.plot import plot_runs, save

@@ -14,7 +14,7 @@ the measured numbers and the paper's claims, each claim judged from the run.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -23,61 +23,18 @@ import numpy as np
 from ehb.control.gpc import GPCSettings
 from ehb.control.split import MotorValveController
 from ehb.control.supervisor import ErrorDeadZone
+from ehb.experiments.claims import Claim, Experiment
 from ehb.params import PlantParams
-from ehb.plant.model import Plant
+from ehb.results import SimResult
 from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC, gpc, make_controller
-from ehb.sim.loop import SimResult, simulate
+from ehb.sim.limits import time_optimal_t90
+from ehb.sim.loop import simulate
 from ehb.sim.maneuvers import Maneuver, make_maneuver
 from ehb.sim.metrics import compute_metrics
 
 #: the valve is kept out of pressurising-only runs: it may act only if the
 #: pressure exceeds the reference by half of it
 MOTOR_ONLY = ErrorDeadZone(km=0.0, kv=0.5)
-
-
-@dataclass
-class Claim:
-    """One statement of the paper, the number measured for it, and the verdict."""
-
-    name: str
-    paper: str
-    measured: Any
-    passed: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "paper": self.paper, "measured": self.measured,
-                "passed": bool(self.passed)}
-
-
-@dataclass
-class Experiment:
-    """What one figure's run produced."""
-
-    figure: str
-    title: str
-    files: list[str] = field(default_factory=list)
-    values: dict[str, Any] = field(default_factory=dict)
-    claims: list[Claim] = field(default_factory=list)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"figure": self.figure, "title": self.title, "files": self.files,
-                "values": self.values, "claims": [c.to_dict() for c in self.claims]}
-
-
-def time_optimal_t90(params: PlantParams, target_mpa: float) -> float:
-    """t90 of the physical limit: full motor PWM from rest until ``target_mpa``.
-
-    The plant is stepped at 1 ms with the motor at PWM 1 until the true pressure
-    first reaches 90 % of the target (what it does after that does not matter).
-    """
-    plant = Plant(params)
-    t, level = 0.0, 0.9 * target_mpa
-    while plant.pressure_mpa < level:
-        plant.advance(1.0, 0.0, 1)
-        t += plant.dt_s
-        if t > 10.0:
-            raise RuntimeError(f"full PWM does not reach {level:g} MPa within 10 s")
-    return t
 
 
 def _metrics(r: SimResult, m: Maneuver) -> dict[str, Any]:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ehb.experiments.gpc_figures import Claim, Experiment
+from ehb.experiments.claims import Claim, Experiment
 from ehb.ident import PAPER_EQ17, PAPER_EQ18_B, PAPER_EQ18_DELAY_S, PAPER_FIT_PERCENT
 from ehb.ident.bench import BenchSettings, run_bench
 from ehb.ident.hammerstein import find_steps

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ehb.experiments.gpc_figures import Claim, Experiment
+from ehb.experiments.claims import Claim, Experiment
 from ehb.params import PlantParams
 from ehb.pedal.assist import BrakeAssist
 from ehb.pedal.chain import pedal_chain
@@ -23,8 +23,9 @@ from ehb.pedal.filters import KalmanFilter2, LevantDifferentiator, run_filter, t
 from ehb.pedal.pfs import fit_springs, vbb_force_data, vbb_pressure, vbb_pressure_data
 from ehb.pedal.profiles import PEDAL_MANEUVERS
 from ehb.pedal.reference import GaussianMap
+from ehb.results import SimResult
 from ehb.sim.controllers import make_controller
-from ehb.sim.loop import SimResult, simulate
+from ehb.sim.loop import simulate
 from ehb.sim.maneuvers import make_maneuver
 from ehb.sim.metrics import compute_metrics
 
