@@ -1,4 +1,5 @@
-"""The closed loop: multi-rate scheduling, what the controller sees, the PID step."""
+"""The closed loop: multi-rate scheduling, what the controller sees, the PID step,
+plug-in plants through the plant contract."""
 
 from __future__ import annotations
 
@@ -6,7 +7,9 @@ import numpy as np
 import pytest
 
 from ehb.control import PwmCommand
+from ehb.control.base import PedalInput
 from ehb.params import PlantParams
+from ehb.plant import Plant, PlantReading, SensedPlant
 from ehb.sim import MANEUVERS, compute_metrics, make_maneuver, simulate
 from ehb.sim.controllers import CONTROLLERS, make_controller
 
@@ -35,7 +38,8 @@ class Spy:
     def reset(self) -> None:
         self.seen.clear()
 
-    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> PwmCommand:
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
+             pedal: PedalInput | None = None) -> PwmCommand:
         self.seen.append((t_s, pressure_ref_mpa, pressure_mpa))
         return PwmCommand(0.6, 0.0)
 
@@ -76,7 +80,7 @@ def test_every_maneuver_with_every_controller(maneuver: str, controller: str,
 
 
 def test_dead_zone_cuts_actuator_starts(params: PlantParams) -> None:
-    # eq 40's purpose (NOTES.md §10): fewer start-stops than the plain split range
+    # eq 40's purpose (docs/model.md §16): fewer start-stops than the plain split range
     m = make_maneuver("track")
     plain = compute_metrics(simulate(m, make_controller("pid", params), params), m)
     dz = compute_metrics(simulate(m, make_controller("pid-dz", params), params), m)
@@ -90,3 +94,69 @@ def test_slow_release_starts_from_initial_pressure(params: PlantParams) -> None:
     r = simulate(m, make_controller("pid-dz", params), params)
     assert r.pressure[0] == pytest.approx(7.0)
     assert compute_metrics(r, m).motor_starts == 0
+
+
+class Lag:
+    """A plant written from scratch: first-order lag, its reading the true pressure
+    rounded to 0.01 MPa; optionally reports the true pressure and a current."""
+
+    dt_s = 1e-3
+
+    def __init__(self, report: bool = False) -> None:
+        self.report = report
+        self.steps: list[tuple[float, float]] = []
+
+    def reset(self, pressure_mpa: float = 0.0) -> None:
+        self.p = pressure_mpa
+        self.steps.clear()
+
+    def step(self, motor_pwm: float, valve_pwm: float) -> float | PlantReading:
+        self.steps.append((motor_pwm, valve_pwm))
+        self.p += self.dt_s / 0.05 * (20.0 * motor_pwm - self.p) - 0.01 * valve_pwm * self.p
+        measured = round(self.p, 2)
+        return PlantReading(measured, self.p, 30.0 * motor_pwm) if self.report else measured
+
+
+def test_plug_in_plant_is_stepped_every_tick_and_its_reading_is_seen() -> None:
+    plant, spy = Lag(), Spy(0.01)
+    r = simulate(make_maneuver("step", duration_s=0.3), spy, plant=plant)
+    assert len(plant.steps) == 300 and set(plant.steps) == {(0.6, 0.0)}
+    # the controller saw the plant's own readings (no sensor added), the reset
+    # pressure at t = 0
+    k = np.arange(30) * 10
+    np.testing.assert_array_equal([s[2] for s in spy.seen], r.pressure_measured[k])
+    assert r.pressure_measured[0] == 0.0
+    np.testing.assert_array_equal(r.pressure_measured[1:], np.round(r.pressure_measured[1:], 2))
+    # a float reading is all it knows: pressure is the reading, the rest NaN
+    np.testing.assert_array_equal(r.pressure, r.pressure_measured)
+    assert np.all(np.isnan(r.motor_current)) and np.all(np.isnan(r.motor_speed))
+    assert np.isnan(r.hydraulic_work_j)
+
+
+def test_plug_in_plant_reports_true_pressure_and_current() -> None:
+    r = simulate(make_maneuver("step", duration_s=0.3), Spy(0.01), plant=Lag(report=True))
+    assert not np.array_equal(r.pressure, r.pressure_measured)
+    np.testing.assert_allclose(r.pressure, r.pressure_measured, atol=0.005 + 1e-12)
+    assert r.motor_current[0] == 0.0                    # at rest after the reset
+    np.testing.assert_array_equal(r.motor_current[1:], 30.0 * 0.6)
+
+
+def test_sensed_plant_through_the_contract_equals_the_library_loop() -> None:
+    # The tick-by-tick path and the chunked path run the same plant and sensor;
+    # with a noise-free sensor even the first reading agrees (0 MPa from rest),
+    # so the runs agree to the last bit.
+    p = PlantParams().replace(sensor={"pressure_noise_mpa": 0.0})
+    m = make_maneuver("track")
+    fast = simulate(m, make_controller("pid-dz", p), p, seed=4)
+    plug = simulate(m, make_controller("pid-dz", p), plant=SensedPlant(p, seed=4))
+    for name in ("pressure", "pressure_measured", "motor_pwm", "valve_pwm"):
+        np.testing.assert_array_equal(getattr(plug, name), getattr(fast, name), err_msg=name)
+    np.testing.assert_array_equal(plug.motor_current, fast.motor_current)
+
+
+def test_library_plant_object_takes_the_fast_path(params: PlantParams) -> None:
+    m = make_maneuver("step", duration_s=0.5)
+    a = simulate(m, make_controller("pid", params), params, seed=2)
+    b = simulate(m, make_controller("pid", params), seed=2, plant=Plant(params, compiled=False))
+    np.testing.assert_allclose(b.pressure, a.pressure, rtol=1e-10, atol=1e-9)
+    assert np.isfinite(b.hydraulic_work_j) and np.all(np.isfinite(b.motor_speed))

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from ehb.params import PlantParams
-from ehb.plant import Plant
+from ehb.plant import Plant, PlantTrace
 from ehb.plant import kernel as K
 from ehb.plant.continuous import rhs
 
@@ -57,15 +57,16 @@ def test_release_matches_solve_ivp(params: PlantParams) -> None:
     p = _no_delays(params)
     plant = Plant(p)
     plant.reset(pressure_mpa=8.0)
-    out = K.empty_outputs(800)
-    plant.advance_into(0.0, 1.0, 800, out, 0)
-    k0 = int(np.argmax(out[:, K.O_X] >= 1.0))
+    trace = PlantTrace(800)
+    plant.advance_into(0.0, 1.0, 800, trace, 0)
+    y, ph = trace.pressure_mpa * 1e6, trace.hose_pressure_mpa * 1e6     # Pa, as rhs
+    k0 = int(np.argmax(trace.valve_position >= 1.0))
     t = np.arange(k0, 800) * 1e-3
-    s0 = [0.0, out[k0, K.O_PH], out[k0, K.O_Y]]
+    s0 = [0.0, ph[k0], y[k0]]
     sol = solve_ivp(rhs, (t[0], t[-1]), s0, method="Radau", t_eval=t, args=(0.0, 1.0, p),
                     rtol=1e-8, atol=[1e-6, 1e-2, 1e-2])
     assert sol.success
-    err = np.abs(out[k0:, K.O_Y] - sol.y[2]) * 1e-6
+    err = np.abs(y[k0:] - sol.y[2]) * 1e-6
     assert np.max(err) < 0.005 * 8.0
 
 
@@ -77,6 +78,32 @@ def test_compiled_and_plain_python_agree(params: PlantParams) -> None:
     y_jit = _run(Plant(params, compiled=True), short)
     y_py = _run(Plant(params, compiled=False), short)
     np.testing.assert_allclose(y_jit, y_py, rtol=1e-10, atol=1e-9)
+
+
+@pytest.mark.parametrize("change", [
+    {"motor": {"drive_quadrants": 1}},                         # single-switch drive
+    {"wheel": {"pv_nonlinear": 1}},                            # soft P-V law
+    {"line": {"tube_delay_s": 0.0}, "wheel": {"gap_delay_s": 0.0}},   # no delay buffers
+])
+def test_compiled_and_plain_python_agree_on_every_output(change: dict) -> None:
+    # every output and the energies, on the kernel's other branches
+    if not K.HAVE_NUMBA:
+        pytest.skip("numba not installed: only the plain kernel exists")
+    p = PlantParams().replace(**change)
+    short = [(um, uv, n // 5) for um, uv, n in PROFILE]
+    runs = []
+    for compiled in (True, False):
+        plant, trace = Plant(p, compiled=compiled), PlantTrace(sum(n for *_, n in short))
+        row = 0
+        for um, uv, n in short:
+            plant.advance_into(um, uv, n, trace, row)
+            row += n
+        runs.append((trace.chunk(), plant.motor_energy_j, plant.hydraulic_work_j))
+    (cj, ej, wj), (cp, ep, wp) = runs
+    for name in cj.__dataclass_fields__:
+        np.testing.assert_allclose(getattr(cj, name), getattr(cp, name), rtol=1e-10,
+                                   atol=1e-9, err_msg=name)
+    assert ej == pytest.approx(ep, rel=1e-10) and wj == pytest.approx(wp, rel=1e-10)
 
 
 _plants = {q: Plant(PlantParams().replace(motor={"drive_quadrants": q})) for q in (1, 2)}

@@ -26,8 +26,7 @@ import numpy as np
 
 from ehb.ident.data import Dataset
 from ehb.params import PlantParams
-from ehb.plant import kernel as K
-from ehb.plant.model import Plant
+from ehb.plant import Plant, PlantLike, PlantTrace, as_reading
 from ehb.plant.sensors import PressureSensor
 
 MOTOR_LEVELS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8,
@@ -59,67 +58,135 @@ class BenchSettings:
                 raise ValueError(f"bench {name} must be PWM levels in (0, 1]")
 
 
-class _Recorder:
-    """Steps the plant in whole ticks and keeps the commands and true pressure."""
+class _Rig:
+    """The bench's recorder: applies PWM commands for whole ticks, keeps the
+    commands and the record, and says what pressure the plan's decisions see
+    (``level``, MPa)."""
 
-    def __init__(self, plant: Plant) -> None:
-        self.plant = plant
+    def __init__(self, dt_s: float, level: float) -> None:
+        self.dt_s = dt_s
+        self.level = level
         self.um: list[np.ndarray] = []
         self.uv: list[np.ndarray] = []
-        self.y: list[np.ndarray] = []
-        self._out = K.empty_outputs(20000)
 
-    def run(self, um: float, uv: float, seconds: float) -> float:
-        n = round(seconds / self.plant.dt_s)
-        while n > 0:
-            m = min(n, self._out.shape[0])
-            self.plant.advance_into(um, uv, m, self._out, 0)
-            self.um.append(np.full(m, um))
-            self.uv.append(np.full(m, uv))
-            self.y.append(self._out[:m, K.O_Y] * 1e-6)
-            n -= m
-        return self.plant.pressure_mpa
+    def _ticks(self, um: float, uv: float, n: int) -> float:
+        """Run ``n`` ticks at these duties; the decision pressure after the last."""
+        raise NotImplementedError
+
+    def measured(self) -> np.ndarray:
+        """The recorded pressure of ticks 0 .. n (tick 0: before the first command)."""
+        raise NotImplementedError
+
+    def run(self, um: float, uv: float, seconds: float) -> None:
+        n = round(seconds / self.dt_s)
+        if n > 0:
+            self.um.append(np.full(n, um))
+            self.uv.append(np.full(n, uv))
+            self.level = self._ticks(um, uv, n)
 
     def until(self, um: float, pressure_mpa: float, limit_s: float, every_s: float) -> None:
         """Run the motor at ``um`` until the pressure reaches ``pressure_mpa``."""
         t = 0.0
-        while self.plant.pressure_mpa < pressure_mpa and t < limit_s - 1e-9:
+        while self.level < pressure_mpa and t < limit_s - 1e-9:
             self.run(um, 0.0, every_s)
             t += every_s
 
 
-def run_bench(params: PlantParams | None = None,
-              settings: BenchSettings | None = None) -> Dataset:
-    """Run both experiments; the 1 kHz record as the bench's sensor saw it."""
-    params = params if params is not None else PlantParams()
+class _LibraryRig(_Rig):
+    """The library plant, advanced a whole command at a time; its seeded sensor
+    converts the true pressure afterwards. Decisions see the true pressure."""
+
+    def __init__(self, plant: Plant, sensor: PressureSensor) -> None:
+        self.plant = plant
+        self.sensor = sensor
+        self._y = [np.array([plant.pressure_mpa])]      # true pressure of ticks 0 .. k
+        super().__init__(plant.dt_s, plant.pressure_mpa)
+
+    def _ticks(self, um: float, uv: float, n: int) -> float:
+        trace = PlantTrace(n)
+        self.plant.advance_into(um, uv, n, trace, 0)
+        self._y.append(trace.pressure_mpa)
+        return self.plant.pressure_mpa
+
+    def measured(self) -> np.ndarray:
+        return self.sensor.measure(np.concatenate(self._y))
+
+
+class _PlantLikeRig(_Rig):
+    """Any plant meeting the contract, stepped tick by tick; its readings are the
+    record, and what decisions see."""
+
+    def __init__(self, plant: PlantLike, pressure_mpa: float) -> None:
+        self.plant = plant
+        self._readings = [pressure_mpa]
+        super().__init__(plant.dt_s, pressure_mpa)
+
+    def _ticks(self, um: float, uv: float, n: int) -> float:
+        for _ in range(n):
+            self._readings.append(as_reading(self.plant.step(um, uv)).pressure_mpa)
+        return self._readings[-1]
+
+    def measured(self) -> np.ndarray:
+        return np.array(self._readings, dtype=float)
+
+
+def run_bench(params: PlantParams | None = None, settings: BenchSettings | None = None,
+              *, plant: Plant | PlantLike | None = None) -> Dataset:
+    """Run the experiment plan; the 1 kHz record as the bench's sensor saw it.
+
+    Parameters
+    ----------
+    params : PlantParams, optional
+        The library plant and its pressure sensor (ignored when ``plant`` is given).
+    settings : BenchSettings, optional
+        The experiment plan (default: the paper's).
+    plant : Plant or PlantLike, optional
+        ``None``: a library :class:`~ehb.plant.Plant` on ``params``; a library
+        ``Plant`` runs with the library's pressure sensor seeded with
+        ``settings.seed``. Any other object meeting :class:`~ehb.plant.PlantLike`
+        is reset to 0 MPa and stepped tick by tick; its readings are the record
+        (ehb adds no sensor), the first row is the 0 MPa it was reset to.
+
+    Decisions of the plan ("run the motor until the pressure reaches X", the
+    safety limit) use what the bench reads: a plug-in plant's reading, as on a
+    real bench. The library plant's bench decides on its true pressure, as it
+    always has: on the noisy reading, the default plan with seeds 0 and 1
+    would stop one 20 ms block earlier, and the record and the models
+    identified from it would change.
+    """
     s = settings if settings is not None else BenchSettings()
-    plant = Plant(params)
-    rec = _Recorder(plant)
-    y0 = plant.pressure_mpa
+    rig: _Rig
+    if plant is None or isinstance(plant, Plant):
+        lib = plant if plant is not None else Plant(params)
+        lib.reset(0.0)
+        sensor = PressureSensor(lib.params.sensor, lib.dt_s, np.random.default_rng(s.seed))
+        rig = _LibraryRig(lib, sensor)
+    else:
+        plant.reset(0.0)
+        rig = _PlantLikeRig(plant, 0.0)
     for level in s.motor_levels:
-        rec.run(0.0, 0.0, s.rest_s)
-        rec.until(level, s.max_pressure_mpa, limit_s=s.step_s, every_s=0.02)
-        rec.run(0.0, 1.0, s.release_s)
+        rig.run(0.0, 0.0, s.rest_s)
+        rig.until(level, s.max_pressure_mpa, limit_s=s.step_s, every_s=0.02)
+        rig.run(0.0, 1.0, s.release_s)
     for level in s.valve_levels:
-        rec.until(1.0, s.release_from_mpa, limit_s=3.0, every_s=0.02)
-        rec.run(0.0, 0.0, s.rest_s)
-        rec.run(0.0, level, s.step_s)
-        rec.run(0.0, 1.0, s.release_s)
+        rig.until(1.0, s.release_from_mpa, limit_s=3.0, every_s=0.02)
+        rig.run(0.0, 0.0, s.rest_s)
+        rig.run(0.0, level, s.step_s)
+        rig.run(0.0, 1.0, s.release_s)
     rng = np.random.default_rng(s.seed + 500)
     for _ in range(s.prbs_runs if s.prbs_s > 0 else 0):
-        rec.until(1.0, s.release_from_mpa, limit_s=3.0, every_s=0.02)
-        rec.run(0.0, 0.0, s.rest_s)
+        rig.until(1.0, s.release_from_mpa, limit_s=3.0, every_s=0.02)
+        rig.run(0.0, 0.0, s.rest_s)
         elapsed = 0.0
         level = s.prbs_level
         while elapsed < s.prbs_s - 1e-9:
             hold = 0.02 * int(rng.integers(1, 6))       # 20-100 ms
-            rec.run(0.0, level, hold)
+            rig.run(0.0, level, hold)
             level = 0.0 if level > 0 else s.prbs_level
             elapsed += hold
-        rec.run(0.0, 1.0, s.release_s)
-    y_true = np.concatenate([[y0], *rec.y])
-    um = np.concatenate([*rec.um, rec.um[-1][-1:]])
-    uv = np.concatenate([*rec.uv, rec.uv[-1][-1:]])
-    sensor = PressureSensor(params.sensor, plant.dt_s, np.random.default_rng(s.seed))
-    t = np.arange(y_true.size) * plant.dt_s
-    return Dataset(t, um, uv, sensor.measure(y_true), source="virtual bench")
+        rig.run(0.0, 1.0, s.release_s)
+    pressure = rig.measured()
+    um = np.concatenate([*rig.um, rig.um[-1][-1:]])
+    uv = np.concatenate([*rig.uv, rig.uv[-1][-1:]])
+    t = np.arange(pressure.size) * rig.dt_s
+    return Dataset(t, um, uv, pressure, source="virtual bench")

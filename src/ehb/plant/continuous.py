@@ -7,7 +7,7 @@ since ``solve_ivp`` has none. State ``[w, pH, y]`` in rad/s and Pa.
 
 ``linearise`` gives the Jacobian of the pressurising stage (motor running, valve
 closed) and so the plant's continuous poles, which identification then finds
-at 10 ms as the ARX poles of eq 17 (NOTES.md §4, §6).
+at 10 ms as the ARX poles of eq 17 (docs/model.md §8, §11).
 """
 
 from __future__ import annotations

@@ -1,114 +1,244 @@
 """The plant's inner integration step, written once for numba and plain Python.
 
 One call advances the plant by ``n_ticks`` plant ticks at constant PWM commands,
-each tick split into ``n_sub`` substeps of length ``h``. Per substep:
+each tick split into ``n_sub`` substeps of length ``h``. Per substep, one small
+function for each part (each compiled into the caller by numba, each plain
+Python in ``advance_py``):
 
-* motor (eq 1) and pump (eq 2): semi-implicit Euler on the speed ``w`` with the
-  back-EMF damping implicit; static (breakaway) and Coulomb friction; the rotor
-  sticks at ``w = 0`` until ``Cemf*Im`` exceeds breakaway plus the pump load.
-  A half-bridge drive (default, eq 1 as printed) lets the current reverse and
-  brake the motor; a single-switch drive (``drive_quadrants = 1``) clamps it at
-  zero, so the motor coasts when the PWM drops.
-* brake tube (eq 3): pump flow reaches the hose node after the tube and pad-gap
-  delays (ring buffer, whole substeps). The paper's eq 5 delays the flow *into*
-  the wheel cylinder; a pure delay on that pressure-driven flow is a delayed
-  feedback loop, unstable with a stiff hose, so we delay the pump flow instead:
-  the same input-to-pressure dead time (inferred, see NOTES.md §2).
-* valve 6 (eq 6): a PWM carrier of ``n_period`` substeps; the duty is latched at
-  each period start (a timer's shadow register), a zero command switches off at
-  once. The coil current is integrated exactly for the piecewise-constant
-  voltage; the armature engages above the pull-in and releases below the
-  drop-out current (hysteresis) and travels at a finite stroke speed. Its effect
-  on the circuit is delayed by the tube delay (the release wave travels the tube).
-* hose node ``pH`` and wheel cylinder ``y`` (eqs 4, 5, 7): a linear 2x2 backward
-  Euler step, with the orifice flow ``Kv*x*pH^theta`` linearised as a secant
-  conductance. It is an M-matrix, so pressures stay non-negative for any input.
+* ``pump_node``, ``motor`` (eqs 1-2): semi-implicit Euler on the speed ``w`` with
+  the back-EMF damping implicit; static (breakaway) and Coulomb friction; the
+  rotor sticks at ``w = 0`` until ``Cemf*Im`` exceeds breakaway plus the pump
+  load. A half-bridge drive (default, eq 1 as printed) lets the current
+  reverse and brake the motor; a single-switch drive (``drive_quadrants = 1``)
+  clamps it at zero, so the motor coasts when the PWM drops.
+* ``delay_line``, brake tube (eq 3): pump flow reaches the hose node after the
+  tube and pad-gap delays (ring buffer, whole substeps). The paper's eq 5 delays
+  the flow *into* the wheel cylinder; a pure delay on that pressure-driven flow
+  is a delayed feedback loop, unstable with a stiff hose, so we delay the pump
+  flow instead: the same input-to-pressure dead time (inferred, see docs/model.md §4).
+* ``valve_coil``, ``armature``, valve 6 (eq 6): a PWM carrier of ``n_period``
+  substeps; the duty is latched at each period start (a timer's shadow
+  register), a zero command switches off at once. The coil current is
+  integrated exactly for the piecewise-constant voltage; the armature engages
+  above the pull-in and releases below the drop-out current (hysteresis) and
+  travels at a finite stroke speed. Its effect on the circuit is delayed by the
+  tube delay (the release wave travels the tube).
+* ``hydraulics``, hose node ``pH`` and wheel cylinder ``y`` (eqs 4, 5, 7): a
+  linear 2x2 backward Euler step, with the orifice flow ``Kv*x*pH^theta``
+  linearised as a secant conductance. It is an M-matrix, so pressures stay
+  non-negative for any input.
+* ``write_outputs``: one row per tick.
 
-State vector ``X`` (see ``S_*``), packed parameters ``P`` (see ``P_*``), output
-rows ``O_*`` written into ``out[row0 + k, :]`` for tick ``k`` (end-of-tick values
-for states, tick means for current, power and flow).
+State vector ``X`` (``layout.State``), packed parameters ``P``
+(``layout.Param``), output row ``out[row0 + k, :]`` for tick ``k``
+(``layout.Output``: end-of-tick values for states, tick means for current,
+power and flow), all SI. Symbols as in ``ehb.plant.layout``.
 """
 
 from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
-import numpy as np
+from ehb.plant.layout import Output, Param, State
 
-# packed parameter indices
-(P_VS, P_RM, P_CE, P_KF, P_TC, P_TB, P_JM, P_D, P_ETA, P_KPL, P_RT, P_RH, P_CH,
- P_CW, P_KLW, P_PVNL, P_VSOFT, P_PSOFT, P_KV, P_THETA, P_TAUC, P_IPULL, P_IDROP,
- P_TOPEN, P_TCLOSE, P_PCOIL, P_H, P_NSUB, P_NPERIOD, P_NDQ, P_NDX, P_QUAD) = range(32)
-N_P = 32
+_F = TypeVar("_F", bound=Callable[..., Any])
 
-# state indices
-(S_W, S_PH, S_Y, S_I, S_X, S_STUCK, S_DUTY, S_KC, S_EMOT, S_EVAL, S_WHYD, S_IQ, S_IX,
- S_ENG) = range(14)
-N_S = 14
+_USE_NUMBA = os.environ.get("EHB_NO_NUMBA", "") in ("", "0")
 
-# output columns
-O_Y, O_PH, O_W, O_IM, O_PMOT, O_PVAL, O_X, O_QP = range(8)
-N_O = 8
+
+def _jitable(fn: _F) -> _F:
+    """Mark a part of the step: plain Python here, compiled into a jitted caller."""
+    if not _USE_NUMBA:
+        return fn
+    try:
+        from numba.extending import register_jitable
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return fn
+    return register_jitable(fn)
+
+
+@_jitable
+def pump_node(pH: float, w: float, D: float, kpl: float, RT: float) -> tuple[float, float]:
+    """Pump outlet pressure ``pTi`` and delivery ``q`` at speed ``w`` (eqs 2-3)."""
+    # pTi = pH + RT*q,  q = D*w - kleak*pTi   (eq 2-3, pump node of no volume)
+    pTi = (pH + RT * D * w) / (1.0 + RT * kpl)
+    q = D * w - kpl * pTi
+    if q < 0.0:                # outlet check valve closed
+        q = 0.0
+        pTi = pH
+    return pTi, q
+
+
+@_jitable
+def motor(w: float, stuck: bool, V: float, Tload: float, Rm: float, Ce: float, kf: float,
+          bm: float, Tc: float, Tb: float, Jm: float, h: float,
+          two_q: bool) -> tuple[float, bool, float]:
+    """One substep of the motor (eq 1): new speed, whether it sticks, current."""
+    if stuck:
+        Im_stall = V / Rm
+        if Ce * Im_stall > Tb + Tload:
+            stuck = False
+    if stuck:
+        w = 0.0
+    else:
+        if two_q or V > Ce * w:
+            # Jm dw/dt = Cemf*(V - Cemf*w)/Rm - kfric*w - Tc - Tload   (eq 1)
+            w = (Jm * w + h * (Ce * V / Rm - Tc - Tload)) / (Jm + h * bm)
+        else:
+            w = (Jm * w - h * (Tc + Tload)) / (Jm + h * kf)
+        if w <= 0.0:
+            w = 0.0
+            stuck = True
+    Im = (V - Ce * w) / Rm
+    if Im < 0.0 and not two_q:
+        Im = 0.0
+    return w, stuck, Im
+
+
+@_jitable
+def delay_line(buf: Any, pos: int, n: int, value: float) -> tuple[float, int]:
+    """A pure delay of ``n`` substeps (ring buffer ``buf``): push, return the oldest."""
+    if n == 0:
+        return value, pos
+    oldest = buf[pos]
+    buf[pos] = value
+    pos += 1
+    if pos == n:
+        pos = 0
+    return oldest, pos
+
+
+@_jitable
+def valve_coil(i: float, duty: float, kc: int, uv: float, Tv: float, h: float,
+               tauc: float, Eh: float, n_period: int) -> tuple[float, float, int, float]:
+    """One substep of valve 6's carrier and coil: current, latched duty, carrier
+    position, and the fraction ``on`` of the substep the coil was switched on."""
+    if kc == 0:
+        duty = uv              # latched at the period start
+    if uv == 0.0:
+        duty = 0.0             # switching off needs no wait
+    on = (duty * Tv - kc * h) / h
+    if on >= 1.0:
+        i = 1.0 + (i - 1.0) * Eh
+        on = 1.0
+    elif on <= 0.0:
+        i = i * Eh
+        on = 0.0
+    else:
+        t1 = on * h
+        i = 1.0 + (i - 1.0) * math.exp(-t1 / tauc)
+        i = i * math.exp(-(h - t1) / tauc)
+    kc += 1
+    if kc == n_period:
+        kc = 0
+    return i, duty, kc, on
+
+
+@_jitable
+def armature(x: float, engaged: bool, i: float, ipull: float, idrop: float, h: float,
+             topen: float, tclose: float) -> tuple[float, bool]:
+    """One substep of the armature: pull-in/drop-out hysteresis, finite stroke speed."""
+    if i >= ipull:
+        engaged = True
+    elif i <= idrop:
+        engaged = False
+    if engaged:
+        x = min(1.0, x + h / topen)
+    else:
+        x = max(0.0, x - h / tclose)
+    return x, engaged
+
+
+@_jitable
+def hydraulics(pH: float, y: float, q_in: float, x_eff: float, a: float, c: float,
+               klw: float, h: float, Cw_lin: float, pv_nl: bool, Vsoft: float, psoft: float,
+               Kv: float, theta: float) -> tuple[float, float]:
+    """Hose node and wheel cylinder (eqs 4, 5, 7), one backward Euler substep."""
+    Cw = Cw_lin
+    if pv_nl:
+        Cw += Vsoft / psoft * math.exp(-y / psoft)
+    # orifice Q = Cv*av*x*pH^theta as conductance g*pH   (eq 6)
+    g = Kv * x_eff * max(pH, 1.0) ** (theta - 1.0) if x_eff > 0.0 else 0.0
+    b = Cw / h
+    A11 = a + c + g
+    A22 = b + c + klw
+    r1 = a * pH + q_in
+    r2 = b * y
+    det = A11 * A22 - c * c
+    return (r1 * A22 + c * r2) / det, (A11 * r2 + c * r1) / det
+
+
+@_jitable
+def write_outputs(out: Any, row: int, y: float, pH: float, w: float, x: float,
+                  mean_im: float, mean_pm: float, mean_pv: float, mean_qp: float) -> None:
+    """One tick's output row: end-of-tick states and tick means."""
+    out[row, Output.Y] = y
+    out[row, Output.PH] = pH
+    out[row, Output.W] = w
+    out[row, Output.IM] = mean_im
+    out[row, Output.PMOT] = mean_pm
+    out[row, Output.PVAL] = mean_pv
+    out[row, Output.X] = x
+    out[row, Output.QP] = mean_qp
 
 
 def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
              n_ticks: int, out: Any, row0: int) -> None:  # pragma: no cover - jit
-    Vs = P[P_VS]
-    Rm = P[P_RM]
-    Ce = P[P_CE]
-    kf = P[P_KF]
-    Tc = P[P_TC]
-    Tb = P[P_TB]
-    Jm = P[P_JM]
-    D = P[P_D]
-    eta = P[P_ETA]
-    kpl = P[P_KPL]
-    RT = P[P_RT]
-    RH = P[P_RH]
-    Ch = P[P_CH]
-    Cw_lin = P[P_CW]
-    klw = P[P_KLW]
-    pv_nl = P[P_PVNL] > 0.5
-    Vsoft = P[P_VSOFT]
-    psoft = P[P_PSOFT]
-    Kv = P[P_KV]
-    theta = P[P_THETA]
-    tauc = P[P_TAUC]
-    ipull = P[P_IPULL]
-    idrop = P[P_IDROP]
-    topen = P[P_TOPEN]
-    tclose = P[P_TCLOSE]
-    Pcoil = P[P_PCOIL]
-    h = P[P_H]
-    n_sub = int(P[P_NSUB])
-    n_period = int(P[P_NPERIOD])
-    ndq = int(P[P_NDQ])
-    ndx = int(P[P_NDX])
-    two_q = P[P_QUAD] > 1.5           # half-bridge: the current may reverse (eq 1)
+    Vs = P[Param.VS]
+    Rm = P[Param.RM]
+    Ce = P[Param.CE]
+    kf = P[Param.KF]
+    Tc = P[Param.TC]
+    Tb = P[Param.TB]
+    Jm = P[Param.JM]
+    D = P[Param.D]
+    eta = P[Param.ETA]
+    kpl = P[Param.KPL]
+    RT = P[Param.RT]
+    Cw_lin = P[Param.CW]
+    klw = P[Param.KLW]
+    pv_nl = P[Param.PVNL] > 0.5
+    Vsoft = P[Param.VSOFT]
+    psoft = P[Param.PSOFT]
+    Kv = P[Param.KV]
+    theta = P[Param.THETA]
+    tauc = P[Param.TAUC]
+    ipull = P[Param.IPULL]
+    idrop = P[Param.IDROP]
+    topen = P[Param.TOPEN]
+    tclose = P[Param.TCLOSE]
+    Pcoil = P[Param.PCOIL]
+    h = P[Param.H]
+    n_sub = int(P[Param.NSUB])
+    n_period = int(P[Param.NPERIOD])
+    ndq = int(P[Param.NDQ])
+    ndx = int(P[Param.NDX])
+    two_q = P[Param.QUAD] > 1.5       # half-bridge: the current may reverse (eq 1)
 
     Tv = n_period * h
     Eh = math.exp(-h / tauc)
-    c = 1.0 / RH
-    a = Ch / h
+    c = 1.0 / P[Param.RH]
+    a = P[Param.CH] / h
     V = Vs * um                       # PWM-averaged armature voltage (20 kHz class carrier)
     bm = kf + Ce * Ce / Rm            # viscous + back-EMF damping while conducting
 
-    w = X[S_W]
-    pH = X[S_PH]
-    y = X[S_Y]
-    i = X[S_I]
-    x = X[S_X]
-    stuck = X[S_STUCK] > 0.5
-    duty = X[S_DUTY]
-    kc = int(X[S_KC])
-    iq = int(X[S_IQ])
-    ix = int(X[S_IX])
-    engaged = X[S_ENG] > 0.5
-    Emot = X[S_EMOT]
-    Eval = X[S_EVAL]
-    Whyd = X[S_WHYD]
+    w = X[State.W]
+    pH = X[State.PH]
+    y = X[State.Y]
+    i = X[State.I]
+    x = X[State.X]
+    stuck = X[State.STUCK] > 0.5
+    duty = X[State.DUTY]
+    kc = int(X[State.KC])
+    iq = int(X[State.IQ])
+    ix = int(X[State.IX])
+    engaged = X[State.ENG] > 0.5
+    Emot = X[State.EMOT]
+    Eval = X[State.EVAL]
+    Whyd = X[State.WHYD]
 
     for k in range(n_ticks):
         sum_im = 0.0
@@ -116,33 +246,11 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
         sum_pv = 0.0
         sum_qp = 0.0
         for _ in range(n_sub):
-            # ---- motor and pump (eqs 1-2) ----
-            # pTi = pH + RT*q,  q = D*w - kleak*pTi   (eq 2-3, pump node of no volume)
-            pTi = (pH + RT * D * w) / (1.0 + RT * kpl)
-            q = D * w - kpl * pTi
-            if q < 0.0:                # outlet check valve closed
-                q = 0.0
-                pTi = pH
+            # motor and pump (eqs 1-2)
+            pTi, q = pump_node(pH, w, D, kpl, RT)
             Tload = D * pTi / eta       # Tload = D*pTi/eta_mech   (eq 2)
-            if stuck:
-                Im_stall = V / Rm
-                if Ce * Im_stall > Tb + Tload:
-                    stuck = False
-            if stuck:
-                w = 0.0
-            else:
-                if two_q or V > Ce * w:
-                    # Jm dw/dt = Cemf*(V - Cemf*w)/Rm - kfric*w - Tc - Tload   (eq 1)
-                    w = (Jm * w + h * (Ce * V / Rm - Tc - Tload)) / (Jm + h * bm)
-                else:
-                    w = (Jm * w - h * (Tc + Tload)) / (Jm + h * kf)
-                if w <= 0.0:
-                    w = 0.0
-                    stuck = True
-            Im = (V - Ce * w) / Rm
-            if Im < 0.0 and not two_q:
-                Im = 0.0
-            q = D * w - kpl * pTi
+            w, stuck, Im = motor(w, stuck, V, Tload, Rm, Ce, kf, bm, Tc, Tb, Jm, h, two_q)
+            q = D * w - kpl * pTi       # the delivery at the new speed
             if q < 0.0:
                 q = 0.0
             Emot += V * Im * h
@@ -150,97 +258,41 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
             sum_im += Im
             sum_pm += V * Im
             sum_qp += q
-            # ---- tube and pad-gap delay (eqs 3, 5) ----
-            if ndq > 0:
-                q_arr = bufq[iq]
-                bufq[iq] = q
-                iq += 1
-                if iq == ndq:
-                    iq = 0
-            else:
-                q_arr = q
-            # ---- valve 6: carrier, coil, armature (eq 6) ----
-            if kc == 0:
-                duty = uv              # latched at the period start
-            if uv == 0.0:
-                duty = 0.0             # switching off needs no wait
-            on = (duty * Tv - kc * h) / h
-            if on >= 1.0:
-                i = 1.0 + (i - 1.0) * Eh
-                on = 1.0
-            elif on <= 0.0:
-                i = i * Eh
-                on = 0.0
-            else:
-                t1 = on * h
-                i = 1.0 + (i - 1.0) * math.exp(-t1 / tauc)
-                i = i * math.exp(-(h - t1) / tauc)
+            # tube and pad-gap delay (eqs 3, 5)
+            q_arr, iq = delay_line(bufq, iq, ndq, q)
+            # valve 6: carrier, coil, armature (eq 6); the tube delays its effect
+            i, duty, kc, on = valve_coil(i, duty, kc, uv, Tv, h, tauc, Eh, n_period)
             sum_pv += Pcoil * on
             Eval += Pcoil * on * h
-            kc += 1
-            if kc == n_period:
-                kc = 0
-            if i >= ipull:
-                engaged = True
-            elif i <= idrop:
-                engaged = False
-            if engaged:
-                x = min(1.0, x + h / topen)
-            else:
-                x = max(0.0, x - h / tclose)
-            if ndx > 0:
-                x_eff = bufx[ix]
-                bufx[ix] = x
-                ix += 1
-                if ix == ndx:
-                    ix = 0
-            else:
-                x_eff = x
-            # ---- hose node and wheel cylinder (eqs 4, 5, 7), backward Euler ----
-            Cw = Cw_lin
-            if pv_nl:
-                Cw += Vsoft / psoft * math.exp(-y / psoft)
-            # orifice Q = Cv*av*x*pH^theta as conductance g*pH   (eq 6)
-            g = Kv * x_eff * max(pH, 1.0) ** (theta - 1.0) if x_eff > 0.0 else 0.0
-            b = Cw / h
-            A11 = a + c + g
-            A22 = b + c + klw
-            r1 = a * pH + q_arr
-            r2 = b * y
-            det = A11 * A22 - c * c
-            pH = (r1 * A22 + c * r2) / det
-            y = (A11 * r2 + c * r1) / det
-        row = row0 + k
-        out[row, O_Y] = y
-        out[row, O_PH] = pH
-        out[row, O_W] = w
-        out[row, O_IM] = sum_im / n_sub
-        out[row, O_PMOT] = sum_pm / n_sub
-        out[row, O_PVAL] = sum_pv / n_sub
-        out[row, O_X] = x
-        out[row, O_QP] = sum_qp / n_sub
+            x, engaged = armature(x, engaged, i, ipull, idrop, h, topen, tclose)
+            x_eff, ix = delay_line(bufx, ix, ndx, x)
+            # hose node and wheel cylinder (eqs 4, 5, 7), backward Euler
+            pH, y = hydraulics(pH, y, q_arr, x_eff, a, c, klw, h, Cw_lin, pv_nl, Vsoft, psoft,
+                               Kv, theta)
+        write_outputs(out, row0 + k, y, pH, w, x, sum_im / n_sub, sum_pm / n_sub,
+                      sum_pv / n_sub, sum_qp / n_sub)
 
-    X[S_W] = w
-    X[S_PH] = pH
-    X[S_Y] = y
-    X[S_I] = i
-    X[S_X] = x
-    X[S_STUCK] = 1.0 if stuck else 0.0
-    X[S_DUTY] = duty
-    X[S_KC] = kc
-    X[S_IQ] = iq
-    X[S_IX] = ix
-    X[S_ENG] = 1.0 if engaged else 0.0
-    X[S_EMOT] = Emot
-    X[S_EVAL] = Eval
-    X[S_WHYD] = Whyd
+    X[State.W] = w
+    X[State.PH] = pH
+    X[State.Y] = y
+    X[State.I] = i
+    X[State.X] = x
+    X[State.STUCK] = 1.0 if stuck else 0.0
+    X[State.DUTY] = duty
+    X[State.KC] = kc
+    X[State.IQ] = iq
+    X[State.IX] = ix
+    X[State.ENG] = 1.0 if engaged else 0.0
+    X[State.EMOT] = Emot
+    X[State.EVAL] = Eval
+    X[State.WHYD] = Whyd
 
 
 advance_py = _advance
 
 
 def _compile() -> Any:
-    if os.environ.get("EHB_NO_NUMBA", "") not in ("", "0"):
+    if not _USE_NUMBA:
         return None
     try:
         import numba
@@ -253,8 +305,3 @@ advance_jit = _compile()
 #: the fastest available implementation: numba when present, else plain Python
 advance = advance_jit if advance_jit is not None else advance_py
 HAVE_NUMBA = advance_jit is not None
-
-
-def empty_outputs(n_ticks: int) -> np.ndarray:
-    """An output buffer for ``n_ticks`` ticks."""
-    return np.zeros((n_ticks, N_O))

@@ -14,8 +14,8 @@ import numpy as np
 
 from ehb.maps import InputMap
 from ehb.params import PlantParams
-from ehb.plant import kernel as K
 from ehb.plant.model import Plant
+from ehb.plant.trace import PlantTrace
 
 
 def motor_map(params: PlantParams) -> InputMap:
@@ -41,12 +41,12 @@ def valve_open_fraction(params: PlantParams, duties: np.ndarray, periods: int = 
     h = params.substep_s
     fine = Plant(params.replace(solver={"plant_dt_s": h, "substeps": 1}))
     n_period = round(1.0 / params.valve.pwm_frequency_hz / h)
-    out = K.empty_outputs(n_period * periods)
+    trace = PlantTrace(n_period * periods)
     frac = np.empty(len(duties))
     for j, d in enumerate(duties):
         fine.reset(pressure_mpa=1.0)
-        fine.advance_into(0.0, float(d), n_period * periods, out, 0)
-        frac[j] = out[n_period:, K.O_X].mean()   # skip the first period's transient
+        fine.advance_into(0.0, float(d), n_period * periods, trace, 0)
+        frac[j] = trace.valve_position[n_period:].mean()   # skip the first period's transient
     return frac
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,12 +26,15 @@ from ehb.control.pid import MotorPID, PIDSettings, ValvePI
 from ehb.control.selftuning import SelfTuningGPC
 from ehb.control.split import MotorValveController
 from ehb.control.supervisor import NO_DEAD_ZONE, ErrorDeadZone
-from ehb.ident.arx import ARXModel
+from ehb.lti import ARXModel
 from ehb.maps import InputMap
 from ehb.params import PlantParams
 from ehb.plant.nominal import motor_map, valve_map
 
-MOTOR_DT_S = 0.01   # pressurising controller interval (NOTES.md §6)
+if TYPE_CHECKING:
+    from ehb.ident.identify import StageResult
+
+MOTOR_DT_S = 0.01   # pressurising controller interval (docs/model.md §1)
 VALVE_DT_S = 0.02   # depressurising controller interval, one valve PWM period
 
 #: motor PID gains on MPa; tuned on the default plant for a fast 8 MPa step
@@ -48,7 +52,7 @@ VALVE_PI = PIDSettings(kp=2.0, ki=4.0, kd=0.0, dt_s=VALVE_DT_S)
 #: past input is the holding input y/K (``hold_start``).
 MOTOR_GPC = GPCSettings(Np=13, Nu=1, gamma=1.0, observer_pole=0.8, hold_start=True)
 #: The valve GPC on the log model: Np near the delay (Figure 21), Nu = 1.
-VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8, monotone="none")
+VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8)
 
 
 #: The dead zone of the "-dz" controllers: eq 40 with km = kv = 5 %, the motor
@@ -59,7 +63,7 @@ VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8, monotone="non
 #: at least 0.05 MPa wide (2.5 sensor-noise sigmas: near a zero reference the
 #: relative band alone would let noise start the motor); a marginal start must
 #: be asked for on 2 steps in a row (one noisy sample cannot start the motor).
-#: ``ErrorDeadZone(latch=False)`` is eq 40 as printed.
+#: ``ErrorDeadZone()`` (no latch, no floor, confirm 1) is eq 40 as printed.
 DEAD_ZONE = ErrorDeadZone(latch_motor=True, floor_mpa=0.05, confirm=2)
 
 
@@ -72,6 +76,15 @@ class PlantModels:
     valve_model: ARXModel
     valve_map: InputMap
 
+    @classmethod
+    def from_stages(cls, pressurize: StageResult, depressurize: StageResult) -> PlantModels:
+        """Both identified stages (``identify_pressurize``/``identify_depressurize``,
+        each with its input map) as the controllers' models."""
+        if pressurize.input_map is None or depressurize.input_map is None:
+            raise ValueError("the GPC needs both input maps: identify without linear_input")
+        return cls(pressurize.model, pressurize.input_map, depressurize.model,
+                   depressurize.input_map)
+
 
 @lru_cache(maxsize=8)
 def identified_models(params: PlantParams, seed: int = 0) -> PlantModels:
@@ -80,11 +93,7 @@ def identified_models(params: PlantParams, seed: int = 0) -> PlantModels:
     from ehb.ident.identify import identify_depressurize, identify_pressurize
 
     ds = run_bench(params, BenchSettings(seed=seed))
-    press = identify_pressurize(ds)
-    rel = identify_depressurize(ds)
-    if press.input_map is None or rel.input_map is None:  # pragma: no cover - maps on
-        raise RuntimeError("identification returned no input map")
-    return PlantModels(press.model, press.input_map, rel.model, rel.input_map)
+    return PlantModels.from_stages(identify_pressurize(ds), identify_depressurize(ds))
 
 
 def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
@@ -99,8 +108,21 @@ def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
 def gpc(params: PlantParams, dead_zone: bool = False, self_tuning: bool = False,
         motor: GPCSettings | None = None, valve: GPCSettings | None = None,
         preview: Callable[[np.ndarray], np.ndarray] | None = None) -> MotorValveController:
-    """The GPC pair on the identified models, optionally self-tuning."""
-    models = identified_models(params)
+    """The GPC pair on the models identified on ``params``, optionally self-tuning."""
+    return gpc_from_models(identified_models(params), dead_zone, self_tuning, motor, valve,
+                           preview)
+
+
+def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: bool = False,
+                    motor: GPCSettings | None = None, valve: GPCSettings | None = None,
+                    preview: Callable[[np.ndarray], np.ndarray] | None = None
+                    ) -> MotorValveController:
+    """The GPC pair on given models: those identified on any plant (``run_bench``
+    with ``plant=``, or a real bench's record), optionally self-tuning.
+
+    ``motor``/``valve`` override the channels' settings (default ``MOTOR_GPC``,
+    ``VALVE_GPC``); ``preview`` gives both the future reference.
+    """
     ms = motor if motor is not None else MOTOR_GPC
     vs = valve if valve is not None else VALVE_GPC
     if preview is not None:

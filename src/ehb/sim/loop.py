@@ -2,108 +2,91 @@
 
 The plant steps every tick (1 kHz by default); the controller every
 ``controller.dt_s`` (a whole number of ticks, checked when the loop is built);
-the sensor at its own rate. Between controller steps the PWM commands are held
-and the plant is advanced in one compiled call. The controller sees only the
-reference and the sensor reading; the plant only the PWM commands.
+the sensor at its own rate. The controller sees only the reference, the
+measured pressure and the pedal; the plant only the PWM commands.
+
+Two ways to run the plant, the same schedule:
+
+* the library's :class:`~ehb.plant.Plant` (the default): between controller
+  steps the commands are held and the plant is advanced in one compiled call;
+  the library's pressure sensor, seeded with ``seed``, gives the measurement;
+* any other plant meeting :class:`~ehb.plant.PlantLike`: stepped tick by tick
+  through the plant contract; its reading is the measurement.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ehb.control.base import Controller
+from ehb.control.base import Controller, PwmCommand
 from ehb.params import PlantParams
 from ehb.pedal.chain import PedalSignals, pedal_chain
-from ehb.plant import kernel as K
-from ehb.plant.model import Plant
+from ehb.plant import Plant, PlantLike, PlantTrace, as_reading
 from ehb.plant.sensors import PressureSensor
+from ehb.results import SimResult
 from ehb.sim.maneuvers import Maneuver
 from ehb.ticks import whole_multiple
 
 
-@dataclass(frozen=True)
-class SimResult:
-    """One closed-loop run, sampled at every plant tick (``t[k] = k*dt_s``).
-
-    Pressures in MPa, PWM duties in [0, 1], speed rad/s, current A, power W.
-    ``motor_pwm[k]``/``valve_pwm[k]`` are the commands applied from ``t[k]``.
-    Pedal maneuvers add the pedal chain's signals, the brake-assist flag per
-    tick and when it first fired.
-    """
-
-    t: np.ndarray
-    pressure_ref: np.ndarray
-    pressure: np.ndarray
-    pressure_measured: np.ndarray
-    motor_pwm: np.ndarray
-    valve_pwm: np.ndarray
-    motor_speed: np.ndarray
-    motor_current: np.ndarray
-    power_motor_w: np.ndarray
-    power_valve_w: np.ndarray
-    valve_position: np.ndarray
-    hydraulic_work_j: float
-    dt_s: float
-    controller_dt_s: float
-    maneuver: str
-    controller: str
-    pedal: PedalSignals | None = None
-    brake_assist: np.ndarray | None = None
-    ba_trigger_s: float | None = None
-
-    @property
-    def power_w(self) -> np.ndarray:
-        """Total electrical power, motor and valve coil."""
-        return self.power_motor_w + self.power_valve_w
-
-    def to_columns(self) -> dict[str, np.ndarray]:
-        """The time series as named columns (CSV header names with units)."""
-        extra: dict[str, np.ndarray] = {}
-        if self.pedal is not None:
-            extra = {"pedal_travel_mm": self.pedal.travel_true_mm,
-                     "pedal_travel_measured_mm": self.pedal.travel_raw_mm,
-                     "pedal_travel_filtered_mm": self.pedal.travel_mm,
-                     "pedal_speed_mm_s": self.pedal.speed_mm_s}
-        if self.brake_assist is not None:
-            extra["brake_assist"] = self.brake_assist
-        base = {
-            "t_s": self.t,
-            "pressure_ref_mpa": self.pressure_ref,
-            "pressure_mpa": self.pressure,
-            "pressure_measured_mpa": self.pressure_measured,
-            "motor_pwm": self.motor_pwm,
-            "valve_pwm": self.valve_pwm,
-            "motor_speed_rad_s": self.motor_speed,
-            "motor_current_a": self.motor_current,
-            "power_motor_w": self.power_motor_w,
-            "power_valve_w": self.power_valve_w,
-            "valve_position": self.valve_position,
-        }
-        return base | extra
-
-
 def simulate(maneuver: Maneuver, controller: Controller, params: PlantParams | None = None,
-             *, seed: int = 0, plant: Plant | None = None) -> SimResult:
-    """Run ``controller`` on the plant through ``maneuver``.
+             *, seed: int = 0, plant: Plant | PlantLike | None = None) -> SimResult:
+    """Run ``controller`` on a plant through ``maneuver``.
 
     Parameters
     ----------
     maneuver : Maneuver
-        Reference profile, duration and initial pressure.
+        Reference profile (or pedal profile), duration and initial pressure.
     controller : Controller
-        Any object with ``dt_s``, ``reset()`` and ``step(t, ref, measured)``.
+        Any object meeting :class:`ehb.control.base.Controller`.
     params : PlantParams, optional
-        Plant parameters (ignored when ``plant`` is given).
+        Parameters of the library plant and its sensors (default: the calibrated
+        car). Ignored for the plant itself when ``plant`` is given; the pedal
+        sensor of pedal maneuvers always comes from here.
     seed : int
-        Seed of the sensor noise.
-    plant : Plant, optional
-        A plant object to use (for example the uncompiled one).
+        Seed of the sensor noise (pressure sensor of the library plant, pedal sensor).
+    plant : Plant or PlantLike, optional
+        ``None``: a library :class:`~ehb.plant.Plant` on ``params``. A library
+        ``Plant`` (for example the uncompiled one) runs with the library's
+        pressure sensor, seeded with ``seed``. Any other object meeting
+        :class:`~ehb.plant.PlantLike` is reset to the maneuver's initial
+        pressure and stepped once per tick through its ``step``; ehb adds no
+        sensor: its reading is what the controller sees (at ``t = 0``, before
+        the first tick, the pressure it was reset to).
+
+    Returns
+    -------
+    SimResult
+        For a library plant, every signal. For another plant: ``pressure`` is
+        the true pressure where its reading reports one, else the measured
+        one; ``pressure_measured`` its readings; ``motor_current`` the reported
+        current, NaN where it reports none (0 at ``t = 0``, at rest after the
+        reset, if it reports any); ``motor_speed``, the powers, the valve
+        position and ``hydraulic_work_j`` are NaN (the contract does not carry them).
     """
-    plant = plant if plant is not None else Plant(params)
-    params = plant.params
-    dt = plant.dt_s
+    if plant is None or isinstance(plant, Plant):
+        lib = plant if plant is not None else Plant(params)
+        return _simulate_library(maneuver, controller, lib, seed)
+    return _simulate_plant_like(maneuver, controller, plant,
+                                params if params is not None else PlantParams(), seed)
+
+
+@dataclass(frozen=True)
+class _Schedule:
+    """A run's tick grid: ``n`` plant ticks, the controller every ``n_ctrl``."""
+
+    n: int
+    n_ctrl: int
+    t: np.ndarray
+    ref: np.ndarray
+    pedal: PedalSignals | None
+    p0: float
+
+
+def _schedule(maneuver: Maneuver, controller: Controller, dt: float, params: PlantParams,
+              seed: int) -> _Schedule:
     n_ctrl = whole_multiple(controller.dt_s, dt, "controller period vs plant tick")
     n = round(maneuver.duration_s / dt)
     t = np.arange(n + 1) * dt
@@ -113,42 +96,91 @@ def simulate(maneuver: Maneuver, controller: Controller, params: PlantParams | N
         ref = pedal.reference_mpa
     else:
         ref = maneuver.reference(t)
-    sensor = PressureSensor(params.sensor, dt, np.random.default_rng(seed))
-    update_pedal = getattr(controller, "update_pedal", None) if pedal is not None else None
-
     # a pedal maneuver starts settled at the pressure its first reading asks for
     p0 = float(ref[0]) if pedal is not None else maneuver.initial_pressure_mpa
-    plant.reset(p0)
+    return _Schedule(n, n_ctrl, t, ref, pedal, p0)
+
+
+def _simulate_library(maneuver: Maneuver, controller: Controller, plant: Plant,
+                      seed: int) -> SimResult:
+    """The library plant, advanced in whole controller periods, and its sensor."""
+    dt = plant.dt_s
+    s = _schedule(maneuver, controller, dt, plant.params, seed)
+    n, n_ctrl, pedal = s.n, s.n_ctrl, s.pedal
+    sensor = PressureSensor(plant.params.sensor, dt, np.random.default_rng(seed))
+    plant.reset(s.p0)
     controller.reset()
-    raw = K.empty_outputs(n + 1)
-    raw[0, K.O_Y] = raw[0, K.O_PH] = p0 * 1e6
-    ref_list = ref.tolist()
-    cmds = []
-    ba = []
+    trace = PlantTrace(n + 1)
+    plant.write_state(trace, 0)
+    ref_list = s.ref.tolist()
+    cmds: list[PwmCommand] = []
     for k in range(0, n, n_ctrl):
-        y_meas = sensor.sample(raw[k, K.O_Y] * 1e-6, k)              # sensor
-        if update_pedal is not None and pedal is not None:          # pedal -> brake assist
-            update_pedal(float(pedal.travel_mm[k]), float(pedal.speed_mm_s[k]))
-        cmd = controller.step(k * dt, ref_list[k], y_meas)            # reference -> controller
-        if update_pedal is not None:
-            ba.append(bool(getattr(controller, "active", False)))
-        cmds.append(cmd)                                              # controller -> PWM
-        plant.advance_into(cmd.motor_pwm, cmd.valve_pwm, min(n_ctrl, n - k), raw, k + 1)
+        y_meas = sensor.sample(plant.pressure_mpa, k)                  # sensor
+        pedal_in = pedal.at(k) if pedal is not None else None          # pedal chain
+        cmd = controller.step(k * dt, ref_list[k], y_meas, pedal_in)   # reference -> controller
+        cmds.append(cmd)                                               # controller -> PWM
+        plant.advance_into(cmd.motor_pwm, cmd.valve_pwm, min(n_ctrl, n - k), trace, k + 1)
+    y = trace.pressure_mpa
+    return _result(maneuver, controller, s, cmds, dt, pressure=y,
+                   pressure_measured=sensor.measure(y), motor_speed=trace.motor_speed_rad_s,
+                   motor_current=trace.motor_current_a, power_motor_w=trace.motor_power_w,
+                   power_valve_w=trace.valve_power_w, valve_position=trace.valve_position,
+                   hydraulic_work_j=plant.hydraulic_work_j)
+
+
+def _simulate_plant_like(maneuver: Maneuver, controller: Controller, plant: PlantLike,
+                         params: PlantParams, seed: int) -> SimResult:
+    """Any plant meeting the contract, stepped tick by tick; its reading is the measurement."""
+    dt = plant.dt_s
+    s = _schedule(maneuver, controller, dt, params, seed)
+    n, n_ctrl, pedal = s.n, s.n_ctrl, s.pedal
+    measured = np.empty(n + 1)
+    true = np.empty(n + 1)
+    current = np.empty(n + 1)
+    plant.reset(s.p0)
+    controller.reset()
+    measured[0] = true[0] = s.p0
+    current[0] = 0.0                                                   # at rest after reset
+    ref_list = s.ref.tolist()
+    cmds: list[PwmCommand] = []
+    for k in range(0, n, n_ctrl):
+        pedal_in = pedal.at(k) if pedal is not None else None          # pedal chain
+        cmd = controller.step(k * dt, ref_list[k], float(measured[k]), pedal_in)
+        cmds.append(cmd)                                               # controller -> PWM
+        for j in range(k + 1, min(k + n_ctrl, n) + 1):                 # PWM -> plant -> reading
+            r = as_reading(plant.step(cmd.motor_pwm, cmd.valve_pwm))
+            measured[j], true[j], current[j] = r
+    if n > 0 and np.all(np.isnan(current[1:])):
+        current[0] = math.nan                                          # reports no current
+    nan = np.full(n + 1, math.nan)
+    return _result(maneuver, controller, s, cmds, dt,
+                   pressure=np.where(np.isnan(true), measured, true), pressure_measured=measured,
+                   motor_speed=nan, motor_current=current, power_motor_w=nan.copy(),
+                   power_valve_w=nan.copy(), valve_position=nan.copy(),
+                   hydraulic_work_j=math.nan)
+
+
+def _result(maneuver: Maneuver, controller: Controller, s: _Schedule, cmds: list[PwmCommand],
+            dt: float, *, pressure: np.ndarray, pressure_measured: np.ndarray,
+            motor_speed: np.ndarray, motor_current: np.ndarray, power_motor_w: np.ndarray,
+            power_valve_w: np.ndarray, valve_position: np.ndarray,
+            hydraulic_work_j: float) -> SimResult:
+    """The run's record: commands held between controller ticks, the plant's signals."""
+    n, n_ctrl = s.n, s.n_ctrl
     # commands held between controller ticks (the last one also at t[n])
-    held = np.repeat(np.array(cmds, dtype=float).reshape(-1, 2), n_ctrl, axis=0)[:n]
+    c = np.array(cmds, dtype=float).reshape(-1, 3)
+    held = np.repeat(c[:, :2], n_ctrl, axis=0)[:n]
     held = np.vstack([held, held[-1:] if n else np.zeros((1, 2))])
     um, uv = held[:, 0].copy(), held[:, 1].copy()
-    y = raw[:, K.O_Y] * 1e-6
+    pedal = s.pedal
     return SimResult(
-        t=t, pressure_ref=ref, pressure=y, pressure_measured=sensor.measure(y),
-        motor_pwm=um, valve_pwm=uv, motor_speed=raw[:, K.O_W].copy(),
-        motor_current=raw[:, K.O_IM].copy(), power_motor_w=raw[:, K.O_PMOT].copy(),
-        power_valve_w=raw[:, K.O_PVAL].copy(), valve_position=raw[:, K.O_X].copy(),
-        hydraulic_work_j=plant.hydraulic_work_j, dt_s=dt, controller_dt_s=controller.dt_s,
-        maneuver=maneuver.name, controller=getattr(controller, "name", type(controller).__name__),
-        pedal=pedal,
-        brake_assist=(np.concatenate([np.repeat(np.array(ba, dtype=float), n_ctrl)[:n], [0.0]])
-                      if ba else None),
-        ba_trigger_s=getattr(controller, "first_trigger_s", None) if ba else None,
+        t=s.t, pressure_ref=s.ref, pressure=pressure, pressure_measured=pressure_measured,
+        motor_pwm=um, valve_pwm=uv, motor_speed=motor_speed, motor_current=motor_current,
+        power_motor_w=power_motor_w, power_valve_w=power_valve_w, valve_position=valve_position,
+        hydraulic_work_j=hydraulic_work_j, dt_s=dt, controller_dt_s=controller.dt_s,
+        maneuver=maneuver.name, controller=controller.name, pedal=pedal,
+        brake_assist=(np.concatenate([np.repeat(c[:, 2], n_ctrl)[:n], [0.0]])
+                      if pedal is not None else None),
+        ba_trigger_s=(float(np.flatnonzero(c[:, 2])[0] * n_ctrl * dt)
+                      if pedal is not None and np.any(c[:, 2]) else None),
     )
-

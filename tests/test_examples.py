@@ -1,0 +1,42 @@
+"""Every script in ``examples/`` runs to completion and prints a sane result."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+SCRIPTS = sorted(EXAMPLES.glob("*.py"))
+
+#: what each script must print (a regex with named groups) and the bounds on them
+CHECKS: dict[str, list[tuple[str, dict[str, tuple[float, float]]]]] = {
+    "user_plant.py": [
+        (r"pressurising model: .*fit (?P<fit_p>[\d.]+) %.*fit (?P<fit_r>[\d.]+) %",
+         {"fit_p": (80.0, 100.0), "fit_r": (80.0, 100.0)}),
+        (r"step: overshoot (?P<os>[\d.]+) %, RMS error (?P<rms>[\d.]+) MPa",
+         {"os": (0.0, 5.0), "rms": (0.0, 2.5)}),
+        (r"track: overshoot (?P<os>[\d.]+) %, RMS error (?P<rms>[\d.]+) MPa",
+         {"os": (0.0, 5.0), "rms": (0.0, 1.0)}),
+    ],
+}
+
+
+def test_every_example_has_checks() -> None:
+    assert SCRIPTS, "no examples found"
+    assert sorted(CHECKS) == [p.name for p in SCRIPTS]
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
+def test_example_runs(script: Path) -> None:
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=300, cwd=script.parent)
+    assert proc.returncode == 0, proc.stderr
+    for pattern, bounds in CHECKS.get(script.name, []):
+        m = re.search(pattern, proc.stdout)
+        assert m is not None, f"{script.name} printed no line matching {pattern!r}:\n{proc.stdout}"
+        for name, (lo, hi) in bounds.items():
+            assert lo <= float(m[name]) <= hi, f"{script.name}: {name} = {m[name]}"
