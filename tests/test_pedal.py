@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ehb.cli import main
-from ehb.control import PwmCommand
+from ehb.control import PedalInput, PwmCommand
 from ehb.experiments import pedal_figures
 from ehb.params import PlantParams
 from ehb.pedal.assist import AssistSettings, BrakeAssist
@@ -22,7 +22,7 @@ from ehb.sim.controllers import make_controller
 
 def test_eq22_by_hand() -> None:
     m = GaussianMap()
-    # NOTES.md §7: 0.02 MPa at the 2 mm idle travel, about 8 MPa at 18 mm
+    # docs/model.md §19: 0.02 MPa at the 2 mm idle travel, about 8 MPa at 18 mm
     assert float(m(2.0)) == pytest.approx(8.35 * math.exp(-((2 - 18.73) / 8.98) ** 2) - 0.24)
     assert float(m(2.0)) == pytest.approx(0.02, abs=0.005)
     assert float(m(18.0)) == pytest.approx(8.05, abs=0.01)
@@ -107,24 +107,22 @@ class Const:
     def reset(self) -> None:
         pass
 
-    def step(self, t_s: float, ref: float, y: float) -> PwmCommand:
+    def step(self, t_s: float, ref: float, y: float, pedal=None) -> PwmCommand:
         return PwmCommand(0.2, 0.3)
 
 
 def test_brake_assist_eq24() -> None:
+    # eq 24: um = 1 while d1 > 10 mm/s and dmc > 8 mm
     ba = BrakeAssist(Const())
-    ba.update_pedal(9.0, 15.0)                       # deep and fast: full motor
-    assert ba.step(0.0, 5.0, 1.0) == PwmCommand(1.0, 0.0)
-    assert ba.first_trigger_s == 0.0
-    ba.update_pedal(7.0, 15.0)                       # not deep enough
-    assert ba.step(0.01, 5.0, 1.0) == PwmCommand(0.2, 0.3)
-    ba.update_pedal(9.0, 5.0)                        # not fast enough
-    assert ba.step(0.02, 5.0, 1.0) == PwmCommand(0.2, 0.3)
-    ba.update_pedal(9.0, 15.0)                       # the demand is met: stop
-    assert ba.step(0.03, 5.0, 5.1) == PwmCommand(0.2, 0.3)
+    full = PwmCommand(1.0, 0.0, brake_assist=True)
+    assert ba.step(0.0, 5.0, 1.0, PedalInput(9.0, 15.0)) == full       # deep and fast
+    assert ba.step(0.01, 5.0, 1.0, PedalInput(7.0, 15.0)) == PwmCommand(0.2, 0.3)  # shallow
+    assert ba.step(0.02, 5.0, 1.0, PedalInput(9.0, 5.0)) == PwmCommand(0.2, 0.3)   # slow
+    assert ba.step(0.03, 5.0, 1.0, None) == PwmCommand(0.2, 0.3)       # no pedal: never
+    # the demand is met: stop (our addition, stop_at_reference)
+    assert ba.step(0.04, 5.0, 5.1, PedalInput(9.0, 15.0)) == PwmCommand(0.2, 0.3)
     plain = BrakeAssist(Const(), AssistSettings(stop_at_reference=False))
-    plain.update_pedal(9.0, 15.0)
-    assert plain.step(0.0, 5.0, 5.1) == PwmCommand(1.0, 0.0)
+    assert plain.step(0.0, 5.0, 5.1, PedalInput(9.0, 15.0)) == full
 
 
 @pytest.mark.parametrize("maneuver", ["pedal-slow-apply", "pedal-slow-release",
@@ -154,11 +152,49 @@ def test_cli_pedal_json(capsys) -> None:
     assert "pedal maneuver" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("figure", ["10", "16", "24"])
-def test_pedal_claims_hold(figure: str, tmp_path, params: PlantParams) -> None:
+def _pedal_figure_values(figure: str, params: PlantParams, tmp_path) -> dict:
+    """Run one pedal figure in quick mode; its files exist; its measured numbers."""
     exp = pedal_figures.FIGURES[figure](params, tmp_path, quick=True)
     assert exp.files and all((tmp_path / f).stat().st_size > 0 for f in exp.files)
-    assert [c.name for c in exp.claims if not c.passed] == []
+    return exp.values
+
+
+def test_fig10_pedal_feel_and_pd_curves(tmp_path, params: PlantParams) -> None:
+    # the paper's Figure 10: the PFS sized from the VBB's F-D curve gives a similar
+    # pedal feel; Figure 11: the VBB's slow and fast P-D curves are almost
+    # identical, and the EHB's follows the map it is given (eq 22)
+    v = _pedal_figure_values("10", params, tmp_path)
+    _, force_n = vbb_force_data()
+    full_mpa = float(GaussianMap()(18.0))             # eq 22 at full travel, about 8 MPa
+    assert v["pfs_fit_rms_n"] < 0.03 * float(np.max(force_n))
+    assert v["vbb_slow_fast_max_gap_mpa"] < 0.1 * full_mpa
+    assert v["ehb_pd_rms_mpa"] < 0.05 * full_mpa
+
+
+def test_fig16_brake_assist_overtakes_the_ehb_then_the_booster(tmp_path,
+                                                                params: PlantParams) -> None:
+    # the paper's Figure 16 (pedal from 0.7 s): with BA the pressure passes the
+    # EHB without BA (0.84 s), then the vacuum booster (0.88 s). The order is
+    # asserted; our times (about 0.99 s and 1.17 s) are later, as our LD is slower
+    # to cross 10 mm/s (Figure 15), and are shown in the report
+    v = _pedal_figure_values("16", params, tmp_path)
+    assert v["pedal_start_s"] == pytest.approx(0.7)
+    assert v["ba_trigger_s"] is not None and v["ba_trigger_s"] > v["pedal_start_s"]
+    assert v["ba_over_no_ba_s"] is not None and v["ba_over_vbb_s"] is not None
+    assert v["pedal_start_s"] < v["ba_over_no_ba_s"] <= v["ba_over_vbb_s"]
+
+
+def test_fig24_slow_pedal_gpc_dz_against_pid(tmp_path, params: PlantParams) -> None:
+    # the paper's Figures 24-27 (slow apply and release on the bench): the GPC
+    # with dead zone starts the actuators less often than the PID, nearly no
+    # overshoot (Figure 26), and the motor never starts during release (Figure 27)
+    runs = _pedal_figure_values("24", params, tmp_path)["by_maneuver"]
+    apply_, release = runs["pedal-slow-apply"], runs["pedal-slow-release"]
+    for run in (apply_, release):
+        assert run["gpc-dz"]["actuator_starts"] < run["pid"]["actuator_starts"]
+    # "nearly no": within 0.1 MPa (five sigmas of the 20 kPa sensor noise), below the PID's
+    assert apply_["gpc-dz"]["max_excess_mpa"] < min(0.1, apply_["pid"]["max_excess_mpa"])
+    assert release["gpc-dz"]["motor_starts"] == 0
 
 
 def test_fig13_brake_assist_threshold_and_the_measured_comparison(tmp_path,
@@ -169,6 +205,5 @@ def test_fig13_brake_assist_threshold_and_the_measured_comparison(tmp_path,
     # measured, not assumed: on this pedal model the Kalman filter tuned for the
     # least speed error (on another record) beats the LD with alpha = 100 in RMS,
     # because the LD's speed cannot rise faster than alpha mm/s^2 (see above)
-    by_name = {c.name: c for c in exp.claims}
-    rms = by_name["LD speed error (RMS) lower than the KF's"].measured
-    assert rms["kf"] < rms["ld"] and not by_name["LD speed error (RMS) lower than the KF's"].passed
+    # (the paper's Figure 14 finds the LD the better of the two)
+    assert exp.values["speed_rms_kf"] < exp.values["speed_rms_ld"]

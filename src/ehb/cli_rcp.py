@@ -6,7 +6,7 @@ import argparse
 import json
 from typing import Any
 
-from ehb.cli_common import UsageError, load_params, print_metrics
+from ehb.cli_common import RCP_PLANT_RUN_S, UsageError, load_params, print_metrics
 from ehb.io import jsonable
 from ehb.pedal.assist import BrakeAssist
 from ehb.sim.controllers import make_controller
@@ -58,7 +58,7 @@ def cmd_rcp(args: argparse.Namespace) -> int:
     bus = _bus(args)
     try:
         if args.role == "plant":
-            duration = args.duration if args.duration is not None else 3600.0
+            duration = args.duration if args.duration is not None else RCP_PLANT_RUN_S
             pedal = None
             p0 = 0.0
             if args.maneuver is not None:
@@ -93,7 +93,7 @@ def cmd_rcp(args: argparse.Namespace) -> int:
     part = rep if rep is not None else ctrl_rep
     if part is not None:
         out["frames_received"] = part.frames_received
-        out["events"] = [f"{t:.3f} s: {e}" for t, e in part.events[:50]]
+        out["events"] = [f"{e.t_s:.3f} s: {e.text}" for e in part.events[:50]]
         if rep is not None and rep.rows:
             out["final_pressure_mpa"] = rep.rows[-1][0]
     print(json.dumps(jsonable(out)))

@@ -18,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,14 +104,32 @@ class NoGC:
         gc.collect()
 
 
-class Pacer:
-    """Waits for deadlines ``t0 + k * period_s``; records the lateness of each."""
+def _sleep_until_ns(target_ns: int) -> None:
+    """Sleep until ``target_ns`` on CLOCK_MONOTONIC (absolute), else ``time.sleep``."""
+    if _LIBC is not None:
+        ts = _Timespec(target_ns // 1_000_000_000, target_ns % 1_000_000_000)
+        _LIBC.clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ctypes.byref(ts), None)
+    else:  # pragma: no cover - non-Linux fallback
+        time.sleep(max(target_ns - time.monotonic_ns(), 0) * 1e-9)
 
-    def __init__(self, period_s: float, spin_s: float = 50e-6) -> None:
+
+class Pacer:
+    """Waits for deadlines ``t0 + k * period_s``; records the lateness of each.
+
+    ``clock_ns`` and ``sleep_until_ns`` default to CLOCK_MONOTONIC and an
+    absolute ``clock_nanosleep``; a test passes a simulated clock to check the
+    grid without depending on how loaded the machine is.
+    """
+
+    def __init__(self, period_s: float, spin_s: float = 50e-6,
+                 clock_ns: Callable[[], int] = time.monotonic_ns,
+                 sleep_until_ns: Callable[[int], None] = _sleep_until_ns) -> None:
         if not period_s > 0:
             raise ValueError(f"pacing period must be > 0 s, got {period_s!r}")
         self.period_ns = round(period_s * 1e9)
         self.spin_ns = round(spin_s * 1e9)
+        self.clock_ns = clock_ns
+        self._sleep_until_ns = sleep_until_ns
         self.method = "clock_nanosleep" if _LIBC is not None else "time.sleep"
         if _LIBC is not None:
             lower_timer_slack()
@@ -121,29 +140,25 @@ class Pacer:
 
     def start(self, t0_ns: int | None = None) -> None:
         """Put deadline 0 at ``t0_ns`` (monotonic clock), default one period from now."""
-        self.t0_ns = time.monotonic_ns() + self.period_ns if t0_ns is None else t0_ns
+        self.t0_ns = self.clock_ns() + self.period_ns if t0_ns is None else t0_ns
         self.k = 0
         self._late.clear()
         self.started = True
 
     def now_s(self) -> float:
         """Seconds since deadline 0 (may be negative before it)."""
-        return (time.monotonic_ns() - self.t0_ns) * 1e-9
+        return (self.clock_ns() - self.t0_ns) * 1e-9
 
     def wait(self) -> int:
         """Sleep until the next deadline; returns the tick index it belongs to."""
         deadline = self.t0_ns + self.k * self.period_ns
         target = deadline - self.spin_ns
-        now = time.monotonic_ns()
-        if now < target:
-            if _LIBC is not None:
-                ts = _Timespec(target // 1_000_000_000, target % 1_000_000_000)
-                _LIBC.clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ctypes.byref(ts), None)
-            else:  # pragma: no cover - non-Linux fallback
-                time.sleep((target - now) * 1e-9)
-        while time.monotonic_ns() < deadline:
+        clock = self.clock_ns
+        if clock() < target:
+            self._sleep_until_ns(target)
+        while (now := clock()) < deadline:
             pass
-        self._late.append(time.monotonic_ns() - deadline)
+        self._late.append(now - deadline)
         k = self.k
         self.k += 1
         return k

@@ -69,9 +69,15 @@ class E2EProtector:
     def __init__(self, name: str) -> None:
         self.msg = database().get_message_by_name(name)
         self.counter = 0
+        self._lo = {sg.name: float(sg.minimum) for sg in self.msg.signals}
+        self._hi = {sg.name: float(sg.maximum) for sg in self.msg.signals}
 
     def frame(self, **signals: float) -> can.Message:
-        data = bytearray(self.msg.encode({"Crc": 0, "Counter": self.counter, **signals},
+        """The next frame; each signal clipped to its DBC range first (a sensor
+        past its range reads as the range's end)."""
+        clipped = {name: min(max(float(v), self._lo[name]), self._hi[name])
+                   for name, v in signals.items()}
+        data = bytearray(self.msg.encode({"Crc": 0, "Counter": self.counter, **clipped},
                                          scaling=True, strict=True))
         data[0] = e2e_crc(self.msg.frame_id, bytes(data))
         self.counter = (self.counter + 1) & 0x0F

@@ -1,22 +1,28 @@
-"""Running the bench: both parts in one process on a virtual bus, or one part alone.
+"""Running the bench: both parts in one process, in real time or in lockstep.
 
 ``run_in_process`` starts the unit and the controller in two threads on a
 python-can ``virtual`` bus, each paced on its own absolute deadlines from one
 shared start, and returns the run as a ``SimResult`` (so the same metrics as
 ``ehb simulate`` apply) with the bench's counters and pacing.
 
-Third-party models: pass ``plant=`` (any object with ``dt_s``,
-``reset(pressure_mpa)`` and ``step(motor_pwm, valve_pwm) -> pressure_mpa``) to
-put your plant on the unit's side against the library's controllers, or run
-``ControllerNode`` with your own controller object (``dt_s``, ``reset()``,
-``step(t_s, pressure_ref_mpa, pressure_mpa) -> PwmCommand``) against
-``ehb rcp plant`` on any python-can interface.
+``run_lockstep`` runs the same two nodes on the same bus without a clock: unit
+tick ``k``, then (every ``controller.dt_s``) the controller's tick, in that
+order, so a run is the same every time. The bus protocol, the safety logic and
+the faults a test injects by tick are then checked by tick index, whatever the
+machine's load; the order is the bench's best case (a command acts at the
+unit's next tick).
+
+Third-party models: pass ``plant=`` (any ``ehb.plant.PlantLike``) to put
+your plant on the unit's side against the library's controllers, or run
+``ControllerNode`` with your own controller (the contract of
+``ehb.control.base``) against ``ehb rcp plant`` on any python-can interface.
 """
 
 from __future__ import annotations
 
 import threading
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,10 +31,12 @@ import numpy as np
 
 from ehb.control.base import Controller
 from ehb.params import PlantParams
-from ehb.rcp.nodes import BenchPlant, ControllerNode, NodeReport, UnitNode, shared_start, summary
+from ehb.plant.contract import PlantLike
+from ehb.rcp.nodes import ControllerNode, NodeReport, UnitNode, shared_start, summary
 from ehb.rcp.pacing import NoGC, Pacer
-from ehb.sim.loop import SimResult
+from ehb.results import SimResult
 from ehb.sim.maneuvers import Maneuver
+from ehb.ticks import whole_multiple
 
 
 @dataclass
@@ -44,8 +52,13 @@ class BenchRun:
 
 
 def to_result(unit: NodeReport, ctrl: NodeReport, dt_s: float, ctrl_dt_s: float,
-              maneuver: str, controller: str) -> SimResult:
-    """The unit's 1 kHz log with the controller's reference held between its ticks."""
+              maneuver: str, controller: str, supply_voltage_v: float) -> SimResult:
+    """The unit's 1 kHz log with the controller's reference held between its ticks.
+
+    The pressure is the plant's true one where it reports it, else its reading;
+    the motor power is ``supply voltage x duty x current`` (NaN where the plant
+    reports no current).
+    """
     u = unit.array()
     c = ctrl.array()
     t = np.array(unit.t)
@@ -55,33 +68,50 @@ def to_result(unit: NodeReport, ctrl: NodeReport, dt_s: float, ctrl_dt_s: float,
         idx = np.clip(np.searchsorted(np.array(ctrl.t), t, side="right") - 1, 0, None)
         ref = c[idx, 0]
     zeros = np.zeros(n)
+    pressure = np.where(np.isnan(u[:, 0]), u[:, 1], u[:, 0])
     return SimResult(
-        t=t, pressure_ref=ref, pressure=u[:, 0], pressure_measured=u[:, 1],
+        t=t, pressure_ref=ref, pressure=pressure, pressure_measured=u[:, 1],
         motor_pwm=u[:, 2], valve_pwm=u[:, 3], motor_speed=zeros,
-        motor_current=u[:, 4], power_motor_w=12.0 * u[:, 2] * u[:, 4], power_valve_w=zeros,
-        valve_position=zeros, hydraulic_work_j=float("nan"), dt_s=dt_s,
+        motor_current=u[:, 4], power_motor_w=supply_voltage_v * u[:, 2] * u[:, 4],
+        power_valve_w=zeros, valve_position=zeros, hydraulic_work_j=float("nan"), dt_s=dt_s,
         controller_dt_s=ctrl_dt_s, maneuver=maneuver, controller=controller)
 
 
-def run_in_process(maneuver: Maneuver, controller: Controller,
-                   params: PlantParams | None = None, plant: BenchPlant | None = None,
-                   seed: int = 0, unit_log: str | None = None,
-                   controller_log: str | None = None,
-                   faults: Any = None) -> BenchRun:
-    """Both parts on a fresh ``virtual`` bus in threads, for ``maneuver.duration_s``.
+def _virtual_buses(n: int, prefix: str = "ehb") -> list[can.BusABC]:
+    """``n`` endpoints of one fresh python-can virtual channel."""
+    channel = f"{prefix}-{uuid.uuid4().hex[:8]}"
+    return [can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+            for _ in range(n)]
 
-    ``faults`` (tests): a callable ``faults(bus, stop)`` run in a third thread on
-    the same bus, to inject bad frames.
-    """
+
+def _nodes(buses: list[can.BusABC], maneuver: Maneuver, controller: Controller,
+           params: PlantParams, plant: PlantLike | None, seed: int, unit_log: str | None,
+           controller_log: str | None) -> tuple[UnitNode, ControllerNode]:
+    unit = UnitNode(buses[0], params, plant=plant, pedal=maneuver.pedal,
+                    initial_pressure_mpa=maneuver.initial_pressure_mpa,
+                    control_period_s=controller.dt_s, seed=seed, log=unit_log)
+    ctrl = ControllerNode(buses[1], controller, maneuver, params, log=controller_log)
+    return unit, ctrl
+
+
+def _bench_run(unit: UnitNode, ctrl: ControllerNode, maneuver: Maneuver,
+               params: PlantParams) -> BenchRun:
+    result = to_result(unit.report, ctrl.report, unit.dt_s, ctrl.dt_s, maneuver.name,
+                       ctrl.controller.name, params.motor.supply_voltage_v)
+    return BenchRun(result, unit.report, ctrl.report)
+
+
+def run_in_process(maneuver: Maneuver, controller: Controller,
+                   params: PlantParams | None = None, plant: PlantLike | None = None,
+                   seed: int = 0, unit_log: str | None = None,
+                   controller_log: str | None = None) -> BenchRun:
+    """Both parts on a fresh ``virtual`` bus in threads, in real time, for
+    ``maneuver.duration_s``."""
     params = params if params is not None else PlantParams()
-    channel = f"ehb-{uuid.uuid4().hex[:8]}"
-    buses = [can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-             for _ in range(3)]
+    buses = _virtual_buses(2)
     try:
-        unit = UnitNode(buses[0], params, plant=plant, pedal=maneuver.pedal,
-                        initial_pressure_mpa=maneuver.initial_pressure_mpa,
-                        control_period_s=controller.dt_s, seed=seed, log=unit_log)
-        ctrl = ControllerNode(buses[1], controller, maneuver, params, log=controller_log)
+        unit, ctrl = _nodes(buses, maneuver, controller, params, plant, seed, unit_log,
+                            controller_log)
         pu, pc = Pacer(unit.dt_s), Pacer(ctrl.dt_s)
         stop = threading.Event()
         threads = [threading.Thread(target=unit.run, args=(maneuver.duration_s, stop, pu),
@@ -90,9 +120,6 @@ def run_in_process(maneuver: Maneuver, controller: Controller,
                    # unit does not see the end of the run as a command timeout
                    threading.Thread(target=ctrl.run, args=(maneuver.duration_s + 5 * ctrl.dt_s,
                                                            stop, pc), name="ehb-controller")]
-        if faults is not None:
-            threads.append(threading.Thread(target=faults, args=(buses[2], stop),
-                                            name="ehb-faults", daemon=True))
         with NoGC():
             shared_start(pu, pc)           # after the collector ran, not before
             for th in threads:
@@ -103,6 +130,58 @@ def run_in_process(maneuver: Maneuver, controller: Controller,
     finally:
         for b in buses:
             b.shutdown()
-    result = to_result(unit.report, ctrl.report, unit.dt_s, ctrl.dt_s, maneuver.name,
-                       getattr(controller, "name", type(controller).__name__))
-    return BenchRun(result, unit.report, ctrl.report)
+    return _bench_run(unit, ctrl, maneuver, params)
+
+
+#: ``hook(k, bus)``: called before unit tick ``k`` with a third endpoint of the bus
+TickHook = Callable[[int, can.BusABC], None]
+
+
+def run_lockstep(maneuver: Maneuver, controller: Controller,
+                 params: PlantParams | None = None, plant: PlantLike | None = None,
+                 seed: int = 0, *, unit_ticks: int | None = None,
+                 controller_ticks: int | None = None, before_tick: TickHook | None = None,
+                 wrap_controller_bus: Callable[[can.BusABC], Any] | None = None,
+                 unit_log: str | None = None, controller_log: str | None = None) -> BenchRun:
+    """Both parts on a fresh ``virtual`` bus, ticked in a fixed order without a clock.
+
+    Parameters
+    ----------
+    unit_ticks, controller_ticks : int, optional
+        How many ticks each part runs (default: both the maneuver's duration).
+        A part whose ticks are used up has
+        stopped: the other one sees it go silent at that tick.
+    before_tick : callable, optional
+        ``before_tick(k, bus)`` runs before unit tick ``k`` on a third endpoint
+        of the bus: inject frames there, by tick.
+    wrap_controller_bus : callable, optional
+        ``wrap(bus) -> bus``: the controller sends and receives through the
+        returned object (drop or corrupt its frames, by its own tick).
+    """
+    params = params if params is not None else PlantParams()
+    buses = _virtual_buses(3)
+    try:
+        unit, ctrl = _nodes(buses, maneuver, controller, params, plant, seed, unit_log,
+                            controller_log)
+        if wrap_controller_bus is not None:
+            ctrl.bus = wrap_controller_bus(buses[1])
+        every = whole_multiple(ctrl.dt_s, unit.dt_s, "controller period vs unit tick")
+        n_unit = round(maneuver.duration_s / unit.dt_s) if unit_ticks is None else unit_ticks
+        n_ctrl = -(-n_unit // every) if controller_ticks is None else controller_ticks
+        unit.reset()
+        ctrl.reset()
+        try:
+            for k in range(max(n_unit, n_ctrl * every)):
+                if before_tick is not None:
+                    before_tick(k, buses[2])
+                if k < n_unit:
+                    unit.tick(k)
+                if k % every == 0 and k // every < n_ctrl:
+                    ctrl.tick(k // every)
+        finally:
+            unit.close()
+            ctrl.close()
+    finally:
+        for b in buses:
+            b.shutdown()
+    return _bench_run(unit, ctrl, maneuver, params)
