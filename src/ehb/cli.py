@@ -22,24 +22,37 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ehb.cli_common import (
+    RCP_PLANT_RUN_S,
     UsageError,
     delay_arg,
     load_params,
     nonneg_float,
+    np_arg,
+    nu_arg,
     order_arg,
-    order_arg_np,
     positive_float,
     print_metrics,
+    ranges,
 )
 from ehb.control.base import Controller
-from ehb.control.gpc import GPCSettings
+from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN, GPCSettings
+from ehb.experiments import gpc_figures, ident_figures, pedal_figures
+from ehb.ident import PAPER_EQ17
+from ehb.ident.identify import (
+    DEFAULT_METHOD,
+    DEPRESSURIZE_TS_S,
+    METHODS,
+    PRESSURIZE_NA,
+    PRESSURIZE_NB,
+    PRESSURIZE_TS_S,
+)
 from ehb.io import jsonable, write_csv, write_json
 from ehb.params import PlantParams
 from ehb.pedal.assist import BrakeAssist
 from ehb.pedal.profiles import PEDAL_MANEUVERS
-from ehb.sim.controllers import CONTROLLERS, make_controller
+from ehb.sim.controllers import CONTROLLERS, MOTOR_GPC, make_controller
 from ehb.sim.loop import SimResult, simulate
-from ehb.sim.maneuvers import MANEUVERS, Maneuver, make_maneuver
+from ehb.sim.maneuvers import MANEUVERS, STEP_TARGET_MPA, Maneuver, make_maneuver
 from ehb.sim.metrics import compute_metrics
 
 
@@ -78,7 +91,7 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
         metrics["pedal_start_s"] = result.pedal.pedal_start_s
         metrics["ba_trigger_s"] = result.ba_trigger_s
     if maneuver.is_step and maneuver.step_target_mpa is not None:
-        from ehb.experiments.gpc_figures import time_optimal_t90
+        from ehb.sim.limits import time_optimal_t90
 
         metrics["t90_optimal_s"] = time_optimal_t90(params, maneuver.step_target_mpa)
     return result, metrics
@@ -88,8 +101,6 @@ def _motor_gpc(args: argparse.Namespace) -> GPCSettings | None:
     if args.np is None and args.nu is None and args.gamma is None:
         return None
     from dataclasses import replace
-
-    from ehb.sim.controllers import MOTOR_GPC
 
     changes = {k: v for k, v in (("Np", args.np), ("Nu", args.nu), ("gamma", args.gamma))
                if v is not None}
@@ -163,32 +174,55 @@ def cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="ehb", description="Electro-hydraulic brake pressure control (Xiong et al. 2018).")
-    sub = parser.add_subparsers(dest="command", required=True)
+MAN_CHOICES = [*MANEUVERS, *PEDAL_MANEUVERS]
+#: the plant tick of the default parameter set (``ehb rcp plant`` paces it in real time)
+PLANT_DT_S = PlantParams().solver.plant_dt_s
+#: the figure numbers ``ehb reproduce --figure`` takes (as ``ehb.reproduce`` gathers them)
+FIGURE_NUMBERS = [int(k) for m in (ident_figures, pedal_figures, gpc_figures)
+                  for k in (*m.FIGURES, *m.ALIASES)]
 
+
+def _identify_epilog() -> str:
+    """The conventions and data format under ``ehb identify --help``."""
+    ts_p, ts_d = f"{PRESSURIZE_TS_S * 1e3:g}", f"{DEPRESSURIZE_TS_S * 1e3:g}"
+    nb, tick = PAPER_EQ17.nb, f"{PLANT_DT_S * 1e3:g}"
+    return f"""conventions:
+  pressurize:   A(z^-1) y(k) = B(z^-1) u(k-1-d)   at {ts_p} ms, u = f_m(motor_pwm)
+  depressurize: (1 - z^-1) ln y(k) = b uv(k-1-d)  at {ts_d} ms, uv = f_v(valve_pwm)
+  d (--delay, "delay_samples" in JSON) is the dead time beyond the one sample of
+  u(k-1). --nb counts B's coefficients after the delay: the paper's nb = d + {nb}
+  counts the d leading zeros as well, so the paper's model is --nb {nb} here.
+
+data: CSV with a header t,motor_pwm,valve_pwm,pressure (t in s, PWM duty in
+  [0, 1], pressure in MPa), ASAM MDF4 (.mf4) or MATLAB .mat (v5 or v7.3; plain
+  variables or a ControlDesk recording struct); --map pressure=CHANNEL names a
+  recorded channel. Uniform sampling at {ts_p} ms or a divisor of it ({tick} ms, ...)."""
+
+
+def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     sim = sub.add_parser("simulate", help="run one controller through one maneuver",
                          description="Run one controller through one maneuver on the "
                                      "simulated plant and report its metrics.")
-    sim.add_argument("--maneuver", default="step", choices=[*MANEUVERS, *PEDAL_MANEUVERS],
-                     help="reference profile, or a driver pedal maneuver (default: step)")
+    sim.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
+                     help="reference profile, or a driver pedal maneuver (default: %(default)s)")
     sim.add_argument("--controller", default="pid", choices=list(CONTROLLERS),
-                     help="controller (default: pid)")
+                     help="controller (default: %(default)s)")
     sim.add_argument("--dead-zone", action="store_true",
                      help="put the controller behind the eq-40 error dead zone (pid -> pid-dz)")
     sim.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
     sim.add_argument("--target", type=positive_float, metavar="MPA",
-                     help="step target pressure in MPa (step only; default 8)")
+                     help=f"step target pressure in MPa (step only; default {STEP_TARGET_MPA:g})")
     sim.add_argument("--duration", type=positive_float, metavar="S",
                      help="length of the run in seconds (default: the maneuver's)")
-    sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
-    sim.add_argument("--np", type=order_arg_np, metavar="N",
-                     help="GPC prediction horizon of the motor channel (default 12)")
-    sim.add_argument("--nu", type=order_arg, metavar="N",
-                     help="GPC control horizon of the motor channel, 1..5 (default 1)")
+    sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default %(default)s)")
+    sim.add_argument("--np", type=np_arg, metavar="N",
+                     help=f"GPC prediction horizon of the motor channel, {NP_MIN}..{NP_MAX} "
+                          f"(default {MOTOR_GPC.Np})")
+    sim.add_argument("--nu", type=nu_arg, metavar="N",
+                     help=f"GPC control horizon of the motor channel, {NU_MIN}..{NU_MAX} "
+                          f"(default {MOTOR_GPC.Nu})")
     sim.add_argument("--gamma", type=nonneg_float, metavar="G",
-                     help="GPC control weight of the motor channel (default 1.0)")
+                     help=f"GPC control weight of the motor channel (default {MOTOR_GPC.gamma})")
     sim.add_argument("--preview", action="store_true",
                      help="GPCs see the future reference (default: held constant)")
     sim.add_argument("--brake-assist", action="store_true",
@@ -199,94 +233,118 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--list", action="store_true", help="list maneuvers and controllers")
     sim.set_defaults(func=cmd_simulate)
 
+
+def _add_reproduce(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     rep = sub.add_parser("reproduce", help="run the built-in experiment suite",
                          description="Run every built-in experiment and write figures, "
                                      "results.json and a summary into DIR.")
     rep.add_argument("--out", default="results", metavar="DIR",
-                     help="output folder (default: results)")
+                     help="output folder (default: %(default)s)")
     rep.add_argument("--quick", action="store_true", help="shorter runs, for CI")
     rep.add_argument("--quiet", action="store_true", help="no progress output")
     rep.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
     rep.add_argument("--figure", nargs="+", metavar="N",
-                     help="only these figures of the paper (10-16, 18-27) or 'suite'")
+                     help=f"only these figures of the paper ({ranges(FIGURE_NUMBERS)}) or "
+                          "'suite'")
     rep.set_defaults(func=cmd_reproduce)
 
+
+def _add_params(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     par = sub.add_parser("params", help="show or write the plant parameter set")
     par.add_argument("--params", metavar="FILE", help="start from this TOML file")
     par.add_argument("--write", metavar="FILE", help="write the set as a commented TOML file")
     par.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     par.set_defaults(func=cmd_params)
 
+
+def _add_identify(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     idf = sub.add_parser(
         "identify", help="identify the pressurising or release model from data",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Identify a Hammerstein-ARX model of one stage from a bench record, "
                     "or run the virtual test bench (--bench) and identify both.",
-        epilog="""conventions:
-  pressurize:   A(z^-1) y(k) = B(z^-1) u(k-1-d)   at 10 ms, u = f_m(motor_pwm)
-  depressurize: (1 - z^-1) ln y(k) = b uv(k-1-d)  at 20 ms, uv = f_v(valve_pwm)
-  d (--delay, "delay_samples" in JSON) is the dead time beyond the one sample of
-  u(k-1). --nb counts B's coefficients after the delay: the paper's nb = d + 2
-  counts the d leading zeros as well, so the paper's model is --nb 2 here.
-
-data: CSV with a header t,motor_pwm,valve_pwm,pressure (t in s, PWM duty in
-  [0, 1], pressure in MPa), ASAM MDF4 (.mf4) or MATLAB .mat (v5 or v7.3; plain
-  variables or a ControlDesk recording struct); --map pressure=CHANNEL names a
-  recorded channel. Uniform sampling at 10 ms or a divisor of it (1 ms, ...).""")
+        epilog=_identify_epilog())
     idf.add_argument("data", nargs="?", help="CSV, MF4 or MAT record")
     idf.add_argument("--stage", choices=["pressurize", "depressurize"])
-    idf.add_argument("--na", type=order_arg, default=2, help="A's order (default 2)")
-    idf.add_argument("--nb", type=order_arg, default=2,
-                     help="B's coefficients after the delay (default 2)")
+    idf.add_argument("--na", type=order_arg, default=PRESSURIZE_NA,
+                     help="A's order (default %(default)s)")
+    idf.add_argument("--nb", type=order_arg, default=PRESSURIZE_NB,
+                     help="B's coefficients after the delay (default %(default)s)")
     idf.add_argument("--delay", type=delay_arg, default=None, metavar="auto|N",
                      help="delay d in samples, or auto (default): least prediction error")
     idf.add_argument("--linear-input", action="store_true",
                      help="the PWM columns are already linearised inputs u (no map)")
     idf.add_argument("--map", action="append", metavar="NAME=CHANNEL",
                      help="which recorded channel is t, motor_pwm, valve_pwm or pressure")
-    idf.add_argument("--method", choices=["ls", "rls"], default="ls",
-                     help="batch least squares (default) or RLS (eqs 15-16)")
+    idf.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD,
+                     help="ls: batch least squares, rls: RLS (eqs 15-16) "
+                          "(default: %(default)s)")
     idf.add_argument("--json", action="store_true", help="print the result as JSON")
     idf.add_argument("--bench", action="store_true",
                      help="run the virtual test bench on the built-in plant")
     idf.add_argument("--out", metavar="DIR", help="with --bench: write data and figures here")
     idf.add_argument("--params", metavar="FILE", help="with --bench: plant parameters (TOML)")
-    idf.add_argument("--seed", type=int, default=0, help="with --bench: sensor-noise seed")
+    idf.add_argument("--seed", type=int, default=0,
+                     help="with --bench: sensor-noise seed (default %(default)s)")
     idf.set_defaults(func=cmd_identify)
 
-    rcp = sub.add_parser("rcp", help="the real-time bench over CAN",
-                         description="Controller and simulated hydraulic unit as separate "
-                                     "real-time parts over CAN (python-can).")
-    rsub = rcp.add_subparsers(dest="role", required=True)
+
+def _rcp_parents() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
+    """The options every ``ehb rcp`` part takes, and those of the parts on a real bus."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
-    common.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    common.add_argument("--seed", type=int, default=0,
+                        help="sensor-noise seed (default %(default)s)")
     common.add_argument("--duration", type=positive_float, metavar="S",
-                        help="length of the run (default: the maneuver's; plant: 1 h)")
+                        help="length of the run (default: the maneuver's; plant: "
+                             f"{RCP_PLANT_RUN_S / 3600:g} h)")
     common.add_argument("--log", metavar="FILE.mf4", help="log this part to ASAM MDF4")
     bus_args = argparse.ArgumentParser(add_help=False)
     bus_args.add_argument("--interface", required=True,
                           help="python-can interface: socketcan, pcan, vector, kvaser, virtual, "
                                "udp_multicast, ...")
     bus_args.add_argument("--channel", required=True, help="python-can channel")
-    man_choices = [*MANEUVERS, *PEDAL_MANEUVERS]
+    return common, bus_args
+
+
+def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    rcp = sub.add_parser("rcp", help="the real-time bench over CAN",
+                         description="Controller and simulated hydraulic unit as separate "
+                                     "real-time parts over CAN (python-can).")
+    rsub = rcp.add_subparsers(dest="role", required=True)
+    common, bus_args = _rcp_parents()
     rp = rsub.add_parser("plant", parents=[common, bus_args],
-                         help="the simulated unit, paced in real time (1 kHz)")
-    rp.add_argument("--maneuver", choices=man_choices,
+                         help=f"the simulated unit, paced in real time "
+                              f"({1e-3 / PLANT_DT_S:g} kHz)")
+    rp.add_argument("--maneuver", choices=MAN_CHOICES,
                     help="for pedal maneuvers: the driver whose pedal angle the unit sends")
     rc = rsub.add_parser("controller", parents=[common, bus_args],
                          help="a controller of the library closing the loop over the bus")
     rc.add_argument("--controller", choices=list(CONTROLLERS))
-    rc.add_argument("--maneuver", default="step", choices=man_choices)
+    rc.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
+                    help="(default: %(default)s)")
     rr = rsub.add_parser("run", parents=[common],
                          help="both parts on a virtual bus in one process (tests, demos)")
-    rr.add_argument("--controller", default="gpc-dz", choices=list(CONTROLLERS))
-    rr.add_argument("--maneuver", default="step", choices=man_choices)
+    rr.add_argument("--controller", default="gpc-dz", choices=list(CONTROLLERS),
+                    help="(default: %(default)s)")
+    rr.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
+                    help="(default: %(default)s)")
     rr.add_argument("--brake-assist", action="store_true", help="wrap the controller in eq 24")
     rr.add_argument("--controller-log", metavar="FILE.mf4", help="log the controller to MDF4")
     rr.add_argument("--json", action="store_true",
                     help="print the metrics (as ehb simulate) and the bench's counters")
     rcp.set_defaults(func=cmd_rcp)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ehb", description="Electro-hydraulic brake pressure control (Xiong et al. 2018).")
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_simulate(sub)
+    _add_reproduce(sub)
+    _add_params(sub)
+    _add_identify(sub)
+    _add_rcp(sub)
     return parser
 
 

@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Iterable
 from typing import Any
 
+from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN
 from ehb.params import PlantParams
+
+#: how long ``ehb rcp plant`` runs without ``--duration``
+RCP_PLANT_RUN_S = 3600.0
 
 
 class UsageError(Exception):
@@ -58,5 +63,18 @@ def delay_arg(text: str) -> int | None:
 
 
 nonneg_float = number(float, 0.0, math.inf, "the value")
-order_arg_np = number(int, 1, 200, "Np")
-order_arg = number(int, 1, 10, "a model or control order")
+np_arg = number(int, NP_MIN, NP_MAX, "Np")        # GPCSettings checks the same range
+nu_arg = number(int, NU_MIN, NU_MAX, "Nu")
+order_arg = number(int, 1, 10, "a model order")
+
+
+def ranges(numbers: Iterable[int]) -> str:
+    """``5, 6, 7, 8, 10, 11, 13`` -> ``"5-8, 10, 11, 13"``: runs of three or more as spans."""
+    runs: list[list[int]] = []
+    for n in sorted(set(numbers)):
+        if runs and n == runs[-1][-1] + 1:
+            runs[-1].append(n)
+        else:
+            runs.append([n])
+    parts = [f"{r[0]}-{r[-1]}" if len(r) > 2 else ", ".join(map(str, r)) for r in runs]
+    return ", ".join(parts)

@@ -12,7 +12,12 @@ from ehb.io import jsonable, write_json
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from ehb.ident.data import DataError, parse_map, read_dataset
-    from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.identify import (
+        PRESSURIZE_NA,
+        PRESSURIZE_NB,
+        identify_depressurize,
+        identify_pressurize,
+    )
     from ehb.ident.report import describe
 
     if args.bench:
@@ -29,7 +34,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
             res = identify_pressurize(ds, na=args.na, nb=args.nb, delay=args.delay,
                                       linear_input=args.linear_input, method=args.method)
         else:
-            if args.na != 2 or args.nb != 2:
+            if args.na != PRESSURIZE_NA or args.nb != PRESSURIZE_NB:
                 raise UsageError("--na/--nb apply to the pressurising model; the release "
                                  "model of eq 18 has fixed orders")
             res = identify_depressurize(ds, delay=args.delay, linear_input=args.linear_input,

@@ -28,6 +28,11 @@ from ehb.maps import InputMap
 
 PRESSURIZE_TS_S = 0.01
 DEPRESSURIZE_TS_S = 0.02
+#: the pressurising model's orders without ``na``/``nb`` (eq 17: A of 2nd order, two B terms)
+PRESSURIZE_NA, PRESSURIZE_NB = 2, 2
+#: the estimators: batch least squares (the default) and RLS (eqs 15-16)
+METHODS = ("ls", "rls")
+DEFAULT_METHOD = "ls"
 
 
 @dataclass(frozen=True)
@@ -142,9 +147,9 @@ def _estimate(Phi: np.ndarray, Y: np.ndarray, method: str) -> np.ndarray:
     raise ValueError(f"unknown estimation method {method!r}; use 'ls' or 'rls'")
 
 
-def identify_pressurize(ds: Dataset, na: int = 2, nb: int = 2, delay: int | None = None,
-                        linear_input: bool = False, max_delay: int = 12,
-                        method: str = "ls") -> StageResult:
+def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURIZE_NB,
+                        delay: int | None = None, linear_input: bool = False,
+                        max_delay: int = 12, method: str = DEFAULT_METHOD) -> StageResult:
     """The pressurising Hammerstein-ARX model at 10 ms (eq 17).
 
     ``delay=None`` searches 0..``max_delay``; ``method`` is ``"ls"`` (batch) or
@@ -190,7 +195,7 @@ def simulate_log_model(model: ARXModel, u: np.ndarray, y0: float) -> np.ndarray:
 
 def identify_depressurize(ds: Dataset, delay: int | None = None, linear_input: bool = False,
                           max_delay: int = 6, floor_mpa: float = 0.3,
-                          settle_s: float = 0.2, method: str = "ls") -> StageResult:
+                          settle_s: float = 0.2, method: str = DEFAULT_METHOD) -> StageResult:
     """The release model ``(1 - z^-1) ln y(k) = b uv(k-1-d)`` at 20 ms (eq 18)."""
     ds = ds.resample(DEPRESSURIZE_TS_S)
     fmap: InputMap | None = None

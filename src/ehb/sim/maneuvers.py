@@ -83,7 +83,12 @@ class Maneuver:
         return np.where(t >= tk[-1], pk[-1], r)
 
 
-def step(target_mpa: float = 8.0, duration_s: float = 2.0, step_time_s: float = 0.1) -> Maneuver:
+#: the ``step`` maneuver's target without ``--target`` (the paper's 8 MPa step, Fig 18)
+STEP_TARGET_MPA = 8.0
+
+
+def step(target_mpa: float = STEP_TARGET_MPA, duration_s: float = 2.0,
+         step_time_s: float = 0.1) -> Maneuver:
     """A pressurising step from rest to ``target_mpa`` at ``step_time_s``."""
     if not (math.isfinite(target_mpa) and 0.0 < target_mpa <= 20.0):
         raise ValueError(f"step target must lie in (0, 20] MPa, got {target_mpa!r}")
