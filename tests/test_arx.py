@@ -25,7 +25,7 @@ def _eq17_data(n: int = 4000, noise: float = 0.01, seed: int = 0):
 
 
 def test_eq17_numbers_from_notes() -> None:
-    # NOTES.md §6: poles 0.9761 and 0.8659, static gain 28.34
+    # eq 17 (docs/model.md §11): poles 0.9761 and 0.8659, static gain 28.34
     np.testing.assert_allclose(PAPER_EQ17.poles(), [0.9761, 0.8659], atol=1e-4)
     assert PAPER_EQ17.static_gain() == pytest.approx(28.34, abs=0.01)
     # "with the 5-sample delay and u = 1 from t = 0, the model passes 8 MPa at 0.26 s"

@@ -39,7 +39,7 @@ def press(bench):
 
 
 def test_pressurising_model_close_to_eq17(press) -> None:
-    # Issue 3's calibration targets, against eq 17 (NOTES.md §6), on noisy bench data
+    # Issue 3's calibration targets, against eq 17 (docs/model.md §11), on noisy bench data
     m = press.model
     poles = np.sort(m.poles().real)[::-1]
     assert abs(poles[0] - 0.976) < 0.01

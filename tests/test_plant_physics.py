@@ -20,7 +20,7 @@ def _total_compliance(params: PlantParams) -> float:
 
 
 def test_linearised_poles_match_eq17(params: PlantParams) -> None:
-    # NOTES.md §6: eq 17 has poles 0.9761 and 0.8659 at Ts = 10 ms; the issue asks
+    # docs/model.md §11: eq 17 has poles 0.9761 and 0.8659 at Ts = 10 ms; the issue asks
     # for "about" these before identification closes the loop (issue 3).
     s = continuous_poles(params)
     z = np.exp(s[:2].real * 0.01)
@@ -32,7 +32,7 @@ def test_linearised_poles_match_eq17(params: PlantParams) -> None:
 def test_stall_pressure_is_static_gain(params: PlantParams) -> None:
     # Hand: at standstill of the flow balance, Cemf*(Vs - Cemf*w)/Rm - Tc = D*p/eta
     # with the pump's leak flow D*w = kleak*p small; the pressure per unit of
-    # linearised input u = (v - vc)/(1 - vc) is NOTES §6's 28.3 MPa.
+    # linearised input u = (v - vc)/(1 - vc) is eq 17's 28.3 MPa (docs/model.md §3).
     m, pu = params.motor, params.pump
     torque = m.emf_constant_vs * m.supply_voltage_v / m.resistance_ohm - m.coulomb_friction_nm
     p_hand = pu.mech_efficiency * torque / pu.displacement_m3_per_rad * 1e-6
@@ -103,14 +103,14 @@ def test_release_rate_follows_orifice_law(params: PlantParams) -> None:
     p = y[k] * 1e6
     slope_hand = -Kv * p ** params.valve.exponent / C
     assert slope == pytest.approx(slope_hand, rel=0.05)
-    # NOTES.md §6: full-duty release from 8 MPa to 0.1 MPa in about 0.8 s
+    # docs/model.md §7, §11: full-duty release from 8 MPa to 0.1 MPa in about 0.8 s
     t01 = (np.argmax(y < 0.1) + 1) * 1e-3
     assert 0.6 < t01 < 1.2
 
 
 def test_holding_leak_eq7(params: PlantParams) -> None:
     # eq 7-8: d ln y/dt = -kleak*beta/Vw; with the hose node in series the time
-    # constant is (Ch + Cw)/kleak. NOTES.md: a minute or more (Figure 26).
+    # constant is (Ch + Cw)/kleak. docs/model.md §6: a minute or more (Figure 26).
     plant = Plant(params)
     plant.reset(pressure_mpa=8.0)
     chunk = plant.advance(0.0, 0.0, 3000)
@@ -135,7 +135,7 @@ def test_valve_map_dead_zone_and_saturation(params: PlantParams) -> None:
 
 
 def test_pressurising_and_release_delays(params: PlantParams) -> None:
-    # NOTES.md §2: about 0.05 s when pressurising, 0.03 s when releasing. The
+    # Figure 7 (docs/model.md §4, §7): about 0.05 s when pressurising, 0.03 s when releasing. The
     # plant's dead times: tube + gap on the pump flow; valve pull-in, stroke and
     # tube delay on the release.
     plant = Plant(params)

@@ -47,7 +47,7 @@ def test_streamed_samples_equal_bulk_conversion(params: PlantParams) -> None:
 
 
 def test_pedal_sensor_resolution(params: PlantParams) -> None:
-    # NOTES.md §1: raw angle at 100 Hz with about 0.1 mm of travel resolution
+    # docs/model.md §9: raw angle at 100 Hz with about 0.1 mm of travel resolution
     sp = SensorParams(pedal_noise_mm=0.0)
     s = PedalAngleSensor(sp, 1e-3)
     travel = np.linspace(0.0, 18.0, 2000)

@@ -2,7 +2,7 @@
 
 The paper (Xiong et al. 2018) gives no parameter table. The defaults below are
 physically plausible values for a passenger-car motor-pump EHB, chosen so that
-the open-loop behaviour is close to the paper's identified model (NOTES.md §6):
+the open-loop behaviour is close to the paper's identified model (docs/model.md §11):
 poles near 0.976 and 0.866 at 10 ms, static gain near 28 MPa per unit of
 linearised motor input, about 0.05 s pressurising and 0.03 s release delay.
 
@@ -11,7 +11,7 @@ dataclass that checks its own ranges; ``PlantParams.from_toml`` loads a user's
 set, section by section, and rejects unknown names and out-of-range values with
 a message naming the parameter.
 
-Symbols (NOTES.md §2): ``Rm`` motor resistance, ``Cemf`` back-EMF constant,
+Symbols (docs/model.md §2-7): ``Rm`` motor resistance, ``Cemf`` back-EMF constant,
 ``kfric`` viscous friction, ``Jm`` inertia, ``D`` pump displacement, ``eta_mech``
 pump efficiency, ``kleak`` leakage, ``RT``/``RH`` resistances, ``tauT`` tube
 delay, ``Hh`` hose compliance, ``beta`` bulk modulus, ``Vw`` wheel volume,
@@ -67,7 +67,7 @@ class MotorParams(_Section):
     """12 V brushed DC motor (eq 1), inductance neglected as in the paper."""
 
     section: ClassVar[str] = "motor"
-    supply_voltage_v: float = _p(12.0, "V", 6.0, 48.0, "12 V vehicle supply (NOTES §1)")
+    supply_voltage_v: float = _p(12.0, "V", 6.0, 48.0, "12 V vehicle supply (docs/model.md §1)")
     resistance_ohm: float = _p(0.08, "ohm", 1e-3, 10.0,
                                "winding+brushes+wiring: 150 A stall, a 500 W class motor")
     emf_constant_vs: float = _p(0.0286, "V s/rad", 1e-4, 1.0,
@@ -141,8 +141,9 @@ class ValveParams(_Section):
                                 "Cv: with av gives 17 cm^3/s at 8 MPa, 8->0.1 MPa in 0.8 s")
     orifice_area_m2: float = _p(1.0e-11, "m^2", 1e-14, 1e-6,
                                 "av: scale of the orifice law (only Cv*av matters)")
-    exponent: float = _p(0.9, "-", 0.3, 1.0, "theta_v about 0.9 from data (NOTES §2)")
-    pwm_frequency_hz: float = _p(50.0, "Hz", 1.0, 1000.0, "50 Hz carrier, Tv = 20 ms (NOTES §1)")
+    exponent: float = _p(0.9, "-", 0.3, 1.0, "theta_v about 0.9 from data (docs/model.md §7)")
+    pwm_frequency_hz: float = _p(50.0, "Hz", 1.0, 1000.0,
+                                 "50 Hz carrier, Tv = 20 ms (docs/model.md §1)")
     coil_time_constant_s: float = _p(2.0e-3, "s", 1e-5, 0.1, "L/R of the solenoid coil")
     pull_in_current: float = _p(0.6, "-", 0.01, 0.99,
                                 "fraction of full current that moves the armature: dead zone")
@@ -173,8 +174,10 @@ class SensorParams(_Section):
     pressure_resolution_mpa: float = _p(0.0061, "MPa", 0.0, 1.0, "25 MPa range on a 12-bit ADC")
     pressure_offset_mpa: float = _p(0.0, "MPa", -5.0, 5.0, "zero error, 0 for a calibrated sensor")
     pressure_range_mpa: float = _p(25.0, "MPa", 1.0, 100.0, "full-scale output of the sensor")
-    pedal_rate_hz: float = _p(100.0, "Hz", 1.0, 1e4, "raw pedal angle sampled at 100 Hz (NOTES §1)")
-    pedal_resolution_mm: float = _p(0.1, "mm", 0.0, 5.0, "about 0.1 mm of travel (NOTES §1)")
+    pedal_rate_hz: float = _p(100.0, "Hz", 1.0, 1e4,
+                              "raw pedal angle sampled at 100 Hz (docs/model.md §9)")
+    pedal_resolution_mm: float = _p(0.1, "mm", 0.0, 5.0,
+                                    "about 0.1 mm of travel (docs/model.md §9)")
     pedal_noise_mm: float = _p(0.04, "mm", 0.0, 5.0,
                                "noise before quantisation: raw differences ~20 mm/s (Fig 15)")
     pedal_lever_mm: float = _p(60.0, "mm", 1.0, 500.0, "lp of eq 21: travel = pi*lp*angle/180")
@@ -185,7 +188,8 @@ class SolverParams(_Section):
     """Fixed-step integration of the plant."""
 
     section: ClassVar[str] = "solver"
-    plant_dt_s: float = _p(1e-3, "s", 1e-5, 1e-2, "1 kHz plant tick, as the bench loop (NOTES §6)")
+    plant_dt_s: float = _p(1e-3, "s", 1e-5, 1e-2,
+                           "1 kHz plant tick, as the bench loop (docs/model.md §1)")
     substeps: int = _p(4, "-", 1, 1000,
                        "integration substeps per tick: resolves the valve coil and carrier")
 

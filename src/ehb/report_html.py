@@ -12,7 +12,7 @@ import html
 from pathlib import Path
 from typing import Any
 
-#: what the paper reports for each experiment (NOTES.md), shown beside ours
+#: what the paper reports for each experiment (Xiong et al. 2018, by figure), shown beside ours
 PAPER_SAYS = {
     "suite": "Not a figure of the paper: every maneuver with PID, PID with dead zone and "
              "GPC with dead zone, as a baseline for the figures below.",

@@ -1,4 +1,4 @@
-"""Whole-tick scheduling: rates that must divide each other exactly (STYLE.md §4)."""
+"""Whole-tick scheduling: every rate a whole number of plant ticks, checked exactly."""
 
 from __future__ import annotations
 

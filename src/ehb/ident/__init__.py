@@ -7,7 +7,7 @@ from ehb.ident.data import DataError, Dataset, read_dataset
 from ehb.ident.estimators import FFRLS, RLS, arx_regressors, batch_ls
 from ehb.ident.identify import StageResult, identify_depressurize, identify_pressurize
 
-#: eq 17 and eq 18 of the paper, in this package's conventions (NOTES.md §6)
+#: eq 17 and eq 18 of the paper, in this package's conventions (docs/model.md §11)
 PAPER_EQ17 = ARXModel(a=np.array([-1.842, 0.8452]), b=np.array([0.0466, 0.0441]),
                       delay_samples=5, ts_s=0.01)
 PAPER_EQ18_B = -0.11014

@@ -1,7 +1,7 @@
 """Pedal feel simulator (eqs 19-20) and the vacuum-booster reference pedal (Figs 10-11).
 
 The passive PFS: three springs on the PFS piston, balanced by the pedal force
-through the pedal ratio and the piston areas (eq 19, inferred layout, NOTES §7):
+through the pedal ratio and the piston areas (eq 19, inferred layout, docs/model.md §18):
 
     Fp (Lp/lp) (Amc/As) = F(dmc),   dF/ddmc = ki                          (eq 19)
     ki = ka kb/(ka + kb) on [0.5, 4),  kb on [4, 12),  kb + kc on [12, 18] (eq 20)

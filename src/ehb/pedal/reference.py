@@ -5,7 +5,7 @@
     yr = k1 exp(-((dmc - k2)/k3)^2) - k4     for dmc >= 2 mm
 
 with ``k1..k4 = 8.35, 18.73, 8.98, 0.24`` (MPa, mm, mm, MPa). The Gaussian form
-is inferred (NOTES.md §7): it gives 0.02 MPa at the 2 mm idle travel and about
+is inferred (docs/model.md §19): it gives 0.02 MPa at the 2 mm idle travel and about
 8 MPa at the full 18 mm. Above the top of the fit (18 mm) the pressure is held
 at its value there. A user's lookup table replaces the fit (``TableMap``).
 """
