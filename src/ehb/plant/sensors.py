@@ -53,6 +53,11 @@ class _SampledSensor:
             self._w = np.concatenate([self._w, more])
         return self._w
 
+    def noise_sequence(self, n_ticks: int) -> np.ndarray:
+        """The standard-normal draws of ticks ``0..n_ticks-1`` (a copy): the noise
+        ``sample`` and ``measure`` use, for a compiled loop that samples itself."""
+        return self._noise(n_ticks)[:n_ticks].copy()
+
     def _convert(self, true: np.ndarray | float, w: np.ndarray | float) -> np.ndarray:
         v = np.asarray(true) + self.offset + self.noise * np.asarray(w)
         if self.resolution > 0.0:

@@ -60,21 +60,43 @@ def _starts(u: np.ndarray) -> int:
     return int(np.count_nonzero(on[1:] & ~on[:-1]) + (1 if on.size and on[0] else 0))
 
 
-def _hold_segments(ref: np.ndarray, min_len: int, tol: float) -> list[tuple[int, int]]:
-    """Index ranges [i0, i1) where the reference stays within ``tol`` of its value at
-    ``i0`` for at least ``min_len`` samples (a pedal-derived reference jitters)."""
-    segs = []
-    i, n = 0, ref.size
+def _hold_ends(ref: Any, min_len: int, tol: float) -> Any:  # pragma: no cover - jit
+    """The scan of ``_hold_segments``: rows ``[i0, i1)``, at most ``n // min_len + 1``."""
+    n = ref.size
+    segs = np.zeros((n // max(min_len, 1) + 1, 2), dtype=np.int64)
+    m = 0
+    i = 0
     while i < n - 1:
         j = i + 1
         while j < n and abs(ref[j] - ref[i]) <= tol:
             j += 1
         if j - i >= min_len:
-            segs.append((i, j))
+            segs[m, 0] = i
+            segs[m, 1] = j
+            m += 1
             i = j
         else:
             i += 1
-    return segs
+    return segs[:m]
+
+
+def _compile_hold_ends() -> Any:
+    # compiled: a jittery (pedal-derived) reference makes the scan quadratic in Python
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return _hold_ends
+    return numba.njit(cache=True)(_hold_ends)
+
+
+_hold_ends_fn = _compile_hold_ends()
+
+
+def _hold_segments(ref: np.ndarray, min_len: int, tol: float) -> list[tuple[int, int]]:
+    """Index ranges [i0, i1) where the reference stays within ``tol`` of its value at
+    ``i0`` for at least ``min_len`` samples (a pedal-derived reference jitters)."""
+    ends = _hold_ends_fn(np.ascontiguousarray(ref, dtype=float), int(min_len), float(tol))
+    return [(int(a), int(b)) for a, b in ends]
 
 
 def overshoot(t: np.ndarray, ref: np.ndarray, y: np.ndarray, min_hold_s: float = 0.3,
