@@ -1,0 +1,107 @@
+"""Sweep throughput: simulated plant-seconds per wall second with 1 and 2 workers.
+
+Runs the same ``ehb sweep`` spec (by default 32 bulk-modulus and
+motor-resistance variants x ``step`` and ``track`` x ``pid-dz`` and
+``gpc-dz``: 128 runs, 768 plant-s, each set's GPC identified once) on a local
+dask cluster of 1 and then 2 worker processes, each into a fresh folder, and
+prints for each: wall time with the cluster's start, the time from the first
+chunk handed out to the last one back (workers already warm), plant-seconds per
+second over that time, and the workers' busy share of it (what chunking and
+scheduling leave idle is the rest). Then the 2-worker efficiency: the
+2-worker throughput over twice the 1-worker one.
+
+``--memory`` instead runs a 20,000-run sweep of short runs (5,000 variants x
+``step`` and ``ramp`` x ``pid`` and ``pid-dz``, 0.6 s each) with 2 workers and
+prints the peak resident memory of the client and of each worker process
+(``--samples 50`` for the same with 200 runs, to compare).
+
+GPC sweeps identify each variant's models on the virtual bench (once per set,
+in ``ehb.sim.batch``); ``--controller pid-dz`` alone shows the loop's speed.
+
+Usage: ``python bench/sweep.py [--samples N] [--controller NAME ...] [--memory]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import psutil
+
+from ehb.sweep.execute import Outcome, execute, run_duration_s
+from ehb.sweep.specfile import SpecArgs, build_spec
+
+PARAMS = ("wheel.bulk_modulus_pa=uniform:1.0e8:2.0e8", "motor.resistance_ohm=normal:0.08:0.008")
+
+
+def _sweep(args: SpecArgs, workers: int, part_runs: int = 1000) -> Outcome:
+    spec = build_spec(args)
+    with tempfile.TemporaryDirectory() as tmp:
+        return execute(spec, Path(tmp) / "sw", workers=workers, progress=False,
+                       part_runs=part_runs)
+
+
+def throughput(samples: int, controllers: tuple[str, ...]) -> None:
+    args = SpecArgs(PARAMS, samples, ("step", "track"), controllers)
+    spec = build_spec(args)
+    plant_s = samples * len(controllers) * sum(run_duration_s(spec, m) for m in spec.maneuvers)
+    print(f"sweep: {spec.n_runs} runs, {plant_s:g} plant-s "
+          f"({samples} variants x step, track x {', '.join(controllers)})")
+    print(f"{'workers':>7s} {'wall s':>8s} {'run s':>8s} {'plant-s/s':>10s} {'busy %':>7s} "
+          f"{'chunk':>6s}")
+    rate = {}
+    for w in (1, 2):
+        o = _sweep(args, w)
+        rate[w] = o.plant_s / o.run_wall_s
+        print(f"{w:7d} {o.wall_time_s:8.2f} {o.run_wall_s:8.2f} {rate[w]:10.0f} "
+              f"{100 * o.busy_s / (o.workers * o.run_wall_s):7.1f} {o.chunk_runs:6d}")
+    print(f"2-worker efficiency: {100 * rate[2] / (2 * rate[1]):.0f} % "
+          f"(target 80 %; {psutil.cpu_count()} cores here)")
+
+
+def memory(samples: int) -> None:
+    args = SpecArgs(PARAMS, samples, ("step", "ramp"), ("pid", "pid-dz"), duration_s=0.6)
+    me = psutil.Process()
+    peak: dict[int, int] = {}
+    stop = threading.Event()
+
+    def watch() -> None:
+        while not stop.is_set():
+            for p in [me, *me.children(recursive=True)]:
+                try:
+                    peak[p.pid] = max(peak.get(p.pid, 0), p.memory_info().rss)
+                except psutil.Error:
+                    pass
+            time.sleep(0.2)
+
+    t = threading.Thread(target=watch, daemon=True)
+    t.start()
+    o = _sweep(args, 2)
+    stop.set()
+    t.join()
+    mib = {pid: rss / 2**20 for pid, rss in peak.items()}
+    others = sorted((v for pid, v in mib.items() if pid != me.pid), reverse=True)
+    print(f"{o.computed} runs, {o.plant_s:.0f} plant-s in {o.wall_time_s:.1f} s")
+    print(f"peak RSS: client {mib[me.pid]:.0f} MiB; worker processes (largest first) "
+          + ", ".join(f"{v:.0f}" for v in others[:4]) + " MiB")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int,
+                    help="parameter sets (default 32; with --memory 5000: 20,000 runs)")
+    ap.add_argument("--controller", action="append", default=[],
+                    help="controllers to sweep (default: pid-dz and gpc-dz)")
+    ap.add_argument("--memory", action="store_true", help="the 20,000-run memory check")
+    a = ap.parse_args()
+    if a.memory:
+        memory(a.samples or 5000)
+    else:
+        throughput(a.samples or 32, tuple(a.controller) or ("pid-dz", "gpc-dz"))
+
+
+if __name__ == "__main__":
+    main()
