@@ -1,0 +1,369 @@
+"""Fault detection and reaction on the controller side: a supervisor around any controller.
+
+:class:`Supervisor` meets the controller contract (``ehb.control.base``) and
+wraps any controller. Every control period it checks the measured pressure
+``y(k)`` (and the motor current, where the unit reports it) against what it
+knows: the sensor's data, the motor's data and the models identified on the
+plant. The first detector that fires puts the unit in its safe state (motor
+off, valve 6 closed: the check valves and the closed valve hold the pressure,
+docs/model.md §3, §6); ``fallback_after_s`` later the supervisor asks for the
+hydraulic fallback (``on_fallback``), since a unit that has seen a fault does
+not go back to by-wire braking before power-up (as the bench's
+``ehb.rcp.safety.UnitSafety`` latches).
+
+The detectors and their thresholds (:class:`MonitorSettings`, derived from
+the parameters and the identification, never tuned on the faults):
+
+* **range**: ``y`` not finite, below zero or at or above the sensor's full
+  scale (a healthy sensor clips to ``[0, full scale]``; the controllers never
+  ask for pressures near full scale);
+* **rate**: ``|y(k) - y(k-1)|`` above the fastest change the hydraulics allow
+  in one period (pump at the motor's no-load speed into the compliances;
+  valve 6 fully open, eq 39) plus ``6 sqrt(2) sigma`` of sensor noise;
+* **stuck**: ``n_stuck`` equal readings in a row above ``3 sigma`` (a noisy
+  reading repeats with probability ``p1 ~ res/(2 sigma sqrt(pi))``; ``n_stuck``
+  is the least count with ``p1^(n-1) < 1e-6``);
+* **residual** (eq 17): ``r = y(k) - yhat(k)``, the one-step prediction of the
+  pressurising model from the measured past and the applied, linearised motor
+  inputs, while valve 6 has been closed for ``valve_quiet`` periods and the
+  only where the motor input the model remembers has not fallen (the model was
+  identified on rising inputs; behind the check valves the pressure does not
+  follow a falling one, and the model's memory extrapolates the motor's
+  momentum); threshold
+  ``6 sqrt(sigma^2 (1 + a1^2 + a2^2) + sigma_m^2)`` with ``sigma_m`` the model's
+  one-step RMS error on the identification's validation records;
+* **window residual**: the sum of the last ``W`` one-step residuals, against
+  ``6 sqrt(sigma^2 |conv(1_W, A)|^2 + sigma_mW^2)`` (``sigma_mW`` the RMS of
+  such sums on the validation records);
+* **release** (eq 39): valve 6 open over the window (after eq 18's delay), the
+  pressure must fall by at least a quarter of what the orifice law says for the
+  linearised valve input, when that fall is at least twice the noise (eq 18's
+  single coefficient averages the orifice's pressure dependence away);
+* **hold** (eqs 7-8 and the check valves): valve 6 closed (after its delay),
+  the mean of the last ``W`` readings may not fall below the mean of the ``W``
+  before by more than ``6 sigma sqrt(2/W)`` (the pump cannot lower the
+  pressure), nor, with the motor off too, rise above it;
+* **current**: with the motor held at a duty ``vm`` above the breakaway duty
+  for a period, the current must lie between half the running current that
+  Coulomb friction needs, ``Tc/(2 Cemf)``, and the stall current of that duty,
+  ``vm Vs/Rm``, plus 10 %; and a rotor held ``n_spin = ceil(tau_m ln 2 / T)``
+  periods at a duty whose stall torque is at least 1.25 times breakaway plus
+  pump load must have brought its current below 0.95 of the stall current (a healthy
+  one is at most at 0.9 by then; a seized rotor stays at 1).
+
+Symbols: ``y`` measured pressure (MPa), ``um`` linearised motor input, ``vm``
+motor duty, ``sigma`` sensor noise (MPa), ``Vs``, ``Rm``, ``Cemf``, ``Tc``
+as in docs/model.md §2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ehb.control.base import Controller, PedalInput, PwmCommand
+from ehb.lti import ARXModel
+from ehb.maps import InputMap
+from ehb.params import PlantParams
+
+#: per-sample false-alarm probability the stuck detector is sized for
+STUCK_FALSE_ALARM = 1e-6
+#: control periods in the window residual and the release check (the 30 ms target)
+WINDOW = 3
+#: the release check: the pressure must fall by at least this fraction of eq 18's fall
+RELEASE_FRACTION = 0.25
+
+
+@dataclass(frozen=True)
+class MonitorSettings:
+    """Detector thresholds (module notes); ``derive`` computes them from data."""
+
+    full_scale_mpa: float
+    rise_mpa_s: float
+    fall_per_s: float
+    fall_exponent: float
+    noise_mpa: float
+    n_stuck: int
+    residual_mpa: float
+    window: int
+    window_residual_mpa: float
+    valve_delay: int
+    valve_b_per_period: float
+    soft_ratio: float
+    soft_pressure_mpa: float
+    valve_quiet: int
+    breakaway_duty: float
+    running_current_a: float
+    stall_current_per_duty_a: float
+    load_current_per_mpa_a: float
+    breakaway_current_a: float
+    n_spin: int
+    fallback_after_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("full_scale_mpa", "rise_mpa_s", "residual_mpa"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"monitor {name} must be > 0, got {v!r}")
+        if not (math.isfinite(self.fallback_after_s) and self.fallback_after_s >= 0):
+            raise ValueError(f"monitor fallback_after_s must be >= 0 s, got "
+                             f"{self.fallback_after_s!r}")
+        if self.n_stuck < 0 or self.valve_quiet < 1:
+            raise ValueError("monitor n_stuck must be >= 0 (0: off) and valve_quiet >= 1")
+
+    @classmethod
+    def derive(cls, params: PlantParams, motor_model: ARXModel, valve_model: ARXModel,
+               model_rms_mpa: float, window_rms_mpa: float, window: int = WINDOW,
+               fallback_after_s: float = 0.1) -> MonitorSettings:
+        """Thresholds from the sensor, motor and valve data and the identified model's fit."""
+        s, m = params.sensor, params.motor
+        C = params.wheel.volume_m3 / params.wheel.bulk_modulus_pa \
+            + params.line.hose_compliance_m3_per_pa
+        # fastest rise: the pump at the no-load speed Vs/Cemf into the compliances (eqs 2, 5)
+        rise = params.pump.displacement_m3_per_rad * (m.supply_voltage_v / m.emf_constant_vs) \
+            / C * 1e-6
+        # fastest fall: d ln y/dt = -(Cv av / C) y^(theta - 1), valve fully open (eq 39)
+        kv = params.valve.discharge_coeff * params.valve.orifice_area_m2
+        sigma = math.hypot(s.pressure_noise_mpa, s.pressure_resolution_mpa / math.sqrt(12.0))
+        n_stuck = 0
+        if s.pressure_noise_mpa > 0:
+            p1 = min(s.pressure_resolution_mpa / (2.0 * s.pressure_noise_mpa * math.sqrt(math.pi)),
+                     0.5)
+            n_stuck = 1 + math.ceil(math.log(STUCK_FALSE_ALARM) / math.log(p1))
+        # mechanical time constant Jm / (kf + Cemf^2/Rm)     (eq 1, docs/model.md §2)
+        tau_m = m.inertia_kgm2 / (m.viscous_friction_nms + m.emf_constant_vs ** 2
+                                  / m.resistance_ohm)
+        a = motor_model.a
+        residual = 6.0 * math.sqrt(sigma ** 2 * (1.0 + float(np.sum(a ** 2)))
+                                   + model_rms_mpa ** 2)
+        # the window sum of one-step residuals is sum_i A(q) y(k-i) - ...: its noise has
+        # the coefficients conv(ones(W), A)
+        c = np.convolve(np.ones(window), motor_model.A())
+        window_res = 6.0 * math.sqrt(sigma ** 2 * float(np.sum(c ** 2)) + window_rms_mpa ** 2)
+        # eq 18 at the controller's period: per-period coefficient and delay in periods
+        ratio = round(valve_model.ts_s / motor_model.ts_s)
+        valve_b = float(valve_model.b[0]) / ratio
+        valve_delay = (valve_model.delay_samples + 1) * ratio - 1
+        return cls(full_scale_mpa=s.pressure_range_mpa, rise_mpa_s=rise,
+                   fall_per_s=kv / C * 1e6 ** (params.valve.exponent - 1.0),
+                   fall_exponent=params.valve.exponent, noise_mpa=sigma, n_stuck=n_stuck,
+                   residual_mpa=residual, window=window, window_residual_mpa=window_res,
+                   valve_delay=valve_delay, valve_b_per_period=valve_b,
+                   soft_ratio=(params.wheel.pv_soft_volume_m3 / params.wheel.pv_soft_pressure_pa
+                               / C if params.wheel.pv_nonlinear else 0.0),
+                   soft_pressure_mpa=params.wheel.pv_soft_pressure_pa * 1e-6,
+                   valve_quiet=valve_delay + 1,
+                   breakaway_duty=m.breakaway_torque_nm * m.resistance_ohm
+                   / (m.emf_constant_vs * m.supply_voltage_v),
+                   running_current_a=m.coulomb_friction_nm / m.emf_constant_vs,
+                   stall_current_per_duty_a=m.supply_voltage_v / m.resistance_ohm,
+                   load_current_per_mpa_a=params.pump.displacement_m3_per_rad * 1e6
+                   / (params.pump.mech_efficiency * m.emf_constant_vs),
+                   breakaway_current_a=max(m.breakaway_torque_nm, m.coulomb_friction_nm)
+                   / m.emf_constant_vs,
+                   n_spin=max(2, math.ceil(tau_m * math.log(2.0) / motor_model.ts_s)),
+                   fallback_after_s=fallback_after_s)
+
+
+class Supervisor:
+    """Detectors and reaction around ``controller`` (module notes).
+
+    Parameters
+    ----------
+    controller : Controller
+        Any controller of the contract; it runs while nothing is detected.
+    motor_model : ARXModel
+        The identified pressurising model (eq 17).
+    motor_map, valve_map : InputMap
+        The identified input maps (eq 9): applied duties to linearised inputs.
+    settings : MonitorSettings
+    current_source : callable, optional
+        Returns the motor current (A) the unit reported last; ``None``: no current check.
+    on_safe, on_fallback : callable, optional
+        Called once when the safe state, then the fallback, is asked for.
+
+    Attributes
+    ----------
+    detection : tuple of (float, str) or None
+        Time (s) and detector of the first detection.
+    fallback_t_s : float or None
+        When the fallback was asked for.
+    """
+
+    def __init__(self, controller: Controller, motor_model: ARXModel, motor_map: InputMap,
+                 valve_map: InputMap, settings: MonitorSettings, *,
+                 current_source: Callable[[], float] | None = None,
+                 on_safe: Callable[[], None] | None = None,
+                 on_fallback: Callable[[], None] | None = None) -> None:
+        self.controller = controller
+        self.model = motor_model
+        self.motor_map = motor_map
+        self.valve_map = valve_map
+        self.settings = settings
+        self.current_source = current_source
+        self.on_safe = on_safe
+        self.on_fallback = on_fallback
+        self.name = f"{controller.name}+monitor"
+        self.dt_s = controller.dt_s
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all state, as at power-up (and the detections)."""
+        self.controller.reset()
+        self._y: list[float] = []
+        self._um: list[float] = []         # linearised motor input applied per period
+        self._uv: list[float] = []         # linearised valve input applied per period
+        self._vm: list[float] = []
+        self._r: list[float] = []          # one-step residuals (nan: not computed)
+        self._same = 0
+        self.detection: tuple[float, str] | None = None
+        self.fallback_t_s: float | None = None
+
+    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
+             pedal: PedalInput | None = None) -> PwmCommand:
+        """Check, then either the wrapped controller's command or the safe state."""
+        if self.detection is None:
+            found = self._check(pressure_mpa)
+            if found is not None:
+                self.detection = (t_s, found)
+                if self.on_safe is not None:
+                    self.on_safe()
+        if self.detection is not None:
+            if (self.fallback_t_s is None
+                    and t_s >= self.detection[0] + self.settings.fallback_after_s - 1e-9):
+                self.fallback_t_s = t_s
+                if self.on_fallback is not None:
+                    self.on_fallback()
+            cmd = PwmCommand(0.0, 0.0)                 # safe state: motor off, valve closed
+        else:
+            cmd = self.controller.step(t_s, pressure_ref_mpa, pressure_mpa, pedal)
+        self._y.append(pressure_mpa)
+        self._vm.append(cmd.motor_pwm)
+        self._um.append(float(self.motor_map(cmd.motor_pwm)))
+        self._uv.append(float(self.valve_map(cmd.valve_pwm)))
+        return cmd
+
+    # -- the detectors -------------------------------------------------------
+    def _check(self, y: float) -> str | None:
+        s = self.settings
+        if not math.isfinite(y) or y < 0.0 or y >= s.full_scale_mpa:
+            self._r.append(math.nan)
+            return "range"
+        if not self._y:
+            self._r.append(math.nan)
+            return None
+        y1 = self._y[-1]
+        margin = 6.0 * math.sqrt(2.0) * s.noise_mpa
+        rise = s.rise_mpa_s * self.dt_s
+        fall = y1 * (1.0 - math.exp(-s.fall_per_s * max(y1, 1e-3) ** (s.fall_exponent - 1.0)
+                                    * self.dt_s))
+        r = self._residual(y)
+        self._r.append(r)
+        if y - y1 > rise + margin or y1 - y > fall + margin:
+            return "rate"
+        self._same = self._same + 1 if (y == y1 and 3.0 * s.noise_mpa < y) else 0
+        if s.n_stuck and self._same >= s.n_stuck - 1:
+            return "stuck"
+        if abs(r) > s.residual_mpa:
+            return "residual"
+        last = self._r[-s.window:]
+        if len(last) == s.window and not any(math.isnan(x) for x in last) \
+                and abs(sum(last)) > s.window_residual_mpa:
+            return "window-residual"
+        if self._release_missing(y, margin):
+            return "release"
+        if self._hold_moves(y):
+            return "hold"
+        if self.current_source is not None:
+            return self._current_bad(self.current_source())
+        return None
+
+    def _residual(self, y: float) -> float:
+        """One-step residual of eq 17 while valve 6 has been quiet; nan otherwise."""
+        m = self.model
+        d, na, b = m.delay_samples, m.na, m.b
+        need = max(na, d + b.size)
+        if len(self._y) < need or any(v > 0.0 for v in self._uv[-self.settings.valve_quiet:]):
+            return math.nan
+        # eq 17 was identified on rising inputs; behind the check valves the pressure
+        # does not follow a falling one (docs/model.md §3), and the model's memory
+        # extrapolates the motor's momentum: judge only where the input that acts
+        # and the ones the model remembers did not fall
+        past = self._um[-(d + b.size + na):]
+        if any(later < earlier for earlier, later in zip(past, past[1:], strict=False)):
+            return math.nan
+        # yhat(k) = -a1 y(k-1) - a2 y(k-2) + b0 um(k-1-d) + b1 um(k-2-d)     (eq 17)
+        yhat = -sum(m.a[i] * self._y[-1 - i] for i in range(na))
+        yhat += sum(b[j] * self._um[-1 - d - j] for j in range(b.size))
+        return y - yhat
+
+    def _release_missing(self, y: float, margin: float) -> bool:
+        """Valve 6 open for the window (after its delay), yet the pressure does not fall."""
+        s = self.settings
+        W, dv = s.window, s.valve_delay
+        if len(self._y) < W + dv + 1:
+            return False
+        uv = [self._uv[-1 - dv - j] for j in range(W)]
+        um = self._um[-W - dv - 1:]
+        y0 = self._y[-W]
+        if min(uv) <= 0.0 or max(um) > 0.0 or y0 <= 3.0 * s.noise_mpa or y <= 0.0:
+            return False
+        # d ln y/dt = -(Cv av / C(y)) y^(theta - 1) uv    (eq 39 with the data sheet's
+        # orifice law: eq 18's one coefficient averages the pressure dependence away)
+        c_ratio = 1.0 + s.soft_ratio * math.exp(-y0 / s.soft_pressure_mpa)      # C(y)/C (§5)
+        predicted = -s.fall_per_s * y0 ** (s.fall_exponent - 1.0) / c_ratio * self.dt_s \
+            * sum(uv)
+        noise = margin / y0
+        if predicted > -2.0 * noise:
+            return False                               # too small a fall to judge
+        return math.log(y / y0) > RELEASE_FRACTION * predicted + noise
+
+    def _hold_moves(self, y: float) -> bool:
+        """Valve 6 closed: the pressure cannot fall; motor off too: it cannot rise.
+
+        Behind the pump's check valves and the closed valve only the leak acts
+        (docs/model.md §3, §6; time constant two minutes), whatever the motor
+        does: the mean of the last ``W`` readings may not lie below the mean of
+        the ``W`` before by more than ``6 sigma sqrt(2/W)``, nor above it with the
+        motor off (after its delay).
+        """
+        s = self.settings
+        W = s.window
+        n = 2 * W
+        quiet = max(s.valve_quiet, self.model.delay_samples + self.model.b.size) + n
+        if len(self._y) < quiet + 1 or any(u > 0.0 for u in self._uv[-quiet:]):
+            return False
+        ys = [*self._y[-(n - 1):], y]                # y(k) is appended after the check
+        change = sum(ys[W:]) / W - sum(ys[:W]) / W
+        bound = 6.0 * s.noise_mpa * math.sqrt(2.0 / W)
+        if change < -bound:
+            return True                              # the pump cannot lower the pressure
+        return change > bound and not any(u > 0.0 for u in self._um[-quiet:])
+
+    def _current_bad(self, current_a: float) -> str | None:
+        s = self.settings
+        if len(self._vm) < max(s.n_spin, 2) or not math.isfinite(current_a):
+            return None
+        vm = self._vm[-1]
+        if vm >= s.breakaway_duty:
+            if vm >= self._vm[-2] and current_a > 1.1 * vm * s.stall_current_per_duty_a:
+                return "current"
+            # not after a higher duty: a rotor slowing down may draw little or, with the
+            # half-bridge, negative current
+            if vm >= max(self._vm[-s.n_spin - 1:]) and current_a < 0.5 * s.running_current_a:
+                return "current"
+        # a rotor that turns: held for n_spin periods at a duty whose running load current
+        # is at most 0.8 of its stall current, the current has fallen to at most
+        # 0.8 + 0.2 exp(-n_spin T/tau_m) <= 0.9 of it (spin-up decays with the mechanical
+        # time constant tau_m, docs/model.md §2); a seized rotor stays at 1
+        y = self._y[-1]
+        # at v_min the stall torque is 1.25 x breakaway plus pump load: the rotor turns
+        load = s.breakaway_current_a + s.load_current_per_mpa_a * max(y, 0.0)
+        v_min = load / (0.8 * s.stall_current_per_duty_a)
+        recent = self._vm[-s.n_spin:]
+        if min(recent) >= v_min and current_a >= 0.95 * vm * s.stall_current_per_duty_a:
+            return "current-stall"
+        return None
