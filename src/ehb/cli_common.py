@@ -5,10 +5,13 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN
 from ehb.params import PlantParams
+from ehb.sim.controllers import PlantModels
+from ehb.sim.maneuvers import Maneuver, make_maneuver
 
 #: how long ``ehb rcp plant`` runs without ``--duration``
 RCP_PLANT_RUN_S = 3600.0
@@ -23,6 +26,36 @@ def load_params(path: str | None) -> PlantParams:
         return PlantParams()
     try:
         return PlantParams.from_toml(path)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def load_models_arg(path: str | None) -> PlantModels | None:
+    """``--models FILE.toml``: both stages of a model file for the GPC, or ``None``."""
+    if path is None:
+        return None
+    from ehb.sim.model_file import load_plant_models
+
+    try:
+        return load_plant_models(path)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def simulate_maneuver(name: str | None, reference: str | None, duration_s: float | None,
+                      target_mpa: float | None) -> Maneuver:
+    """``--maneuver NAME`` or ``--reference FILE.csv`` (``step`` without either)."""
+    if reference is None:
+        return make_maneuver(name if name is not None else "step", duration_s, target_mpa,
+                             require_event=True)
+    if name is not None:
+        raise UsageError("give either --maneuver or --reference, not both")
+    if target_mpa is not None:
+        raise UsageError("--target applies to the step maneuver only, not to --reference")
+    from ehb.sim.reference_file import read_reference
+
+    try:
+        return read_reference(reference, duration_s)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 
@@ -47,6 +80,49 @@ def number(kind: type, lo: float, hi: float, what: str, open_lo: bool = False) -
 
 
 positive_float = number(float, 0.0, math.inf, "the value", open_lo=True)
+#: ``--seed``: numpy's ``default_rng`` takes any whole number >= 0
+seed_arg = number(int, 0, math.inf, "the seed (a whole number)")
+
+
+def out_dir(path: str | Path, flag: str = "--out") -> Path:
+    """The output folder ``path``, created and checked before any work is done."""
+    from ehb.io import OutputError, output_dir
+
+    try:
+        return output_dir(path, flag)
+    except OutputError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def check_logs(**logs: str | None) -> None:
+    """Refuse ``--log`` files that are not ``.mf4``, one file for two logs, or a folder
+    that cannot be written, before a bench run starts (``check_logs(log=..., ...)``)."""
+    from ehb.io import OutputError, output_dir
+
+    seen: dict[Path, str] = {}
+    for key, value in logs.items():
+        if value is None:
+            continue
+        flag = "--" + key.replace("_", "-")
+        path = Path(value)
+        if path.suffix.lower() != ".mf4":
+            raise UsageError(f"{flag} {value}: a log is ASAM MDF4; give the file the suffix "
+                             ".mf4")
+        same = seen.get(path.resolve())
+        if same is not None:
+            raise UsageError(f"{same} and {flag} name the same file {value}; give each log "
+                             "its own file")
+        seen[path.resolve()] = flag
+        if path.is_dir():
+            raise UsageError(f"{flag} {value}: is a folder; give a file name ending in .mf4")
+        for parent in path.parents:
+            if parent.exists() and not parent.is_dir():
+                raise UsageError(f"{flag} {value}: {parent} is a file, so the log cannot be "
+                                 "made under it; give another path")
+        try:
+            output_dir(path.parent, flag)
+        except OutputError as exc:
+            raise UsageError(f"{flag} {value}: " + str(exc).split(": ", 1)[1]) from None
 
 
 def print_metrics(maneuver: str, controller: str, metrics: dict[str, object]) -> None:

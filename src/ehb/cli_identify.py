@@ -4,10 +4,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from ehb.cli_common import UsageError, load_params
+import numpy as np
+
+from ehb.cli_common import UsageError, load_params, out_dir
 from ehb.io import jsonable, write_json
+
+if TYPE_CHECKING:
+    from ehb.ident.data import Dataset
+    from ehb.ident.identify import StageResult
+    from ehb.ident.modelfile import Provenance
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -26,10 +35,21 @@ def cmd_identify(args: argparse.Namespace) -> int:
         return _identify_bench(args)
     if args.data is None:
         raise UsageError("give a data file (CSV, MF4 or MAT) or --bench")
+    if args.params is not None or args.seed != 0:
+        flag = "--params" if args.params is not None else "--seed"
+        raise UsageError(f"{flag} applies to --bench only (the plant and noise of the virtual "
+                         "bench); a data file brings its own: drop the flag")
+    model_out = _model_path(args.out)
+    if args.out is not None and model_out is None:
+        raise UsageError(f"--out {args.out}: with a data file, --out names the model file to "
+                         "write; give it the suffix .toml")
+    if args.stage is None and model_out is None:
+        raise UsageError("--stage pressurize|depressurize is required with a data file (or "
+                         "--out FILE.toml to identify both stages into a model file)")
     if args.stage is None:
-        raise UsageError("--stage pressurize|depressurize is required with a data file")
+        return _identify_both(args, model_out)
     try:
-        ds = read_dataset(args.data, parse_map(args.map))
+        ds = read_dataset(args.data, parse_map(args.map), progress=not args.json)
         if args.stage == "pressurize":
             res = identify_pressurize(ds, na=args.na, nb=args.nb, delay=args.delay,
                                       linear_input=args.linear_input, method=args.method)
@@ -41,6 +61,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
                                         method=args.method)
     except DataError as exc:
         raise UsageError(str(exc)) from None
+    if model_out is not None:
+        _write_model_file(model_out, [res], _record_provenance(args.data, ds), args.json)
     if args.json:
         print(json.dumps(jsonable(res.to_dict())))
     else:
@@ -52,14 +74,22 @@ def _identify_bench(args: argparse.Namespace) -> int:
     from ehb.ident.bench import BenchSettings, run_bench
     from ehb.ident.data import write_csv_dataset, write_mf4_dataset
     from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.modelfile import model_file_from_results, provenance_of, write_models
     from ehb.ident.report import describe, plot_fit
 
     params = load_params(args.params)
+    model_out = _model_path(args.out)        # checked before the bench runs
+    if args.out is not None and model_out is None:
+        out_dir(args.out)                    # a folder: a bad one fails now, not after the run
     ds = run_bench(params, BenchSettings(seed=args.seed))
     press = identify_pressurize(ds, method=args.method)
     rel = identify_depressurize(ds, method=args.method)
     result = {"pressurize": press.to_dict(), "depressurize": rel.to_dict()}
-    if args.out is not None:
+    if model_out is not None:                # a model file only: the record stays in memory
+        prov = provenance_of(None, 1.0 / ds.dt_s, source=f"virtual bench (seed {args.seed})",
+                             sha256=_dataset_sha256(ds))
+        _write_model_file(model_out, [press, rel], prov, args.json)
+    elif args.out is not None:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         written = [write_csv_dataset(out / "bench.csv", ds),
@@ -67,6 +97,9 @@ def _identify_bench(args: argparse.Namespace) -> int:
                    plot_fit(press, out / "fig8-pressurize-fit.png"),
                    plot_fit(rel, out / "depressurize-fit.png"),
                    write_json(out / "identified.json", result)]
+        # the models as a model file, traced to the MF4 record written beside it
+        written.append(write_models(out / "model.toml", model_file_from_results(
+            [press, rel], provenance_of(out / "bench.mf4", 1.0 / ds.dt_s))))
         if not args.json:
             for p in written:
                 print(f"wrote {p}")
@@ -75,4 +108,83 @@ def _identify_bench(args: argparse.Namespace) -> int:
     else:
         print(describe(press))
         print(describe(rel))
+    return 0
+
+
+def _model_path(out: str | None) -> Path | None:
+    """``--out`` as a model file (suffix ``.toml``), else ``None`` (a folder, or none).
+
+    Checked before anything is computed: a path that cannot be written fails at once.
+    """
+    if out is None or Path(out).suffix.lower() != ".toml":
+        return None
+    from ehb.io import OutputError, check_writable_file
+
+    try:
+        return check_writable_file(Path(out), "--out")
+    except OutputError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _dataset_sha256(ds: Dataset) -> str:
+    """sha256 of a record held in memory: its four signals as float64 bytes, in order."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for x in (ds.t, ds.motor_pwm, ds.valve_pwm, ds.pressure):
+        h.update(np.ascontiguousarray(x, dtype="<f8").tobytes())
+    return h.hexdigest()
+
+
+def _record_provenance(path: str, ds: Dataset) -> Provenance:
+    from ehb.ident.modelfile import provenance_of
+
+    return provenance_of(path, 1.0 / ds.dt_s)
+
+
+def _write_model_file(path: Path, results: list[StageResult], prov: Provenance,
+                      quiet: bool) -> None:
+    from ehb.ident.modelfile import model_file_from_results, write_models
+
+    write_models(path, model_file_from_results(results, prov))
+    if not quiet:
+        print(f"wrote {path}")
+
+
+def _identify_both(args: argparse.Namespace, model_out: Path | None) -> int:
+    """Both stages from one record into a model file: those the record holds."""
+    from ehb.ident.data import DataError, parse_map, read_dataset
+    from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.report import describe
+
+    if args.delay is not None:
+        raise UsageError("--delay N applies to one stage: give --stage with it (the two "
+                         "stages have different delays), or leave it at auto")
+    try:
+        ds = read_dataset(args.data, parse_map(args.map))
+    except DataError as exc:
+        raise UsageError(str(exc)) from None
+    found: list[StageResult] = []
+    missing: list[str] = []
+    try:
+        found.append(identify_pressurize(ds, na=args.na, nb=args.nb,
+                                         linear_input=args.linear_input, method=args.method))
+    except DataError as exc:
+        missing.append(f"pressurize: {exc}")
+    try:
+        found.append(identify_depressurize(ds, linear_input=args.linear_input,
+                                           method=args.method))
+    except DataError as exc:
+        missing.append(f"depressurize: {exc}")
+    if not found:
+        raise UsageError("no stage could be identified: " + "; ".join(missing))
+    for text in missing:
+        print(f"ehb: note: stage left out of the model file, {text}", file=sys.stderr)
+    if model_out is not None:
+        _write_model_file(model_out, found, _record_provenance(args.data, ds), args.json)
+    if args.json:
+        print(json.dumps(jsonable({r.stage: r.to_dict() for r in found})))
+    else:
+        for r in found:
+            print(describe(r))
     return 0

@@ -274,6 +274,12 @@ class PlantParams:
             raise ValueError(f"parameter file {path} does not exist") from None
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"parameter file {path} is not valid TOML: {exc}") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"parameter file {path} is not UTF-8 text; give a TOML file "
+                             "(ehb params --write FILE makes one)") from None
+        except OSError as exc:
+            raise ValueError(f"parameter file {path} cannot be read ({exc.strerror or exc}); "
+                             "give a readable TOML file") from None
         try:
             return cls()._with(data, source=str(path))
         except ValueError as exc:

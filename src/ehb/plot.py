@@ -49,7 +49,12 @@ def plot_runs(results: Sequence[SimResult], title: str = "") -> Figure:
 
 def save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG and close it."""
+    from ehb.io import atomic_path
+
     path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:       # never a half-drawn PNG under its name
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path

@@ -12,6 +12,8 @@ import html
 from pathlib import Path
 from typing import Any
 
+from ehb.io import write_text
+
 #: what the paper reports for each experiment (Xiong et al. 2018, by figure), shown beside ours
 PAPER_SAYS = {
     "suite": "Not a figure of the paper: every maneuver with PID, PID with dead zone and "
@@ -154,11 +156,7 @@ def write_report(out: Path, results: dict[str, Any]) -> Path:
                              f"<figcaption>{html.escape(f)}</figcaption></figure>")
         parts.append(_values_table(entry.get("values", {})))
     parts.append("</body></html>")
-    path = out / "index.html"
-    tmp = out / ".index.html.tmp"
-    tmp.write_text("\n".join(parts), encoding="utf-8")
-    tmp.replace(path)
-    return path
+    return write_text(out / "index.html", "\n".join(parts))
 
 
 def referenced_files(index_html: Path) -> list[str]:

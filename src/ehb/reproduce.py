@@ -79,9 +79,30 @@ def resolve_figures(names: list[str] | None) -> list[str] | None:
 
 
 def run_suite(out: Path, params: PlantParams, *, quick: bool = False, quiet: bool = False,
-              figures: list[str] | None = None) -> int:
-    """Run the experiments into ``out``; 0 when every one ran, 1 otherwise."""
-    out.mkdir(parents=True, exist_ok=True)
+              figures: list[str] | None = None, force: bool = False) -> int:
+    """Run the experiments into ``out``; 0 when every one ran, 1 otherwise.
+
+    The run is built in a hidden sibling folder that replaces ``out`` as a whole
+    at the end (``ehb.runfolder``): an earlier run in ``out`` is never mixed with
+    this one, and an interrupted run leaves it as it was. A non-empty ``out``
+    that ehb did not build is replaced only with ``force``.
+    """
+    from ehb.runfolder import run_folder
+
+    with run_folder(out, force=force) as build:
+        failed, results = _run_into(build, params, quick, quiet, figures)
+    if not quiet:
+        _summary(results)
+        print(f"\nreport: open {out / 'index.html'} (figures and results.json beside it)")
+    if failed:
+        print(f"failed experiments: {', '.join(failed)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _run_into(out: Path, params: PlantParams, quick: bool, quiet: bool,
+              figures: list[str] | None) -> tuple[list[str], dict[str, Any]]:
+    """The experiments, their figures, ``results.json`` and ``index.html`` into ``out``."""
     keys = figures if figures is not None else list(EXPERIMENTS)
     results: dict[str, Any] = {"ehb_version": __version__, "quick": quick,
                                "experiments": {}, "claims": []}
@@ -107,14 +128,8 @@ def run_suite(out: Path, params: PlantParams, *, quick: bool = False, quiet: boo
     bar.close()
     results["wall_time_s"] = time.perf_counter() - t_start
     write_json(out / "results.json", results)
-    report = write_report(out, results)
-    if not quiet:
-        _summary(results)
-        print(f"\nreport: open {report} (figures and results.json beside it)")
-    if failed:
-        print(f"failed experiments: {', '.join(failed)}", file=sys.stderr)
-        return 1
-    return 0
+    write_report(out, results)
+    return failed, results
 
 
 def _summary(results: dict[str, Any]) -> None:

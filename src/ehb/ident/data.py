@@ -17,7 +17,6 @@ channel, and the fix.
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,6 +31,11 @@ ALIASES = {
     "valve_pwm": ("valve_pwm",),
     "pressure": ("pressure", "pressure_mpa", "pressure_measured_mpa"),
 }
+
+
+#: readings below minus this are refused: sensor noise around zero (10x the default
+#: 0.02 MPa noise) is kept as it is, a real offset or a wrong zero is not
+NEGATIVE_TOLERANCE_MPA = 0.2
 
 
 class DataError(ValueError):
@@ -94,6 +98,13 @@ class Dataset:
                 hint = " (in percent? divide by 100)" if np.nanmax(arr) <= 100 else ""
                 raise DataError(f"{src}: {name} = {float(arr[k])!r} at {self._where(k)} is "
                                 f"outside [0, 1]: PWM must be a duty fraction{hint}")
+        neg = np.flatnonzero(self.pressure < -NEGATIVE_TOLERANCE_MPA)
+        if neg.size:
+            k = int(neg[0])
+            raise DataError(f"{src}: pressure {float(self.pressure[k]):.4g} MPa at "
+                            f"{self._where(k)} is negative ({neg.size} of {n} samples below "
+                            f"-{NEGATIVE_TOLERANCE_MPA:g} MPa); a wheel pressure cannot be: "
+                            "correct the sensor's offset or zero before identifying")
         pmax = float(np.max(np.abs(self.pressure)))
         if pmax > max_pressure_mpa:
             hint = " (in Pa? divide by 1e6; in bar? divide by 10)"
@@ -141,28 +152,11 @@ def _pick(columns: dict[str, np.ndarray], mapping: dict[str, str], src: str) -> 
     return Dataset(got["t"], got["motor_pwm"], got["valve_pwm"], got["pressure"], src)
 
 
-def read_csv(path: Path, mapping: dict[str, str]) -> Dataset:
-    src = str(path)
-    with path.open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.reader(fh))
-    if not rows:
-        raise DataError(f"{src}: the file is empty; it needs a header line "
-                        "t,motor_pwm,valve_pwm,pressure and data rows")
-    header = [h.strip() for h in rows[0]]
-    data = rows[1:]
-    if not data:
-        raise DataError(f"{src}: the file has a header but no data rows")
-    cols: dict[str, list[float]] = {h: [] for h in header}
-    for ln, row in enumerate(data, start=2):
-        if len(row) != len(header):
-            raise DataError(f"{src}: line {ln} has {len(row)} fields, the header {len(header)}")
-        for h, cell in zip(header, row, strict=True):
-            try:
-                cols[h].append(float(cell))
-            except ValueError:
-                raise DataError(f"{src}: line {ln}, column {h}: {cell!r} is not a number") \
-                    from None
-    return _pick({k: np.array(v) for k, v in cols.items()}, mapping, src)
+def read_csv(path: Path, mapping: dict[str, str], progress: bool = False) -> Dataset:
+    """A CSV record, read in chunks (``ehb.ident.csvread``)."""
+    from ehb.ident.csvread import read_csv_columns
+
+    return _pick(read_csv_columns(path, progress=progress), mapping, str(path))
 
 
 def read_mf4(path: Path, mapping: dict[str, str]) -> Dataset:
@@ -181,7 +175,17 @@ def read_mf4(path: Path, mapping: dict[str, str]) -> Dataset:
             cands = (mapping[sig],) if sig in mapping else ALIASES[sig]
             for c in cands:
                 if c in names:
+                    groups = sorted({g for g, _ in mdf.channels_db[c]})
+                    if len(groups) > 1:
+                        raise DataError(f"{src}: channel {c!r} is in {len(groups)} channel "
+                                        f"groups ({', '.join(map(str, groups))}), so which "
+                                        "one is meant is unclear; export one group, or "
+                                        "rename the copies")
                     s = mdf.get(c)
+                    if s.samples.dtype.kind not in "fiub":
+                        raise DataError(f"{src}: channel {c!r} holds text "
+                                        f"({s.samples.dtype}), not numbers; map a numeric "
+                                        f"channel with --map {sig}=CHANNEL")
                     cols[c] = np.asarray(s.samples, dtype=float)
                     if t_ref is None:
                         t_ref = np.asarray(s.timestamps, dtype=float)
@@ -196,13 +200,28 @@ def read_mf4(path: Path, mapping: dict[str, str]) -> Dataset:
     return _pick(cols, mapping, src)
 
 
-def _mat_struct_signals(rec: Any) -> dict[str, np.ndarray]:
+def _numbers(value: Any, what: str, src: str) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise DataError(f"{src}: {what} holds {type(value).__name__}, not numbers; map a "
+                        "numeric signal with --map NAME=CHANNEL") from None
+
+
+def _mat_struct_signals(rec: Any, src: str = "<memory>") -> dict[str, np.ndarray]:
     """Signals of a ControlDesk-style recording struct: X(1).Data, Y(k).Name/Data."""
     cols: dict[str, np.ndarray] = {}
     X, Y = rec["X"], rec["Y"]
-    cols["t"] = np.asarray(X[0]["Data"], dtype=float).ravel()
-    for y in Y:
-        cols[str(y["Name"])] = np.asarray(y["Data"], dtype=float).ravel()
+    need = "a ControlDesk recording needs X(1).Data (the time) and Y(k).Name / Y(k).Data"
+    if not X or not isinstance(X[0], dict) or "Data" not in X[0]:
+        raise DataError(f"{src}: the recording struct has no X(1).Data; {need}")
+    cols["t"] = _numbers(X[0]["Data"], "X(1).Data", src)
+    for k, y in enumerate(Y, start=1):
+        if not isinstance(y, dict) or "Name" not in y or "Data" not in y:
+            have = ", ".join(sorted(y)) if isinstance(y, dict) else type(y).__name__
+            raise DataError(f"{src}: Y({k}) of the recording struct has no Name or no Data "
+                            f"(it has {have or 'no fields'}); {need}")
+        cols[str(y["Name"])] = _numbers(y["Data"], f"Y({k}).Data ({y['Name']})", src)
     return cols
 
 
@@ -211,21 +230,73 @@ def read_mat(path: Path, mapping: dict[str, str]) -> Dataset:
     with path.open("rb") as fh:
         head = fh.read(128)
     if b"MATLAB 7.3" in head or head[:8] == b"\x89HDF\r\n\x1a\n":
-        return _pick(_read_mat73(path, src), mapping, src)
-    from scipy.io import loadmat
-
-    try:
-        raw = loadmat(str(path), simplify_cells=True)
-    except Exception as exc:
-        raise DataError(f"{src}: not a readable MAT file ({exc})") from None
+        try:
+            cols73 = _read_mat73(path, src)
+        except DataError:
+            raise
+        except Exception as exc:  # h5py reports damage as OSError, KeyError, ValueError
+            raise DataError(f"{src}: not a readable MAT v7.3 (HDF5) file ({exc}); it may be "
+                            "truncated or damaged: save or copy it again") from None
+        return _pick(cols73, mapping, src)
+    raw = _loadmat_isolated(path, src)
     vars_ = {k: v for k, v in raw.items() if not k.startswith("__")}
     cols: dict[str, np.ndarray] = {}
     for k, v in vars_.items():
         if isinstance(v, dict) and "X" in v and "Y" in v:
-            cols.update(_mat_struct_signals(_as_struct(v)))
+            cols.update(_mat_struct_signals(_as_struct(v), src))
         elif isinstance(v, np.ndarray) and v.dtype.kind in "fiu":
             cols[k] = np.asarray(v, dtype=float).ravel()
     return _pick(cols, mapping, src)
+
+
+def _loadmat_child(path: str, conn: Any) -> None:
+    import faulthandler
+
+    from scipy.io import loadmat
+
+    faulthandler.disable()       # a crash here is reported by the parent, in one line
+    try:
+        conn.send(loadmat(path, simplify_cells=True))
+    except Exception as exc:
+        conn.send(f"{exc}")
+    finally:
+        conn.close()
+
+
+def _loadmat_isolated(path: Path, src: str) -> dict[str, Any]:
+    """scipy's ``loadmat`` in a forked child process, where fork exists.
+
+    A damaged v5 file can crash scipy's compiled reader (a segmentation fault
+    that ``fuzz/fuzz_readers.py`` found with scipy 1.17.1); in a child the crash
+    becomes a ``DataError`` instead of ending ``ehb``.
+    """
+    import multiprocessing as mp
+
+    if "fork" not in mp.get_all_start_methods():
+        from scipy.io import loadmat
+
+        try:
+            return dict(loadmat(str(path), simplify_cells=True))
+        except Exception as exc:
+            raise DataError(f"{src}: not a readable MAT file ({exc})") from None
+    ctx = mp.get_context("fork")
+    here, there = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_loadmat_child, args=(str(path), there), name="ehb-loadmat")
+    proc.start()
+    there.close()
+    try:
+        got = here.recv()
+    except EOFError:
+        got = None
+    finally:
+        here.close()
+        proc.join()
+    if got is None:
+        raise DataError(f"{src}: the MAT reader (scipy) crashed on this file (exit "
+                        f"{proc.exitcode}); the file is damaged: save or copy it again")
+    if isinstance(got, str):
+        raise DataError(f"{src}: not a readable MAT file ({got})")
+    return dict(got)
 
 
 def _as_struct(v: dict[str, Any]) -> dict[str, Any]:
@@ -249,6 +320,12 @@ def _read_mat73(path: Path, src: str) -> dict[str, np.ndarray]:
                 cols[key] = np.asarray(item, dtype=float).ravel()
             elif isinstance(item, h5py.Group) and "X" in item and "Y" in item:
                 # struct arrays in v7.3 store fields as arrays of object references
+                for part, fields in (("X", ("Data",)), ("Y", ("Name", "Data"))):
+                    missing = [f_ for f_ in fields if f_ not in item[part]]
+                    if missing:
+                        raise DataError(f"{src}: {key}.{part} of the recording struct has no "
+                                        f"{' or '.join(missing)}; a ControlDesk recording "
+                                        "needs X(1).Data (the time) and Y(k).Name / Y(k).Data")
                 xd = item["X"]["Data"]
                 cols["t"] = np.asarray(f[xd[0, 0]] if xd.dtype.kind == "O" else xd,
                                        dtype=float).ravel()
@@ -259,8 +336,12 @@ def _read_mat73(path: Path, src: str) -> dict[str, np.ndarray]:
     return cols
 
 
-def read_dataset(path: str | Path, mapping: dict[str, str] | None = None) -> Dataset:
-    """Read and validate a CSV, MF4 or MAT record; ``mapping`` maps signal -> channel."""
+def read_dataset(path: str | Path, mapping: dict[str, str] | None = None,
+                 progress: bool = False) -> Dataset:
+    """Read and validate a CSV, MF4 or MAT record; ``mapping`` maps signal -> channel.
+
+    ``progress`` shows a progress bar while a large CSV is read (on a terminal).
+    """
     path = Path(path)
     mapping = dict(mapping or {})
     for sig in mapping:
@@ -269,17 +350,23 @@ def read_dataset(path: str | Path, mapping: dict[str, str] | None = None) -> Dat
                             f"{', '.join(SIGNALS)}")
     if not path.exists():
         raise DataError(f"{path}: no such file")
+    if path.is_dir():
+        raise DataError(f"{path}: is a folder; give a data file (CSV, MF4 or MAT) in it")
     if path.stat().st_size == 0:
         raise DataError(f"{path}: the file is empty")
     suffix = path.suffix.lower()
-    if suffix == ".csv":
-        ds = read_csv(path, mapping)
-    elif suffix in (".mf4", ".mdf"):
-        ds = read_mf4(path, mapping)
-    elif suffix == ".mat":
-        ds = read_mat(path, mapping)
-    else:
-        raise DataError(f"{path}: unknown file type {suffix!r}; use .csv, .mf4 or .mat")
+    try:
+        if suffix == ".csv":
+            ds = read_csv(path, mapping, progress=progress)
+        elif suffix in (".mf4", ".mdf"):
+            ds = read_mf4(path, mapping)
+        elif suffix == ".mat":
+            ds = read_mat(path, mapping)
+        else:
+            raise DataError(f"{path}: unknown file type {suffix!r}; use .csv, .mf4 or .mat")
+    except OSError as exc:        # unreadable (permissions, a device, a vanished file)
+        raise DataError(f"{path}: cannot read the file ({exc.strerror or exc}); check its "
+                        "permissions") from None
     return ds.validate()
 
 
@@ -313,8 +400,11 @@ def write_mf4_dataset(path: Path, ds: Dataset) -> Path:
             Signal(ds.pressure, ds.t, name="pressure", unit="MPa",
                    comment="wheel cylinder pressure (sensor)")]
     mdf.append(sigs, comment="ehb virtual test bench")
-    tmp = path.with_name(f".tmp-{path.stem}.mf4")    # asammdf wants the .mf4 suffix
-    saved = Path(mdf.save(str(tmp), overwrite=True))
-    mdf.close()
-    saved.replace(path)
+    from ehb.io import atomic_path
+
+    try:
+        with atomic_path(path) as tmp:       # keeps the .mf4 suffix asammdf wants
+            mdf.save(str(tmp), overwrite=True)
+    finally:
+        mdf.close()
     return path

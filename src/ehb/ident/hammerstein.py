@@ -64,6 +64,7 @@ def _map_from_slopes(tests: list[StepTest], name: str, dead_fraction: float) -> 
     if s.max() <= 0.0:
         raise DataError(f"{name}: no step moved the pressure; nothing to map")
     s[s < dead_fraction * s.max()] = 0.0
+    levels = ", ".join(f"{x:g}" for x in v)
     if v[-1] < 1.0:
         # extrapolate the last segment to full PWM so that f(1) = 1
         i = np.flatnonzero(s > 0)
@@ -72,6 +73,11 @@ def _map_from_slopes(tests: list[StepTest], name: str, dead_fraction: float) -> 
         slope = (s[i[-1]] - s[i[-2]]) / (v[i[-1]] - v[i[-2]])
         v = np.append(v, 1.0)
         s = np.append(s, s[-1] + slope * (1.0 - v[-2]))
+    if not s[-1] > 0.0:
+        # u = s / s(1) needs a positive slope at full PWM (measured or extrapolated)
+        raise DataError(f"{name}: the response slope at full PWM comes out {s[-1]:.3g} "
+                        f"(<= 0) from steps at PWM {levels}; "
+                        "record a step at full PWM (1.0), or pass --linear-input")
     u = np.maximum.accumulate(s / s[-1])
     u = np.clip(u, 0.0, 1.0)
     u[-1] = 1.0

@@ -3,7 +3,10 @@
 Rows go into memory; a writer thread saves the whole record every
 ``flush_s`` to a temporary file and renames it over the log, so a crash or
 Ctrl-C loses at most the last second and the log on disk is always a complete,
-readable MDF4 file (asammdf's GUI, ``ehb identify``).
+readable MDF4 file (asammdf's GUI, ``ehb identify``). A log that cannot be
+written fails loudly: the folder is checked when the log opens, and a write
+that fails later is kept and raised again by ``close`` (``LogError``), so the
+run that owns the log does not end as if it had one.
 """
 
 from __future__ import annotations
@@ -12,6 +15,12 @@ import threading
 from pathlib import Path
 
 import numpy as np
+
+from ehb.io import OutputError, atomic_path, output_dir
+
+
+class LogError(OSError):
+    """The log could not be written: the file, and the reason."""
 
 
 class MdfLog:
@@ -22,7 +31,11 @@ class MdfLog:
         self.path = Path(path)
         if self.path.suffix.lower() != ".mf4":
             raise ValueError(f"log file {self.path} must end in .mf4")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            output_dir(self.path.parent, "--log")
+        except OutputError as exc:
+            raise LogError(str(exc)) from None
+        self.error: str | None = None
         self.channels = channels
         self.comment = comment
         self.flush_s = flush_s
@@ -40,7 +53,11 @@ class MdfLog:
 
     def _loop(self) -> None:
         while not self._stop.wait(self.flush_s):
-            self.flush()
+            try:
+                self.flush()
+            except Exception as exc:  # kept for close(): the bench thread must not die
+                self.error = f"cannot write the log {self.path}: {exc}"
+                return
 
     def flush(self) -> None:
         """Write everything logged so far (atomically replacing the file)."""
@@ -55,12 +72,19 @@ class MdfLog:
         mdf.append([Signal(data[:, i], t, name=name, unit=unit)
                     for i, (name, unit) in enumerate(self.channels.items())],
                    comment=self.comment)
-        tmp = self.path.with_name(f".tmp-{self.path.stem}.mf4")
-        saved = Path(mdf.save(str(tmp), overwrite=True))
-        mdf.close()
-        saved.replace(self.path)
+        try:
+            with atomic_path(self.path) as tmp:      # keeps the .mf4 suffix asammdf wants
+                mdf.save(str(tmp), overwrite=True)
+        finally:
+            mdf.close()
 
     def close(self) -> None:
+        """Stop the writer and write the whole record; ``LogError`` if it could not."""
         self._stop.set()
         self._thread.join(timeout=5.0)
-        self.flush()
+        try:
+            self.flush()
+        except Exception as exc:
+            self.error = self.error or f"cannot write the log {self.path}: {exc}"
+        if self.error is not None:
+            raise LogError(self.error)

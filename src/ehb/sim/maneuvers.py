@@ -66,6 +66,17 @@ class Maneuver:
         object.__setattr__(self, "p_knots_mpa", p)
 
     @property
+    def first_event_s(self) -> float:
+        """When the maneuver starts to do something: the reference (or, for pedal
+        maneuvers, the pedal) first leaves its initial value; 0 if it never does."""
+        if self.pedal is not None:
+            t, x = self.pedal.t_knots_s, self.pedal.travel_knots_mm
+        else:
+            t, x = self.t_knots_s, self.p_knots_mpa
+        moved = np.flatnonzero(x != x[0])
+        return float(t[moved[0] - 1]) if moved.size else 0.0
+
+    @property
     def is_step(self) -> bool:
         return self.step_time_s is not None and self.step_target_mpa is not None
 
@@ -121,7 +132,8 @@ def ramp(duration_s: float = 10.0) -> Maneuver:
 
 def sine(duration_s: float = 10.0) -> Maneuver:
     """4 +- 3 MPa at 0.5 Hz after a ramp-in (knots every 10 ms)."""
-    t = np.arange(1.0, duration_s + 1e-9, 0.01)
+    # knots from 1 s on even when the run is shorter, so a short run keeps the ramp-in
+    t = np.arange(1.0, max(duration_s, 1.0) + 1e-9, 0.01)
     p = 4.0 + 3.0 * np.sin(2 * np.pi * 0.5 * (t - 1.0))
     return Maneuver("sine", np.concatenate([[0.0, 0.5], t]), np.concatenate([[0.0, 0.0], p]),
                     duration_s, "4 +- 3 MPa sine at 0.5 Hz")
@@ -173,8 +185,26 @@ def pedal_maneuver(name: str, duration_s: float | None = None) -> Maneuver:
 
 
 def make_maneuver(name: str, duration_s: float | None = None,
-                  target_mpa: float | None = None) -> Maneuver:
-    """Build a maneuver by CLI name; unknown names raise with the list of known ones."""
+                  target_mpa: float | None = None, *, require_event: bool = False) -> Maneuver:
+    """Build a maneuver by CLI name; unknown names raise with the list of known ones.
+
+    With ``require_event`` (the CLI's runs), a ``duration_s`` that ends the run
+    at or before the maneuver's first event raises ``ValueError``: the run would
+    measure nothing.
+    """
+    m = _make_maneuver(name, duration_s, target_mpa)
+    if duration_s is not None and require_event:
+        # the event of the maneuver at its own length (a sine cut short has no knots left)
+        first = _make_maneuver(name, None, target_mpa).first_event_s
+        if duration_s <= first:
+            raise ValueError(f"--duration {duration_s:g} s ends the run before the {name} "
+                             f"maneuver's first event at {first:g} s; give a longer "
+                             "--duration")
+    return m
+
+
+def _make_maneuver(name: str, duration_s: float | None,
+                   target_mpa: float | None) -> Maneuver:
     if name in PEDAL_MANEUVERS:
         if target_mpa is not None:
             raise ValueError("--target applies to the step maneuver only")
