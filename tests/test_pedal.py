@@ -182,6 +182,19 @@ def test_fig16_brake_assist_overtakes_the_ehb_then_the_booster(tmp_path,
     assert v["ba_trigger_s"] is not None and v["ba_trigger_s"] > v["pedal_start_s"]
     assert v["ba_over_no_ba_s"] is not None and v["ba_over_vbb_s"] is not None
     assert v["pedal_start_s"] < v["ba_over_no_ba_s"] <= v["ba_over_vbb_s"]
+    # the panic stab shaped by the paper's timings (ehb.pedal.profiles): BA fires at
+    # 0.8 s and passes the no-BA EHB at 0.84 s within 0.03 s; the VBB crossing (paper
+    # 0.88 s) comes later here: at the trigger the LD travel is past 8 mm, where eq 22
+    # already gives the VBB 1.8 MPa, and the pump adds nothing for its 50 ms delay
+    panic = v["panic"]
+    assert panic["ba_trigger_s"] == pytest.approx(0.80, abs=0.03)
+    assert panic["ba_over_no_ba_s"] == pytest.approx(0.84, abs=0.03)
+    assert panic["ba_over_vbb_s"] > 0.88 + 0.03
+    # and the car stops shorter with BA than without, on both profiles (ehb.vehicle)
+    stop = v["stopping_100_km_h"]
+    for name in ("pedal-fast-apply", "pedal-panic-apply"):
+        assert (stop[f"{name} EHB + BA"]["stopping_distance_m"]
+                < stop[f"{name} EHB"]["stopping_distance_m"])
 
 
 def test_fig24_slow_pedal_gpc_dz_against_pid(tmp_path, params: PlantParams) -> None:
@@ -207,3 +220,11 @@ def test_fig13_brake_assist_threshold_and_the_measured_comparison(tmp_path,
     # because the LD's speed cannot rise faster than alpha mm/s^2 (see above)
     # (the paper's Figure 14 finds the LD the better of the two)
     assert exp.values["speed_rms_kf"] < exp.values["speed_rms_ld"]
+    # the paper's own protocol (Figure 14b: the KF-filtered travel, differenced at
+    # 100 Hz, with the KF tuned as a travel filter): noisier than the LD while the
+    # pedal is held, as the paper finds, but in a stroke still closer to the true
+    # speed than the LD, whose speed is rate-limited by alpha
+    v = exp.values
+    assert v["speed_noise_held_kf_diff"] > v["speed_noise_held_ld"]
+    assert v["speed_rms_kf_diff"] < v["speed_rms_ld"]
+    assert v["lag_kf_diff_s"] < v["lag_ld_s"]

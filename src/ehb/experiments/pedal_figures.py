@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ehb.experiments.claims import Claim, Experiment
+from ehb.experiments.stopping import stopping_figure
 from ehb.params import PlantParams
 from ehb.pedal.assist import BrakeAssist
 from ehb.pedal.chain import pedal_chain
@@ -97,6 +98,15 @@ def fig10(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     return exp
 
 
+def _tune_kalman_travel(raw: np.ndarray, true_travel: np.ndarray, dt_s: float,
+                        r: float) -> float:
+    """The ``q`` of the KF as a travel filter: least RMS travel error on a training record."""
+    grid = np.logspace(1, 7, 49)
+    errs = [float(np.sqrt(np.mean((run_filter(KalmanFilter2(dt_s, float(q), r), raw)[0]
+                                   - true_travel) ** 2))) for q in grid]
+    return float(grid[int(np.argmin(errs))])
+
+
 def _speed_lag(t: np.ndarray, true_v: np.ndarray, est_v: np.ndarray) -> float:
     """Delay of the estimate's rise through half the peak speed, after the truth."""
     half = 0.5 * float(np.max(true_v))
@@ -128,6 +138,12 @@ def fig13(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     q = tune_kalman(train.travel_raw_mm[::every], train.speed_true_mm_s[::every],
                     1.0 / s.pedal_rate_hz, r_var)
     kf_d, kf_v = run_filter(KalmanFilter2(1.0 / s.pedal_rate_hz, q, r_var), raw)
+    # the paper's protocol (Figure 14b): a KF tuned as a travel filter (least travel
+    # error, on the same training record), its filtered travel differenced at 100 Hz
+    q_travel = _tune_kalman_travel(train.travel_raw_mm[::every], train.travel_true_mm[::every],
+                                   1.0 / s.pedal_rate_hz, r_var)
+    kft_d, _ = run_filter(KalmanFilter2(1.0 / s.pedal_rate_hz, q_travel, r_var), raw)
+    kft_v = np.concatenate([[0.0], np.diff(kft_d) * s.pedal_rate_hz])
     ld = LevantDifferentiator()
     ld_d, ld_v = run_filter(ld, raw)
     raw_v = np.concatenate([[0.0], np.diff(raw) * s.pedal_rate_hz])
@@ -136,34 +152,44 @@ def fig13(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     def rms(a: np.ndarray) -> float:
         return float(np.sqrt(np.mean((a[win] - true_v[win]) ** 2)))
 
-    rms_ld, rms_kf = rms(ld_v), rms(kf_v)
+    rms_ld, rms_kf, rms_kft = rms(ld_v), rms(kf_v), rms(kft_v)
     lag_ld, lag_kf = _speed_lag(ts, true_v, ld_v), _speed_lag(ts, true_v, kf_v)
+    lag_kft = _speed_lag(ts, true_v, kft_v)
+    # the Figure 14 panels' noise: speed error while the pedal is held (before 0.7 s)
+    still = ts < (sig.pedal_start_s or 0.0)
+    noise_ld = float(np.sqrt(np.mean(ld_v[still] ** 2)))
+    noise_kft = float(np.sqrt(np.mean(kft_v[still] ** 2)))
+    peak_kft = float(np.max(np.abs(kft_v[still])))
     vals: dict[str, float | None] = {
             "kalman_q": q, "speed_rms_raw": rms(raw_v), "speed_rms_kf": rms_kf,
             "speed_rms_ld": rms_ld, "lag_kf_s": lag_kf, "lag_ld_s": lag_ld,
+            "kalman_travel_q": q_travel, "speed_rms_kf_diff": rms_kft, "lag_kf_diff_s": lag_kft,
+            "speed_noise_held_ld": noise_ld, "speed_noise_held_kf_diff": noise_kft,
+            "speed_noise_peak_kf_diff": peak_kft,
             "travel_rms_kf": float(np.sqrt(np.mean((kf_d - true_d)[win] ** 2))),
             "travel_rms_ld": float(np.sqrt(np.mean((ld_d - true_d)[win] ** 2))),
             "levant_admissible_C": ld.settings.admissible_C()}
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     a1.plot(ts, raw, color="0.6", lw=0.8, label="raw (100 Hz, 0.1 mm)")
-    a1.plot(ts, kf_d, "b", lw=1.0, label="Kalman filter")
+    a1.plot(ts, kft_d, "b", lw=1.0, label="Kalman filter (travel-tuned)")
     a1.plot(ts, ld_d, "r", lw=1.0, label="Levant differentiator")
     a1.plot(ts, true_d, "k--", lw=0.8, label="true travel")
     a1.set_ylabel("travel (mm)")
     a1.legend(fontsize=8)
     a1.set_title("Figure 13: filter performances of the KF and LD")
     a2.plot(ts, ld_d - true_d, "r", lw=0.8, label="LD error")
-    a2.plot(ts, kf_d - true_d, "b", lw=0.8, label="KF error")
+    a2.plot(ts, kft_d - true_d, "b", lw=0.8, label="KF error")
     a2.set_ylabel("travel error (mm)")
     a2.set_xlabel("time (s)")
     a2.legend(fontsize=8)
     for ax in (a1, a2):
         ax.grid(True, alpha=0.3)
     exp.files.append(_save(fig, out, "fig13.png"))
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    for ax, v, title in zip(axes, (raw_v, kf_v, ld_v),
-                            ("(a) raw difference", "(b) Kalman filter", "(c) Levant "
-                             "differentiator"), strict=True):
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    for ax, v, title in zip(axes, (raw_v, kft_v, ld_v, kf_v),
+                            ("(a) raw difference", "(b) KF-filtered travel, differenced "
+                             "(the paper's)", "(c) Levant differentiator",
+                             "(ours) KF velocity state, tuned for speed"), strict=True):
         ax.plot(ts, v, lw=0.9, label=title)
         ax.plot(ts, true_v, "k--", lw=0.8, label="true speed")
         ax.set_ylabel("speed (mm/s)")
@@ -193,11 +219,20 @@ def fig13(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     vals.update({"pedal_start_s": start, "ld_cross_10_s": t_cross,
                  "ld_cross_delay_s": None if t_cross is None else t_cross - start})
     exp.values.update(vals)
+    # judged by the paper's protocol (the differenced KF travel); the KF's velocity
+    # state, a stronger competitor the paper did not try, is the third line (a value)
+    exp.values["kf_state_beats_ld_and_kf_diff"] = bool(rms_kf < rms_ld and rms_kf < rms_kft)
     exp.claims += [
-        Claim("LD speed error (RMS) lower than the KF's", "LD usable, KF too noisy",
-              {"ld": rms_ld, "kf": rms_kf}, rms_ld < rms_kf),
-        Claim("LD lags less than the KF", "KF has more delay",
-              {"ld_s": lag_ld, "kf_s": lag_kf}, lag_ld < lag_kf),
+        Claim("LD speed error (RMS) lower than the differenced KF travel's",
+              "LD usable, KF too noisy (Figure 14b)",
+              {"ld": rms_ld, "kf_diff": rms_kft}, rms_ld < rms_kft),
+        Claim("LD lags less than the KF-filtered travel", "KF has more delay",
+              {"ld_s": lag_ld, "kf_diff_s": lag_kft}, lag_ld < lag_kft),
+        Claim("held pedal: the differenced KF travel is noisier than the LD speed",
+              "KF-filtered differential still too noisy",
+              {"ld_rms": noise_ld, "kf_diff_rms": noise_kft}, noise_kft > noise_ld),
+        Claim("held pedal: the differenced KF travel's noise reaches the 10 mm/s threshold",
+              "unable to identify the pedal speed", peak_kft, peak_kft > 10.0),
         Claim("LD crosses 10 mm/s within 0.15 s of pedal movement", "0.1 s (0.7 -> 0.8 s)",
               vals["ld_cross_delay_s"],
               t_cross is not None and t_cross - start <= 0.15),
@@ -210,19 +245,15 @@ def _first_above(t: np.ndarray, a: np.ndarray, b: np.ndarray, after: float) -> f
     return float(t[idx[0]]) if idx.size else None
 
 
-def fig16(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
-    """Figure 16: fast apply with the vacuum booster, the EHB, and the EHB with BA."""
-    from ehb.plot import plt
-
-    exp = Experiment("16", "fast apply: VBB, EHB without BA, EHB with BA")
-    m = make_maneuver("pedal-fast-apply", duration_s=1.6 if quick else None)
+def _ba_runs(params: PlantParams, name: str, quick: bool) -> dict[str, Any]:
+    """One fast apply without and with brake assist, the VBB beside it, and the crossings."""
+    m = make_maneuver(name, duration_s=1.6 if quick else None)
     no_ba = simulate(m, make_controller("gpc-dz", params), params)
     with_ba = simulate(m, BrakeAssist(make_controller("gpc-dz", params)), params)
     assert no_ba.pedal is not None
     t = no_ba.t
     vbb = vbb_pressure(t, no_ba.pedal.travel_true_mm)
     start = no_ba.pedal.pedal_start_s or 0.0
-    t_trig = with_ba.ba_trigger_s
     after = start + 0.05
     t_over_ehb = _first_above(t, with_ba.pressure, no_ba.pressure, after)
     t_over_vbb = None
@@ -231,8 +262,17 @@ def fig16(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
         below = np.flatnonzero((t >= after) & (with_ba.pressure < vbb))
         t_over_vbb = (_first_above(t, with_ba.pressure, vbb, float(t[below[0]]))
                       if below.size else None)
+    return {"no_ba": no_ba, "with_ba": with_ba, "vbb": vbb,
+            "values": {"pedal_start_s": start, "ba_trigger_s": with_ba.ba_trigger_s,
+                       "ba_over_no_ba_s": t_over_ehb, "ba_over_vbb_s": t_over_vbb}}
+
+
+def _plot_ba(runs: dict[str, Any], title: str) -> Any:
+    from ehb.plot import plt
+
+    no_ba, with_ba, t = runs["no_ba"], runs["with_ba"], runs["no_ba"].t
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    ax.plot(t, vbb, "b", lw=1.3, label="vacuum booster (VBB)")
+    ax.plot(t, runs["vbb"], "b", lw=1.3, label="vacuum booster (VBB)")
     ax.plot(t, no_ba.pressure, "g", lw=1.3, label="EHB without BA")
     ax.plot(t, with_ba.pressure, "r", lw=1.3, label="EHB with BA")
     ax.plot(t, with_ba.pressure_ref, "k:", lw=0.8, label="EHB reference (eq 22)")
@@ -243,17 +283,55 @@ def fig16(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
     ax.set_xlim(0.5, float(t[-1]))
     ax.set_xlabel("time (s)")
     ax.set_ylabel("wheel pressure (MPa)")
-    ax.set_title("Figure 16: pressure in a fast pedal depression (BA test)")
+    ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    exp.files.append(_save(fig, out, "fig16.png"))
-    exp.values.update({"pedal_start_s": start, "ba_trigger_s": t_trig,
-                       "ba_over_no_ba_s": t_over_ehb, "ba_over_vbb_s": t_over_vbb})
+    return fig
+
+
+#: the paper's Figure 16 times (s): BA fires, BA passes the no-BA EHB, then the VBB
+PAPER_FIG16_S = {"ba_trigger_s": 0.80, "ba_over_no_ba_s": 0.84, "ba_over_vbb_s": 0.88}
+#: how close a reproduced Figure 16 time must come to the paper's (s)
+FIG16_TOL_S = 0.03
+
+
+def fig16(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
+    """Figure 16: fast apply with the vacuum booster, the EHB, and the EHB with BA.
+
+    Run on ``pedal-fast-apply`` (the ordering claim) and on ``pedal-panic-apply``
+    (the profile shaped by the paper's timings, ``ehb.pedal.profiles``), whose
+    times are judged against the paper's within ``FIG16_TOL_S``. A second figure
+    brakes a car from 100 km/h (``ehb.vehicle``) with each of these pressures.
+    """
+    exp = Experiment("16", "fast apply: VBB, EHB without BA, EHB with BA")
+    fast = _ba_runs(params, "pedal-fast-apply", quick)
+    exp.files.append(_save(_plot_ba(fast, "Figure 16: pressure in a fast pedal depression "
+                                          "(BA test)"), out, "fig16.png"))
+    panic = _ba_runs(params, "pedal-panic-apply", quick)
+    exp.files.append(_save(_plot_ba(panic, "Figure 16 timing: panic stab (pedal-panic-apply)"),
+                           out, "fig16_panic.png"))
+    v = fast["values"]
+    exp.values.update(v)
+    exp.values["panic"] = panic["values"]
     exp.claims.append(Claim(
         "with BA the pressure overtakes the no-BA EHB, then the VBB", "0.84 s, then 0.88 s",
-        {"ba_over_no_ba_s": t_over_ehb, "ba_over_vbb_s": t_over_vbb},
-        t_over_ehb is not None and t_over_vbb is not None and t_over_ehb <= t_over_vbb))
+        {"ba_over_no_ba_s": v["ba_over_no_ba_s"], "ba_over_vbb_s": v["ba_over_vbb_s"]},
+        v["ba_over_no_ba_s"] is not None and v["ba_over_vbb_s"] is not None
+        and v["ba_over_no_ba_s"] <= v["ba_over_vbb_s"]))
+    what = {"ba_trigger_s": "BA fires", "ba_over_no_ba_s": "BA passes the no-BA EHB",
+            "ba_over_vbb_s": "BA passes the VBB"}
+    for key, paper_s in PAPER_FIG16_S.items():
+        got = panic["values"][key]
+        exp.claims.append(Claim(
+            f"panic stab: {what[key]} within {FIG16_TOL_S:g} s of the paper's time",
+            f"{paper_s:g} s", got, got is not None and abs(got - paper_s) <= FIG16_TOL_S))
+    # the car from 100 km/h (quick runs end at 1.6 s; the pressure is held after the run)
+    stop = stopping_figure({"pedal-fast-apply": fast, "pedal-panic-apply": panic})
+    exp.values["stopping_100_km_h"] = stop["values"]
+    exp.files.append(_save(stop["fig"], out, "fig16_stopping.png"))
     return exp
+
+
 
 
 def _slow_runs(params: PlantParams, name: str) -> dict[str, SimResult]:

@@ -65,4 +65,17 @@ PEDAL_MANEUVERS: dict[str, tuple[PedalProfile, float, str]] = {
                          "panic apply: pedal starts at 0.7 s, 18 mm in 0.5 s"),
     "pedal-fast-release": (_p([0, 1.0, 1.35, 3.0], [18.0, 18.0, 0.0, 0.0]), 3.0,
                            "fast release from 18 mm at up to 80 mm/s"),
+    # Figure 16's timing: a stab to 10 mm in 0.09 s, then a push to 18 mm by 1.3 s (below)
+    "pedal-panic-apply": (_p([0, 0.7, 0.79, 1.3, 3.0], [0, 0, 10.0, 18.0, 18.0]), 3.0,
+                          "panic stab: 10 mm in 0.09 s from 0.7 s, then 18 mm by 1.3 s"),
 }
+"""``pedal-panic-apply`` is shaped by the timings the paper reports for Figures 15
+and 16, since Figure 12(a) gives no numbers: brake assist (eq 24: LD speed above
+10 mm/s *and* LD travel above 8 mm) fires at 0.8 s, 0.1 s after the pedal starts,
+and stays on until 1.3 s. The LD's speed cannot rise faster than alpha = 100
+mm/s^2, so 0.1 s is the earliest it can pass 10 mm/s at all; its travel lags the
+raw travel by 1-2 mm in a stab, so the pedal must be near 10 mm by 0.79 s (peak
+speed 175 mm/s, faster than the 80 mm/s the paper measured on release). Then it
+must keep moving faster than 10 mm/s to about 1.3 s: a push from 10 to 18 mm
+over 0.5 s. ``pedal-fast-apply`` (18 mm in one 0.5 s half-cosine) reaches 8 mm
+only at 0.93 s, which is why brake assist fires 0.24 s after its start."""
