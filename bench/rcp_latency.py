@@ -1,18 +1,22 @@
-"""Bench timing: CAN round trip on the virtual bus, and pacing of a 10 s bench run.
+"""Bench timing: CAN round trip on the virtual bus, and pacing of bench runs.
 
 * round trip: a frame sent on a python-can ``virtual`` bus, echoed by a second
   thread, received back; median, p99 and max over ``--frames`` frames;
-* a 10 s in-process bench run (``ehb rcp run``: unit at 1 kHz and the GPC with
-  dead zone at 100 Hz in two threads): the unit's pacing lateness (p50, p99,
-  max), missed deadlines, frames, and the RMS difference of its pressure trace
-  to ``ehb simulate`` of the same maneuver in this run.
+* bench runs of ``--seconds`` (default 60 s; ``ehb rcp run``: unit at 1 kHz and
+  the GPC with dead zone at 100 Hz), as two processes on the ``ehb_local`` bus
+  and as two threads on a virtual bus, idle and with one core kept busy by
+  another process: each part's pacing lateness (p50, p99, max) and missed
+  deadlines, the frames, and the RMS difference of the pressure trace to
+  ``ehb simulate`` of the same maneuver in this run.
 
-Usage: ``python bench/rcp_latency.py [--frames N] [--seconds S]``
+Usage: ``python bench/rcp_latency.py [--frames N] [--seconds S] [--kind K] [--loaded L]``
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import threading
 import time
 import uuid
@@ -21,7 +25,7 @@ import can
 import numpy as np
 
 from ehb.params import PlantParams
-from ehb.rcp.run import run_in_process
+from ehb.rcp.run import run_in_process, run_in_processes
 from ehb.sim import make_maneuver, simulate
 from ehb.sim.controllers import make_controller
 
@@ -57,33 +61,57 @@ def round_trip(n: int) -> np.ndarray:
     return out
 
 
+def _load(seconds: float) -> subprocess.Popen[bytes]:
+    """One busy process (one core loaded) for ``seconds``."""
+    code = f"import time\nt=time.time()\nwhile time.time()-t<{seconds}: pass"
+    return subprocess.Popen([sys.executable, "-c", code])
+
+
+def bench_run(kind: str, seconds: float, loaded: bool) -> None:
+    params = PlantParams()
+    m = make_maneuver("track", duration_s=seconds)
+    run = run_in_processes if kind == "processes" else run_in_process
+    hog = _load(seconds + 30.0) if loaded else None
+    try:
+        t0 = time.perf_counter()
+        bench = run(m, make_controller("gpc-dz", params), params)
+        wall = time.perf_counter() - t0
+    finally:
+        if hog is not None:
+            hog.kill()
+            hog.wait()
+    sim = simulate(m, make_controller("gpc-dz", params), params)
+    n = min(sim.t.size, bench.result.t.size)
+    rms = float(np.sqrt(np.mean((sim.pressure[:n] - bench.result.pressure[:n]) ** 2)))
+    print(f"{seconds:g} s bench run (track, gpc-dz), two {kind}, "
+          f"{'one core loaded' if loaded else 'idle'}, {wall:.1f} s wall:")
+    for name, rep in (("unit at 1 kHz", bench.unit), ("controller at 100 Hz", bench.controller)):
+        p = rep.pacing
+        if p is None:
+            continue
+        print(f"  {name}: lateness p50 {p.p50_us:.1f} us, p99 {p.p99_us:.1f} us, max "
+              f"{p.max_us:.1f} us, missed {p.missed} of {p.ticks}")
+    s = bench.summary()
+    print(f"  frames sent {s['frames_sent']}, bad {s['frames_bad']}, safe-state entries "
+          f"{s['safe_state_entries']}; pressure against ehb simulate: RMS {rms * 1e3:.1f} kPa")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=2000)
-    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--kind", choices=["processes", "threads", "both"], default="both")
+    ap.add_argument("--loaded", choices=["no", "yes", "both"], default="both",
+                    help="also run with one core kept busy by another process")
     args = ap.parse_args()
     rt = round_trip(args.frames)
     print(f"virtual-bus round trip, {rt.size} frames: median {np.median(rt):.1f} us, "
           f"p99 {np.percentile(rt, 99):.1f} us, max {rt.max():.1f} us")
-    params = PlantParams()
-    m = make_maneuver("track", duration_s=args.seconds)
-    ctl = make_controller("gpc-dz", params)
-    t0 = time.perf_counter()
-    bench = run_in_process(m, ctl, params)
-    wall = time.perf_counter() - t0
-    s = bench.summary()
-    sim = simulate(m, make_controller("gpc-dz", params), params)
-    n = min(sim.t.size, bench.result.t.size)
-    rms = float(np.sqrt(np.mean((sim.pressure[:n] - bench.result.pressure[:n]) ** 2)))
-    print(f"{args.seconds:g} s bench run (track, gpc-dz) in {wall:.2f} s wall:")
-    print(f"  unit pacing at 1 kHz: lateness p50 {s['lateness_p50_us']:.1f} us, p99 "
-          f"{s['lateness_p99_us']:.1f} us, max {s['lateness_max_us']:.1f} us, missed "
-          f"{s['missed_deadlines']} of {bench.unit.pacing.ticks if bench.unit.pacing else 0}")
-    print(f"  controller at 100 Hz: lateness p99 {s['controller_lateness_p99_us']:.1f} us, "
-          f"missed {s['controller_missed_deadlines']}")
-    print(f"  frames sent {s['frames_sent']}, bad {s['frames_bad']}, safe-state entries "
-          f"{s['safe_state_entries']}")
-    print(f"  pressure trace against ehb simulate: RMS difference {rms * 1e3:.1f} kPa")
+    kinds = ["processes", "threads"] if args.kind == "both" else [args.kind]
+    loads = [False, True] if args.loaded == "both" else [args.loaded == "yes"]
+    for loaded in loads:
+        for kind in kinds:
+            bench_run(kind, args.seconds, loaded)
 
 
 if __name__ == "__main__":

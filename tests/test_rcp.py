@@ -188,6 +188,59 @@ def test_real_time_run_keeps_every_tick(params: PlantParams) -> None:
     assert bench.unit.first("first command: armed") is not None
 
 
+def _echo_count(channel: str, n: int, conn) -> None:
+    bus = can.Bus(interface="ehb_local", channel=channel)
+    conn.send("ready")
+    got = []
+    while len(got) < n:
+        m = bus.recv(timeout=10.0)
+        if m is None:
+            break
+        got.append(int.from_bytes(bytes(m.data), "little"))
+    conn.send(got)
+    bus.shutdown()
+
+
+def test_local_bus_crosses_processes_in_order() -> None:
+    # the ehb_local interface (python-can plug-in): every frame one process sends
+    # reaches the other, in order, whatever the machine's load
+    import multiprocessing as mp
+
+    channel = f"t-{uuid.uuid4().hex[:8]}"
+    here, there = mp.get_context("fork").Pipe()
+    proc = mp.get_context("fork").Process(target=_echo_count, args=(channel, 200, there))
+    proc.start()
+    assert here.recv() == "ready"
+    bus = can.Bus(interface="ehb_local", channel=channel)
+    for i in range(200):
+        bus.send(can.Message(arbitration_id=0x200, data=i.to_bytes(8, "little"),
+                             is_extended_id=False))
+    got = here.recv()
+    proc.join(timeout=20)
+    bus.shutdown()
+    assert got == list(range(200))
+
+
+def test_two_processes_on_the_local_bus(params: PlantParams) -> None:
+    # the default of ehb rcp run: unit and controller in two processes; every tick of
+    # both parts runs and sends its frame, no frame fails its check, and a safe-state
+    # entry can only come from a stall past the 30 ms timeout, which the pacing shows
+    from ehb.rcp.run import run_in_processes
+
+    m = make_maneuver("step", duration_s=1.0)
+    bench = run_in_processes(m, make_controller("pid", params), params)
+    assert bench.unit.frames_sent == 1000 and bench.unit.pacing.ticks == 1000
+    assert bench.controller.frames_sent == 105
+    assert bench.unit.frames_bad == 0 and bench.controller.frames_bad == 0
+    late = max(bench.unit.pacing.max_us, bench.controller.pacing.max_us)
+    if bench.unit.first("first command: armed") is None:
+        # no command crossed: only possible when one part was held off the CPU for
+        # longer than the other part's whole run (it drops what queued before it ran)
+        assert late > 500_000, (bench.unit.frames_received, late)
+    elif bench.unit.safe_state_entries:
+        assert late > 20_000, bench.unit.events
+
+
 def _tick(rep, text):
     e = rep.first(text)
     return None if e is None else e.tick
@@ -377,7 +430,10 @@ def test_two_processes_over_udp_multicast_in_a_private_netns(tmp_path) -> None:
     assert ctrl["frames_received"] > 500 and ctrl["frames_bad"] == 0
     assert plant["frames_received"] >= 100 and plant["frames_bad"] == 0
     assert any("armed" in e for e in plant["events"])
-    assert plant["final_pressure_mpa"] == pytest.approx(8.0, rel=0.05)
+    # the loop was closed over the bus: the step's 8 MPa was reached (the final value
+    # is lower: the unit holds in fallback and the wheel leaks, tau = 2 min)
+    assert plant["max_pressure_mpa"] == pytest.approx(8.0, rel=0.05)
+    assert 0.9 * plant["max_pressure_mpa"] < plant["final_pressure_mpa"]
     # the controller exited: the unit went safe on the timeout, then to fallback
     assert any("command timeout" in e for e in plant["events"])
     assert plant["fallback"] is True

@@ -6,17 +6,40 @@ import argparse
 import json
 from typing import Any
 
-from ehb.cli_common import RCP_PLANT_RUN_S, UsageError, load_params, print_metrics
+import numpy as np
+
+from ehb.cli_common import (
+    RCP_PLANT_RUN_S,
+    UsageError,
+    check_logs,
+    load_models_arg,
+    load_params,
+    print_metrics,
+)
+from ehb.control.base import Controller
 from ehb.io import jsonable
+from ehb.params import PlantParams
 from ehb.pedal.assist import BrakeAssist
 from ehb.sim.controllers import make_controller
 from ehb.sim.maneuvers import Maneuver, make_maneuver
 from ehb.sim.metrics import compute_metrics
+from ehb.sim.model_file import DEFAULT_MODEL_CONTROLLER, controller_from_models
 
 
 def _rcp_maneuver(args: argparse.Namespace) -> Maneuver:
     try:
-        return make_maneuver(args.maneuver, args.duration)
+        return make_maneuver(args.maneuver, args.duration, require_event=True)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _controller(args: argparse.Namespace, params: PlantParams) -> Controller:
+    """``--controller NAME``, on the models of ``--models FILE.toml`` when given."""
+    models = load_models_arg(args.models)
+    try:
+        if models is None:
+            return make_controller(args.controller, params)
+        return controller_from_models(args.controller or DEFAULT_MODEL_CONTROLLER, models)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 
@@ -33,21 +56,30 @@ def _bus(args: argparse.Namespace) -> Any:
 
 
 def cmd_rcp(args: argparse.Namespace) -> int:
+    """Check the logs before the run; a log that cannot be written fails the command."""
+    from ehb.rcp.mdflog import LogError
+
+    check_logs(log=args.log, controller_log=getattr(args, "controller_log", None))
+    try:
+        return _cmd_rcp(args)
+    except LogError as exc:
+        raise UsageError(f"{exc}; the run ended without its log") from None
+
+
+def _cmd_rcp(args: argparse.Namespace) -> int:
     from ehb.rcp.nodes import ControllerNode, UnitNode, summary
     from ehb.rcp.pacing import NoGC
-    from ehb.rcp.run import run_in_process
+    from ehb.rcp.run import run_in_process, run_in_processes
 
     params = load_params(args.params)
     if args.role == "run":
         maneuver = _rcp_maneuver(args)
-        try:
-            ctl = make_controller(args.controller, params)
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
+        ctl = _controller(args, params)
         if args.brake_assist:
             ctl = BrakeAssist(ctl)
-        bench = run_in_process(maneuver, ctl, params, seed=args.seed,
-                               unit_log=args.log, controller_log=args.controller_log)
+        run = run_in_process if args.threads else run_in_processes
+        bench = run(maneuver, ctl, params, seed=args.seed, unit_log=args.log,
+                    controller_log=args.controller_log)
         metrics: dict[str, object] = compute_metrics(bench.result, maneuver).to_dict()
         metrics.update(bench.summary())
         if args.json:
@@ -70,13 +102,11 @@ def cmd_rcp(args: argparse.Namespace) -> int:
                 rep = unit.run(duration)
             ctrl_rep = None
         else:
-            if args.controller is None:
-                raise UsageError("ehb rcp controller needs --controller NAME")
+            if args.controller is None and args.models is None:
+                raise UsageError("ehb rcp controller needs --controller NAME (or --models "
+                                 "FILE.toml)")
             maneuver = _rcp_maneuver(args)
-            try:
-                ctl = make_controller(args.controller, params)
-            except ValueError as exc:
-                raise UsageError(str(exc)) from None
+            ctl = _controller(args, params)
             node = ControllerNode(bus, ctl, maneuver, params, log=args.log)
             with NoGC():
                 ctrl_rep = node.run(maneuver.duration_s)
@@ -96,5 +126,6 @@ def cmd_rcp(args: argparse.Namespace) -> int:
         out["events"] = [f"{e.t_s:.3f} s: {e.text}" for e in part.events[:50]]
         if rep is not None and rep.rows:
             out["final_pressure_mpa"] = rep.rows[-1][0]
+            out["max_pressure_mpa"] = float(np.nanmax([row[0] for row in rep.rows]))
     print(json.dumps(jsonable(out)))
     return 0

@@ -96,7 +96,42 @@ CONTROLLER_CHANNELS = {"pressure_ref": "MPa", "pressure_received": "MPa",
                        "motor_pwm_cmd": "-", "valve_pwm_cmd": "-", "safe_hold": "-"}
 
 
-class UnitNode:
+class _Node:
+    """What both parts share: ``reset``, ``tick(k)``, and ``run`` pacing ``tick``."""
+
+    bus: can.BusABC
+    dt_s: float
+    log: MdfLog | None
+    report: NodeReport
+
+    def reset(self) -> None:
+        raise NotImplementedError
+
+    def tick(self, k: int) -> None:
+        raise NotImplementedError
+
+    def run(self, duration_s: float, stop: threading.Event | None = None,
+            pacer: Pacer | None = None) -> NodeReport:
+        """``tick`` on the pacer's deadlines for ``duration_s`` (or until ``stop``)."""
+        pacer = _ready(self.bus, pacer, self.dt_s)
+        self.reset()
+        try:
+            for _ in range(round(duration_s / self.dt_s)):
+                if stop is not None and stop.is_set():
+                    break
+                self.tick(pacer.wait())
+        finally:
+            self.report.pacing = pacer.stats()
+            self.close()
+        return self.report
+
+    def close(self) -> None:
+        """Flush and close the log."""
+        if self.log is not None:
+            self.log.close()
+
+
+class UnitNode(_Node):
     """The simulated hydraulic unit on the bus.
 
     ``plant`` (default: the library's plant with its seeded pressure sensor)
@@ -178,28 +213,8 @@ class UnitNode:
         # 3. the plant, one tick
         self._reading = as_reading(self.plant.step(am, av))
 
-    def run(self, duration_s: float, stop: threading.Event | None = None,
-            pacer: Pacer | None = None) -> NodeReport:
-        """``tick`` on the pacer's deadlines for ``duration_s`` (or until ``stop``)."""
-        pacer = _ready(self.bus, pacer, self.dt_s)
-        self.reset()
-        try:
-            for _ in range(round(duration_s / self.dt_s)):
-                if stop is not None and stop.is_set():
-                    break
-                self.tick(pacer.wait())
-        finally:
-            self.report.pacing = pacer.stats()
-            self.close()
-        return self.report
 
-    def close(self) -> None:
-        """Flush and close the log."""
-        if self.log is not None:
-            self.log.close()
-
-
-class ControllerNode:
+class ControllerNode(_Node):
     """Any controller of the library, closing the loop over the bus."""
 
     def __init__(self, bus: can.BusABC, controller: Controller, maneuver: Maneuver,
@@ -277,26 +292,6 @@ class ControllerNode:
         rep.rows.append(row)
         if self.log is not None:
             self.log.add(t, *row)
-
-    def run(self, duration_s: float, stop: threading.Event | None = None,
-            pacer: Pacer | None = None) -> NodeReport:
-        """``tick`` on the pacer's deadlines for ``duration_s`` (or until ``stop``)."""
-        pacer = _ready(self.bus, pacer, self.dt_s)
-        self.reset()
-        try:
-            for _ in range(round(duration_s / self.dt_s)):
-                if stop is not None and stop.is_set():
-                    break
-                self.tick(pacer.wait())
-        finally:
-            self.report.pacing = pacer.stats()
-            self.close()
-        return self.report
-
-    def close(self) -> None:
-        """Flush and close the log."""
-        if self.log is not None:
-            self.log.close()
 
 
 def _ready(bus: can.BusABC, pacer: Pacer | None, dt_s: float) -> Pacer:

@@ -1,9 +1,12 @@
 """Running the bench: both parts in one process, in real time or in lockstep.
 
-``run_in_process`` starts the unit and the controller in two threads on a
-python-can ``virtual`` bus, each paced on its own absolute deadlines from one
-shared start, and returns the run as a ``SimResult`` (so the same metrics as
-``ehb simulate`` apply) with the bench's counters and pacing.
+``run_in_processes`` starts the unit and the controller as two processes on
+the machine-local python-can bus ``ehb_local`` (``ehb.rcp.localbus``), each
+paced on its own absolute deadlines from one shared start on the system-wide
+monotonic clock, so neither waits for the other's interpreter lock; it returns
+the run as a ``SimResult`` (so the same metrics as ``ehb simulate`` apply)
+with the bench's counters and pacing. ``run_in_process`` does the same with
+two threads of one process on a ``virtual`` bus.
 
 ``run_lockstep`` runs the same two nodes on the same bus without a clock: unit
 tick ``k``, then (every ``controller.dt_s``) the controller's tick, in that
@@ -131,6 +134,86 @@ def run_in_process(maneuver: Maneuver, controller: Controller,
         for b in buses:
             b.shutdown()
     return _bench_run(unit, ctrl, maneuver, params)
+
+
+def _node_process(make_node: Callable[[can.BusABC], UnitNode | ControllerNode], channel: str,
+                  duration_s: float, conn: Any) -> None:
+    """A child process: join the bus, build the node, say ready, run from the shared
+    start the parent sends, send the report back."""
+    bus = can.Bus(interface="ehb_local", channel=channel, receive_own_messages=False)
+    try:
+        node = make_node(bus)
+        conn.send("ready")
+        t0_ns = conn.recv()
+        pacer = Pacer(node.dt_s)
+        pacer.start(t0_ns)
+        with NoGC():
+            report = node.run(duration_s, None, pacer)
+        conn.send(report)
+    except BaseException as exc:           # the parent reports it; the child just ends
+        conn.send(exc)
+    finally:
+        bus.shutdown()
+        conn.close()
+
+
+def run_in_processes(maneuver: Maneuver, controller: Controller,
+                     params: PlantParams | None = None, plant: PlantLike | None = None,
+                     seed: int = 0, unit_log: str | None = None,
+                     controller_log: str | None = None, lead_s: float = 0.2) -> BenchRun:
+    """The unit and the controller as two processes on an ``ehb_local`` bus, in real
+    time, for ``maneuver.duration_s`` (Linux: the processes are forked, so the
+    controller and plant objects need not be picklable; the reports come back)."""
+    import multiprocessing as mp
+    import time
+
+    params = params if params is not None else PlantParams()
+    channel = f"ehb-{uuid.uuid4().hex[:8]}"
+    ctx = mp.get_context("fork")
+    unit_args = dict(params=params, plant=plant, pedal=maneuver.pedal,
+                     initial_pressure_mpa=maneuver.initial_pressure_mpa,
+                     control_period_s=controller.dt_s, seed=seed, log=unit_log)
+
+    def make_unit(bus: can.BusABC) -> UnitNode:
+        return UnitNode(bus, **unit_args)  # type: ignore[arg-type]
+
+    def make_ctrl(bus: can.BusABC) -> ControllerNode:
+        return ControllerNode(bus, controller, maneuver, params, log=controller_log)
+
+    # the controller outlives the unit by a few periods, so that the unit does
+    # not see the end of the run as a command timeout
+    parts = [(make_unit, maneuver.duration_s),
+             (make_ctrl, maneuver.duration_s + 5 * controller.dt_s)]
+    pipes, procs = [], []
+    for make, duration in parts:
+        here, there = ctx.Pipe()
+        proc = ctx.Process(target=_node_process, args=(make, channel, duration, there),
+                           name="ehb-bench-part")
+        proc.start()
+        pipes.append(here)
+        procs.append(proc)
+    try:
+        for conn in pipes:
+            first = conn.recv()
+            if isinstance(first, BaseException):
+                raise first
+        t0_ns = time.monotonic_ns() + round(lead_s * 1e9)
+        for conn in pipes:
+            conn.send(t0_ns)
+        reports = [conn.recv() for conn in pipes]
+    finally:
+        for proc in procs:
+            proc.join(timeout=30)
+            if proc.is_alive():
+                proc.kill()
+    for rep in reports:
+        if isinstance(rep, BaseException):
+            raise rep
+    unit_rep, ctrl_rep = reports
+    result = to_result(unit_rep, ctrl_rep, params.solver.plant_dt_s if plant is None
+                       else plant.dt_s, controller.dt_s, maneuver.name, controller.name,
+                       params.motor.supply_voltage_v)
+    return BenchRun(result, unit_rep, ctrl_rep)
 
 
 #: ``hook(k, bus)``: called before unit tick ``k`` with a third endpoint of the bus
