@@ -31,6 +31,7 @@ from ehb.reproduce import ALIASES, EXPERIMENTS
 from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC, identified_models
 from ehb.sim.loop import simulate
 from ehb.sim.maneuvers import make_maneuver
+from ehb.sim.stopping import DEFAULT_SPEED_KM_H
 
 COMMANDS = [(), ("simulate",), ("identify",), ("reproduce",), ("params",), ("rcp",),
             ("rcp", "run"), ("rcp", "plant"), ("rcp", "controller")]
@@ -45,6 +46,7 @@ HELP_NUMBERS: dict[tuple[str, str], list[float]] = {
     ("simulate", "--np"): [NP_MIN, NP_MAX, MOTOR_GPC.Np],
     ("simulate", "--nu"): [NU_MIN, NU_MAX, MOTOR_GPC.Nu],
     ("simulate", "--gamma"): [MOTOR_GPC.gamma],
+    ("simulate", "--speed-kmh"): [DEFAULT_SPEED_KM_H],
     ("identify", "--na"): [PRESSURIZE.parameters["na"].default],
     ("identify", "--nb"): [PRESSURIZE.parameters["nb"].default],
     ("identify", "--seed"): [BenchSettings().seed],

@@ -16,8 +16,11 @@ package needs):
 * ``ident``: identification and its bench (runs the plant, plots its fits);
 * ``sim``: the closed loop, maneuvers, metrics, the controller registry;
 * ``rcp``: the two-node bench;
+* ``faults``: fault injection, the fault supervisor, the hydraulic fallback, the matrix;
+* ``fmi``: FMU export, import and co-simulation (plant, controllers, maneuvers);
 * ``experiments``: the paper's figures and their claims;
-* ``report``: the HTML report; then ``reproduce``; then the CLI helpers; then the CLI.
+* ``report``: the HTML report; ``sweep``: sweeps (run the batch engine, plot, write
+  HTML in the report's style); then ``reproduce``; then the CLI helpers; then the CLI.
 """
 
 from __future__ import annotations
@@ -40,11 +43,15 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("ident", ("ehb.ident",)),
     ("sim", ("ehb.sim",)),
     ("rcp", ("ehb.rcp",)),
+    ("faults", ("ehb.faults",)),
+    ("fmi", ("ehb.fmi",)),
     ("experiments", ("ehb.experiments",)),
     ("report", ("ehb.report_html",)),
+    ("sweep", ("ehb.sweep",)),
     ("reproduce", ("ehb.reproduce",)),
     ("cli helpers", ("ehb.cli_common",)),
-    ("cli commands", ("ehb.cli_identify", "ehb.cli_rcp")),
+    ("cli commands", ("ehb.cli_identify", "ehb.cli_rcp", "ehb.cli_faults",
+                      "ehb.cli_fmu", "ehb.cli_sweep")),
     ("cli", ("ehb.cli",)),
 ]
 

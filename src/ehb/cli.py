@@ -2,13 +2,16 @@
 
     ehb simulate --maneuver NAME --controller NAME [--dead-zone] [--params FILE]
                  [--target MPA] [--duration S] [--seed N] [--out DIR] [--json]
+    ehb simulate --reference FILE.csv | --models FILE.toml ... (see --help)
     ehb simulate --list
     ehb reproduce [--out DIR] [--quick] [--quiet] [--figure N ...]
-    ehb params [--write FILE]
+    ehb params [--write FILE] [--family NAME --sample K --split eval|design]
     ehb identify DATA --stage pressurize|depressurize [--na N --nb N --delay auto|N]
                  [--linear-input] [--map NAME=CHANNEL ...] [--method ls|rls] [--json]
-    ehb identify --bench [--out DIR] [--json] [--params FILE] [--seed N]
+    ehb identify DATA --out FILE.toml [--stage ...]   (both stages into a model file)
+    ehb identify --bench [--out DIR|FILE.toml] [--json] [--params FILE] [--seed N]
     ehb rcp plant|controller --interface I --channel C ...; ehb rcp run ...
+    ehb sweep --param NAME=DIST ... --samples N --maneuver M ... --controller C ... --out DIR
 
 Bad names and values exit with status 2 and a message saying what is allowed.
 """
@@ -25,14 +28,18 @@ from ehb.cli_common import (
     RCP_PLANT_RUN_S,
     UsageError,
     delay_arg,
+    load_models_arg,
     load_params,
     nonneg_float,
     np_arg,
     nu_arg,
     order_arg,
+    out_dir,
     positive_float,
     print_metrics,
     ranges,
+    seed_arg,
+    simulate_maneuver,
 )
 from ehb.control.base import Controller
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN, GPCSettings
@@ -46,14 +53,18 @@ from ehb.ident.identify import (
     PRESSURIZE_NB,
     PRESSURIZE_TS_S,
 )
-from ehb.io import jsonable, write_csv, write_json
+from ehb.io import OutputError, check_writable_file, jsonable, write_csv, write_json, write_text
 from ehb.params import PlantParams
 from ehb.pedal.assist import BrakeAssist
 from ehb.pedal.profiles import PEDAL_MANEUVERS
-from ehb.sim.controllers import CONTROLLERS, MOTOR_GPC, make_controller
+from ehb.plant.contract import PlantLike
+from ehb.plant.family import FAMILIES, SPLITS
+from ehb.sim.controllers import CONTROLLERS, MOTOR_GPC, PlantModels, make_controller
 from ehb.sim.loop import SimResult, simulate
 from ehb.sim.maneuvers import MANEUVERS, STEP_TARGET_MPA, Maneuver, make_maneuver
 from ehb.sim.metrics import compute_metrics
+from ehb.sim.model_file import DEFAULT_MODEL_CONTROLLER, controller_from_models
+from ehb.sim.stopping import DEFAULT_SPEED_KM_H
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
@@ -70,30 +81,53 @@ def cmd_rcp(args: argparse.Namespace) -> int:
 
 def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             seed: int = 0, dead_zone: bool = False, motor_gpc: GPCSettings | None = None,
-            preview: bool = False,
-            brake_assist: bool = False) -> tuple[SimResult, dict[str, object]]:
+            preview: bool = False, brake_assist: bool = False,
+            models: PlantModels | None = None,
+            faults: Sequence[str] = (),
+            plant: PlantLike | None = None) -> tuple[SimResult, dict[str, object]]:
     """Simulate one controller through one maneuver; the result and its metrics.
 
-    Step maneuvers also report ``t90_optimal_s``: the t90 of the full-motor run
-    on the same plant (the physical limit).
+    ``faults`` (``KIND@T_S[:ARG]`` specs, docs/faults.md) run the plant with those faults.
+    ``plant`` (a plant FMU, ``ehb.fmi.plant_fmu``) replaces the library plant.
+
+    ``models`` (from a model file) gives the GPC controllers their models
+    instead of an identification of ``params``' plant. Step maneuvers also
+    report ``t90_optimal_s``: the t90 of the full-motor run on the same plant
+    (the physical limit).
     """
-    controller: Controller = make_controller(controller_name, params, dead_zone=dead_zone,
-                                             motor_gpc=motor_gpc,
-                                             preview=maneuver.reference if preview else None)
+    controller: Controller
+    if models is not None:
+        controller = controller_from_models(controller_name, models, dead_zone=dead_zone,
+                                            motor_gpc=motor_gpc,
+                                            preview=maneuver.reference if preview else None)
+    else:
+        controller = make_controller(controller_name, params, dead_zone=dead_zone,
+                                     motor_gpc=motor_gpc,
+                                     preview=maneuver.reference if preview else None)
     if brake_assist:
         if maneuver.pedal is None:
             raise ValueError("--brake-assist needs a pedal maneuver (pedal-...): it acts on "
                              "the pedal speed")
         controller = BrakeAssist(controller)
-    result = simulate(maneuver, controller, params, seed=seed)
+    if faults:
+        if plant is not None:
+            raise ValueError("--fault acts on ehb's own plant; leave it out with --plant-fmu")
+        from ehb.cli_faults import faulty_plant
+
+        plant = faulty_plant(faults, maneuver, params, seed, controller.dt_s)
+    result = simulate(maneuver, controller, params, seed=seed, plant=plant)
     metrics: dict[str, object] = compute_metrics(result, maneuver).to_dict()
     if result.pedal is not None:
         metrics["pedal_start_s"] = result.pedal.pedal_start_s
         metrics["ba_trigger_s"] = result.ba_trigger_s
     if maneuver.is_step and maneuver.step_target_mpa is not None:
-        from ehb.sim.limits import time_optimal_t90
+        from ehb.sim.limits import UnreachableTarget, time_optimal_t90
 
-        metrics["t90_optimal_s"] = time_optimal_t90(params, maneuver.step_target_mpa)
+        try:
+            metrics["t90_optimal_s"] = time_optimal_t90(params, maneuver.step_target_mpa)
+        except UnreachableTarget as exc:    # a valid plant that is too weak: say so, go on
+            metrics["t90_optimal_s"] = None
+            metrics["t90_optimal_reason"] = str(exc)
     return result, metrics
 
 
@@ -130,10 +164,24 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             print(f"  {name}")
         return 0
     params = load_params(args.params)
+    if args.out is not None:
+        out_dir(args.out)                    # a bad --out fails before the run, not after
+    models = load_models_arg(args.models)
+    controller = args.controller or (DEFAULT_MODEL_CONTROLLER if models is not None else "pid")
     try:
-        maneuver = make_maneuver(args.maneuver, args.duration, args.target)
-        result, metrics = run_one(maneuver, args.controller, params, args.seed, args.dead_zone,
-                                  _motor_gpc(args), args.preview, args.brake_assist)
+        maneuver = simulate_maneuver(args.maneuver, args.reference, args.duration, args.target)
+        from ehb.cli_fmu import plant_fmu_arg
+
+        with plant_fmu_arg(args) as plant_fmu:
+            result, metrics = run_one(maneuver, controller, params, args.seed, args.dead_zone,
+                                      _motor_gpc(args), args.preview, args.brake_assist,
+                                      models, args.fault or (), plant=plant_fmu)
+        if args.vehicle:
+            from ehb.sim.stopping import vehicle_metrics
+            from ehb.vehicle import VehicleParams
+
+            metrics.update(vehicle_metrics(result, VehicleParams(road=args.road),
+                                           args.speed_kmh))
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.out is not None:
@@ -156,17 +204,38 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         figures = resolve_figures(args.figure)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    return run_suite(Path(args.out), params, quick=args.quick, quiet=args.quiet,
-                     figures=figures)
+    try:                    # OutputError: --out refused before anything runs
+        return run_suite(Path(args.out), params, quick=args.quick, quiet=args.quiet,
+                         figures=figures, force=args.force)
+    except OutputError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def cmd_params(args: argparse.Namespace) -> int:
-    params = load_params(args.params)
+    header = ""
+    if args.family is not None:
+        if args.params is not None:
+            raise UsageError("give either --params or --family, not both")
+        from ehb.plant.family import variant
+
+        try:
+            v = variant(args.family, args.sample, split=args.split)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        params, header = v.params, v.header()
+    elif args.sample != 0 or args.split != "eval":
+        raise UsageError("--sample and --split pick a variant of a --family NAME")
+    else:
+        params = load_params(args.params)
     if args.write:
         path = Path(args.write)
         if path.exists() and not args.force:
             raise UsageError(f"{path} exists; pass --force to overwrite it")
-        path.write_text(params.to_toml(), encoding="utf-8")
+        try:
+            check_writable_file(path, "--write")
+        except OutputError as exc:
+            raise UsageError(str(exc)) from None
+        write_text(path, header + params.to_toml())
         print(f"wrote {path}")
         return 0
     for name, value, unit, why in params.table():
@@ -203,10 +272,19 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     sim = sub.add_parser("simulate", help="run one controller through one maneuver",
                          description="Run one controller through one maneuver on the "
                                      "simulated plant and report its metrics.")
-    sim.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
-                     help="reference profile, or a driver pedal maneuver (default: %(default)s)")
-    sim.add_argument("--controller", default="pid", choices=list(CONTROLLERS),
-                     help="controller (default: %(default)s)")
+    sim.add_argument("--maneuver", choices=MAN_CHOICES,
+                     help="reference profile, or a driver pedal maneuver (step if neither "
+                          "this nor --reference is given)")
+    sim.add_argument("--reference", metavar="FILE.csv",
+                     help="a reference of your own instead of --maneuver: columns "
+                          "t,pressure_ref (s, MPa) or t,pedal_travel_mm (s, mm; through the "
+                          "pedal chain)")
+    sim.add_argument("--controller", choices=list(CONTROLLERS),
+                     help=f"controller (pid; with --models, {DEFAULT_MODEL_CONTROLLER})")
+    sim.add_argument("--models", metavar="FILE.toml",
+                     help="build the GPC on this model file (ehb identify DATA --out "
+                          "FILE.toml) instead of on the simulated plant; --params stays the "
+                          "plant simulated")
     sim.add_argument("--dead-zone", action="store_true",
                      help="put the controller behind the eq-40 error dead zone (pid -> pid-dz)")
     sim.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
@@ -214,7 +292,8 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                      help=f"step target pressure in MPa (step only; default {STEP_TARGET_MPA:g})")
     sim.add_argument("--duration", type=positive_float, metavar="S",
                      help="length of the run in seconds (default: the maneuver's)")
-    sim.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default %(default)s)")
+    sim.add_argument("--seed", type=seed_arg, default=0,
+                     help="sensor-noise seed (default %(default)s)")
     sim.add_argument("--np", type=np_arg, metavar="N",
                      help=f"GPC prediction horizon of the motor channel, {NP_MIN}..{NP_MAX} "
                           f"(default {MOTOR_GPC.Np})")
@@ -227,8 +306,26 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                      help="GPCs see the future reference (default: held constant)")
     sim.add_argument("--brake-assist", action="store_true",
                      help="add brake assist (eq 24) to the controller; pedal maneuvers only")
+    sim.add_argument("--vehicle", action="store_true",
+                     help="brake a car with the run's wheel pressure (ehb.vehicle) and add "
+                          "stopping distance and time, MFDD, time to decelerate, wheel lock")
+    sim.add_argument("--road", choices=["dry", "wet"], default="dry",
+                     help="with --vehicle: the road's Burckhardt law (default: %(default)s)")
+    sim.add_argument("--speed-kmh", type=positive_float, default=DEFAULT_SPEED_KM_H,
+                     metavar="KMH",
+                     help="with --vehicle: initial speed in km/h (default: %(default)s)")
     sim.add_argument("--out", metavar="DIR",
                      help="write timeseries.csv, plot.png and metrics.json into DIR")
+    sim.add_argument("--plant-fmu", metavar="FILE.fmu",
+                     help="run against this FMI co-simulation plant FMU (fmpy), stepped at "
+                          "the plant tick, instead of ehb's plant")
+    sim.add_argument("--map", action="append", metavar="NAME=VARIABLE",
+                     help="with --plant-fmu: the FMU's variable for motor_pwm, valve_pwm, "
+                          "pressure_mpa, pressure_true_mpa, motor_current_a or "
+                          "initial_pressure_mpa")
+    sim.add_argument("--fault", action="append", metavar="KIND@T_S[:ARG]",
+                     help="inject a fault at T_S seconds (repeatable; kinds: ehb faults "
+                          "--help, docs/faults.md)")
     sim.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     sim.add_argument("--list", action="store_true", help="list maneuvers and controllers")
     sim.set_defaults(func=cmd_simulate)
@@ -246,6 +343,9 @@ def _add_reproduce(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
     rep.add_argument("--figure", nargs="+", metavar="N",
                      help=f"only these figures of the paper ({ranges(FIGURE_NUMBERS)}) or "
                           "'suite'")
+    rep.add_argument("--force", action="store_true",
+                     help="replace DIR even if it holds files that are not an ehb run "
+                          "(an earlier run is always replaced as a whole)")
     rep.set_defaults(func=cmd_reproduce)
 
 
@@ -254,6 +354,15 @@ def _add_params(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
     par.add_argument("--params", metavar="FILE", help="start from this TOML file")
     par.add_argument("--write", metavar="FILE", help="write the set as a commented TOML file")
     par.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
+    par.add_argument("--family", choices=list(FAMILIES),
+                     help="a variant of a family of plants (ehb.plant.family) instead: "
+                          "nominal is the default plant, wide spans real units' spread")
+    par.add_argument("--sample", type=int, default=0, metavar="K",
+                     help="with --family: the variant's index, counted from zero (the "
+                          "first variant unless given)")
+    par.add_argument("--split", choices=list(SPLITS), default="eval",
+                     help="with --family: the seeds to draw from, eval (to judge a "
+                          "controller) or design (to tune one) (default: %(default)s)")
     par.set_defaults(func=cmd_params)
 
 
@@ -282,9 +391,12 @@ def _add_identify(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     idf.add_argument("--json", action="store_true", help="print the result as JSON")
     idf.add_argument("--bench", action="store_true",
                      help="run the virtual test bench on the built-in plant")
-    idf.add_argument("--out", metavar="DIR", help="with --bench: write data and figures here")
+    idf.add_argument("--out", metavar="DIR|FILE.toml",
+                     help="FILE.toml: write the identified models as a model file (both "
+                          "stages without --stage); with --bench, DIR: write data, figures "
+                          "and model.toml here")
     idf.add_argument("--params", metavar="FILE", help="with --bench: plant parameters (TOML)")
-    idf.add_argument("--seed", type=int, default=0,
+    idf.add_argument("--seed", type=seed_arg, default=0,
                      help="with --bench: sensor-noise seed (default %(default)s)")
     idf.set_defaults(func=cmd_identify)
 
@@ -293,7 +405,7 @@ def _rcp_parents() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     """The options every ``ehb rcp`` part takes, and those of the parts on a real bus."""
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
-    common.add_argument("--seed", type=int, default=0,
+    common.add_argument("--seed", type=seed_arg, default=0,
                         help="sensor-noise seed (default %(default)s)")
     common.add_argument("--duration", type=positive_float, metavar="S",
                         help="length of the run (default: the maneuver's; plant: "
@@ -320,13 +432,24 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                     help="for pedal maneuvers: the driver whose pedal angle the unit sends")
     rc = rsub.add_parser("controller", parents=[common, bus_args],
                          help="a controller of the library closing the loop over the bus")
-    rc.add_argument("--controller", choices=list(CONTROLLERS))
+    rc.add_argument("--controller", choices=list(CONTROLLERS),
+                    help=f"the controller (with --models: {DEFAULT_MODEL_CONTROLLER} unless "
+                         "named)")
+    rc.add_argument("--models", metavar="FILE.toml",
+                    help="build the GPC on this model file (ehb identify DATA --out FILE.toml)")
     rc.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     rr = rsub.add_parser("run", parents=[common],
-                         help="both parts on a virtual bus in one process (tests, demos)")
+                         help="both parts on this machine: two processes on the machine-local "
+                              "bus ehb_local (--threads: two threads on a virtual bus)")
+    rr.add_argument("--threads", action="store_true",
+                    help="run both parts as threads of one process (they share one "
+                         "interpreter lock: more jitter)")
     rr.add_argument("--controller", default="gpc-dz", choices=list(CONTROLLERS),
                     help="(default: %(default)s)")
+    rr.add_argument("--models", metavar="FILE.toml",
+                    help="build the GPC on this model file (ehb identify DATA --out FILE.toml) "
+                         "instead of on the simulated plant")
     rr.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     rr.add_argument("--brake-assist", action="store_true", help="wrap the controller in eq 24")
@@ -341,10 +464,19 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ehb", description="Electro-hydraulic brake pressure control (Xiong et al. 2018).")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_simulate(sub)
+    from ehb.cli_faults import add_parser as _add_faults
+
+    _add_faults(sub)
     _add_reproduce(sub)
     _add_params(sub)
     _add_identify(sub)
     _add_rcp(sub)
+    from ehb.cli_fmu import add_parser as _add_fmu
+
+    _add_fmu(sub)
+    from ehb.cli_sweep import _add_sweep
+
+    _add_sweep(sub)
     return parser
 
 
@@ -356,6 +488,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"ehb: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # what was written is whole (ehb.io renames finished files into place);
+        # the logs are flushed by their owners' finally blocks on the way here
+        print("ehb: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

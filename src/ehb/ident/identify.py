@@ -110,6 +110,17 @@ def depressurize_records(ds: Dataset, floor_mpa: float, pre: int,
     return out
 
 
+def _too_short(spans: list[tuple[int, int]], delay: int | None, pre: int,
+               ts_s: float) -> str:
+    """The end of the no-record message when records exist but are too short for ``delay``."""
+    if delay is None or not spans:
+        return ""
+    longest = max(b - a for a, b in spans)
+    return (f" long enough for --delay {delay}: each record needs more than {pre + 5} "
+            f"samples at {ts_s * 1e3:g} ms, the longest has {longest}; give a smaller --delay "
+            "or longer records")
+
+
 def _split(n: int) -> tuple[list[int], list[int], str]:
     if n >= 3:
         val = [i for i in range(n) if i % 3 == 2]
@@ -162,10 +173,12 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
     else:
         fmap, _ = estimate_motor_map(ds)
         u_all = np.asarray(fmap(ds.motor_pwm))
-    pre = max(na, nb + max_delay) + 2
+    # a given delay beyond the search range needs that much history in each record
+    pre = max(na, nb + max(max_delay, delay or 0)) + 2
     spans = pressurize_records(ds, pre)
     if not spans:
-        raise DataError(f"{ds.source}: no pressurising record (motor on with valve 6 closed)")
+        raise DataError(f"{ds.source}: no pressurising record (motor on with valve 6 closed)"
+                        + _too_short(pressurize_records(ds, 0), delay, pre, ds.dt_s))
     recs = [(u_all[a:b], ds.pressure[a:b]) for a, b in spans]
     est_i, val_i, fit_data = _split(len(recs))
     est = [recs[i] for i in est_i]
@@ -204,11 +217,14 @@ def identify_depressurize(ds: Dataset, delay: int | None = None, linear_input: b
     else:
         fmap, _ = estimate_valve_map(ds)
         u_all = np.asarray(fmap(ds.valve_pwm))
-    pre = max_delay + 2
-    spans = depressurize_records(ds, floor_mpa, pre, settle=round(settle_s / ds.dt_s))
+    pre = max(max_delay, delay or 0) + 2
+    settle = round(settle_s / ds.dt_s)
+    spans = depressurize_records(ds, floor_mpa, pre, settle=settle)
     if not spans:
         raise DataError(f"{ds.source}: no release record (valve 6 active, motor off, "
-                        f"pressure above {floor_mpa:g} MPa)")
+                        f"pressure above {floor_mpa:g} MPa)"
+                        + _too_short(depressurize_records(ds, floor_mpa, 0, settle), delay,
+                                     pre, ds.dt_s))
     recs = [(u_all[a:b], ds.pressure[a:b]) for a, b in spans]
     est_i, val_i, fit_data = _split(len(recs))
     # Delta ln y(k) = b uv(k-1-d): an ARX in ln y with A = 1 - z^-1 fixed
