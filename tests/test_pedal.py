@@ -119,8 +119,13 @@ def test_brake_assist_eq24() -> None:
     assert ba.step(0.01, 5.0, 1.0, PedalInput(7.0, 15.0)) == PwmCommand(0.2, 0.3)  # shallow
     assert ba.step(0.02, 5.0, 1.0, PedalInput(9.0, 5.0)) == PwmCommand(0.2, 0.3)   # slow
     assert ba.step(0.03, 5.0, 1.0, None) == PwmCommand(0.2, 0.3)       # no pedal: never
-    # the demand is met: stop (our addition, stop_at_reference)
+    # the demand is met: stop (our addition, stop_at_reference) ...
     assert ba.step(0.04, 5.0, 5.1, PedalInput(9.0, 15.0)) == PwmCommand(0.2, 0.3)
+    # ... for the rest of this stroke, even when the pressure dips below the demand
+    assert ba.step(0.05, 5.0, 4.0, PedalInput(9.5, 14.0)) == PwmCommand(0.2, 0.3)
+    # a new fast stroke (the condition was false in between) fires again
+    assert ba.step(0.06, 5.0, 4.0, PedalInput(9.5, 5.0)) == PwmCommand(0.2, 0.3)
+    assert ba.step(0.07, 5.0, 4.0, PedalInput(10.0, 15.0)) == full
     plain = BrakeAssist(Const(), AssistSettings(stop_at_reference=False))
     assert plain.step(0.0, 5.0, 5.1, PedalInput(9.0, 15.0)) == full
 

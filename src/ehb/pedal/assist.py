@@ -14,6 +14,10 @@ tracks from there. Without a pedal input it never fires.
 measured pressure reaches the driver's reference: the differentiator's speed
 decays slowly after the pedal stops (its rate is limited by alpha), and eq 24
 alone would keep the motor at full power well past the demanded pressure.
+Once it has ended there it stays off for the rest of that stroke: it fires
+again only after eq 24's condition has been false once (a new fast stroke),
+so the still-high filtered speed cannot restart it as soon as the tracking
+law lets the pressure dip below the reference.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ class BrakeAssist:
     def reset(self) -> None:
         self.inner.reset()
         self.active = False
+        self._stroke_done = False   # ended at the reference during this fast stroke
 
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
              pedal: PedalInput | None = None) -> PwmCommand:
@@ -56,8 +61,13 @@ class BrakeAssist:
         # um = 1 while d1 > 10 mm/s and dmc > 8 mm   (eq 24)
         fire = (pedal is not None and pedal.speed_mm_s > s.speed_mm_s
                 and pedal.travel_mm > s.travel_mm)
-        if fire and s.stop_at_reference and pressure_mpa >= pressure_ref_mpa:
+        if not fire:
+            self._stroke_done = False
+        elif self._stroke_done:
             fire = False
+        elif s.stop_at_reference and pressure_mpa >= pressure_ref_mpa:
+            fire = False
+            self._stroke_done = True
         if fire:
             self.active = True
             return PwmCommand(1.0, 0.0, brake_assist=True)
