@@ -230,7 +230,7 @@ def test_two_processes_on_the_local_bus(params: PlantParams) -> None:
     m = make_maneuver("step", duration_s=1.0)
     bench = run_in_processes(m, make_controller("pid", params), params)
     assert bench.unit.frames_sent == 1000 and bench.unit.pacing.ticks == 1000
-    assert bench.controller.frames_sent == 105
+    assert bench.controller.frames_sent == 100
     assert bench.unit.frames_bad == 0 and bench.controller.frames_bad == 0
     late = max(bench.unit.pacing.max_us, bench.controller.pacing.max_us)
     if bench.unit.first("first command: armed") is None:

@@ -78,7 +78,7 @@ class E2EProtector:
         clipped = {name: min(max(float(v), self._lo[name]), self._hi[name])
                    for name, v in signals.items()}
         data = bytearray(self.msg.encode({"Crc": 0, "Counter": self.counter, **clipped},
-                                         scaling=True, strict=True))
+                                         scaling=True, strict=False))
         data[0] = e2e_crc(self.msg.frame_id, bytes(data))
         self.counter = (self.counter + 1) & 0x0F
         return can.Message(arbitration_id=self.msg.frame_id, data=bytes(data),

@@ -180,10 +180,10 @@ def run_in_processes(maneuver: Maneuver, controller: Controller,
     def make_ctrl(bus: can.BusABC) -> ControllerNode:
         return ControllerNode(bus, controller, maneuver, params, log=controller_log)
 
-    # the controller outlives the unit by a few periods, so that the unit does
-    # not see the end of the run as a command timeout
-    parts = [(make_unit, maneuver.duration_s),
-             (make_ctrl, maneuver.duration_s + 5 * controller.dt_s)]
+    # both parts tick on one grid from one start and end together: the unit's
+    # last command arrives within a control period of its last tick, so neither
+    # part sees the end of the run as the other one's silence
+    parts = [(make_unit, maneuver.duration_s), (make_ctrl, maneuver.duration_s)]
     pipes, procs = [], []
     for make, duration in parts:
         here, there = ctx.Pipe()
