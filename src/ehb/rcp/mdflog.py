@@ -41,15 +41,16 @@ class MdfLog:
         self.flush_s = flush_s
         self._t: list[float] = []
         self._rows: list[tuple[float, ...]] = []
-        self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="mdf-writer", daemon=True)
         self._thread.start()
 
     def add(self, t_s: float, *values: float) -> None:
-        with self._lock:
-            self._t.append(t_s)
-            self._rows.append(values)
+        # no lock: list.append is atomic, and the writer copies only whole rows; a
+        # lock here could be left held by a Ctrl-C between its acquire and the
+        # with-block, and the final flush would then wait for it forever
+        self._t.append(t_s)
+        self._rows.append(values)
 
     def _loop(self) -> None:
         while not self._stop.wait(self.flush_s):
@@ -63,11 +64,11 @@ class MdfLog:
         """Write everything logged so far (atomically replacing the file)."""
         from asammdf import MDF, Signal
 
-        with self._lock:
-            if not self._t:
-                return
-            t = np.array(self._t)
-            data = np.array(self._rows, dtype=float)
+        n = min(len(self._t), len(self._rows))     # the rows complete at this instant
+        if n == 0:
+            return
+        t = np.array(self._t[:n])
+        data = np.array(self._rows[:n], dtype=float)
         mdf = MDF(version="4.10")
         mdf.append([Signal(data[:, i], t, name=name, unit=unit)
                     for i, (name, unit) in enumerate(self.channels.items())],
