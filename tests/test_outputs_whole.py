@@ -181,12 +181,20 @@ def test_sigkill_leaves_no_truncated_file_under_a_final_name(tmp_path) -> None:
 
 
 @pytest.mark.slow
+def _sigint_default() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_on_the_bench_unit_flushes_its_log(tmp_path) -> None:
     # the unit alone on a virtual bus (nobody commands it): Ctrl-C once its log is on disk
     log = tmp_path / "unit.mf4"
+    # Ctrl-C as a terminal sends it: SIGINT at its default in the child, whatever this
+    # process inherited (a job started with '&' from a script has SIGINT ignored, and a
+    # Python started with SIGINT ignored never raises KeyboardInterrupt)
     proc = subprocess.Popen([sys.executable, "-m", "ehb.cli", "rcp", "plant", "--interface",
                              "virtual", "--channel", "ehb-ctrl-c-test", "--log", str(log)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            preexec_fn=_sigint_default)
     try:
         deadline = time.monotonic() + 300            # a hang guard, not what is tested
         while not log.exists():
