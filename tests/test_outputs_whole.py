@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -186,13 +187,18 @@ def _sigint_default() -> None:
 
 
 def test_ctrl_c_on_the_bench_unit_flushes_its_log(tmp_path) -> None:
-    # the unit alone on a virtual bus (nobody commands it): Ctrl-C once its log is on disk
+    # the unit alone on the machine-local bus (nobody commands it; it sends one status
+    # frame a tick): Ctrl-C once its log is on disk and it has provably ticked past it
+    import can
+
     log = tmp_path / "unit.mf4"
+    channel = f"ctrl-c-{uuid.uuid4().hex[:8]}"
+    spy = can.Bus(interface="ehb_local", channel=channel)
     # Ctrl-C as a terminal sends it: SIGINT at its default in the child, whatever this
     # process inherited (a job started with '&' from a script has SIGINT ignored, and a
     # Python started with SIGINT ignored never raises KeyboardInterrupt)
     proc = subprocess.Popen([sys.executable, "-m", "ehb.cli", "rcp", "plant", "--interface",
-                             "virtual", "--channel", "ehb-ctrl-c-test", "--log", str(log)],
+                             "ehb_local", "--channel", channel, "--log", str(log)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             preexec_fn=_sigint_default)
     try:
@@ -205,13 +211,22 @@ def test_ctrl_c_on_the_bench_unit_flushes_its_log(tmp_path) -> None:
 
         with MDF(str(log)) as mdf:
             n_before = mdf.get("status").samples.size
+        while spy.recv(timeout=0.0) is not None:     # frames sent before that read
+            pass
+        # 51 status frames sent after the read: the unit has logged >= 50 more rows,
+        # which are in memory and perhaps not yet in the file
+        seen = 0
+        while seen < 51:
+            assert time.monotonic() < deadline and proc.poll() is None
+            seen += spy.recv(timeout=1.0) is not None
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
     finally:
         proc.kill()
         proc.wait()
+        spy.shutdown()
     assert proc.returncode == 130
     assert err.decode().strip().splitlines()[-1] == "ehb: interrupted"
     with MDF(str(log)) as mdf:
         n_after = mdf.get("status").samples.size
-    assert n_after > n_before > 0, (n_before, n_after)   # the rows after the last flush too
+    assert n_before > 0 and n_after >= n_before + 50, (n_before, n_after)   # all rows flushed
