@@ -34,7 +34,8 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 #: bottom first; a module belongs to the layer of its longest matching prefix
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("base", ("ehb", "ehb.params", "ehb.ticks", "ehb.io", "ehb.maps", "ehb.lti", "ehb.rls")),
+    ("base", ("ehb", "ehb.params", "ehb.ticks", "ehb.io", "ehb.maps", "ehb.lti", "ehb.rls",
+              "ehb.jit")),
     ("plant", ("ehb.plant",)),
     ("control", ("ehb.control",)),
     ("pedal", ("ehb.pedal",)),

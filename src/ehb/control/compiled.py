@@ -34,12 +34,10 @@ Symbols: ``um``/``uv`` linearised inputs, ``vm``/``vv`` applied PWM duties,
 from __future__ import annotations
 
 import math
-import os
 import sys
-from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
@@ -47,25 +45,12 @@ from ehb.control.gpc import GPC
 from ehb.control.pid import PID, MotorPID, ValvePI
 from ehb.control.split import MotorValveController
 from ehb.control.supervisor import HOLD, MOTOR, VALVE
+from ehb.jit import jitable
 from ehb.maps import InputMap
-
-_F = TypeVar("_F", bound=Callable[..., Any])
 
 #: whether the running interpreter's ``sum`` of floats is compensated (3.12+)
 COMPENSATED_SUM = sys.version_info >= (3, 12)
 
-_USE_NUMBA = os.environ.get("EHB_NO_NUMBA", "") in ("", "0")
-
-
-def _jitable(fn: _F) -> _F:
-    """Plain Python here; compiled into the jitted caller when numba is there."""
-    if not _USE_NUMBA:
-        return fn
-    try:
-        from numba.extending import register_jitable
-    except ImportError:  # pragma: no cover - numba is a dependency
-        return fn
-    return register_jitable(fn)
 
 
 class Ch(IntEnum):
@@ -255,19 +240,19 @@ def pack_controller(controller: object) -> CompiledController:
 # Python's min/max keep the first argument unless the second is strictly
 # smaller/larger; these do the same (it matters only for signed zeros).
 
-@_jitable
+@jitable
 def pmax(a: float, b: float) -> float:
     """Python's ``max(a, b)``."""
     return b if b > a else a
 
 
-@_jitable
+@jitable
 def pmin(a: float, b: float) -> float:
     """Python's ``min(a, b)``."""
     return b if b < a else a
 
 
-@_jitable
+@jitable
 def py_sum_dot(a: Any, row: int, i0: int, b: Any, j0: int, n: int) -> float:
     """``sum(map(mul, a[row, i0:i0+n], b[j0:j0+n]))`` as this interpreter's ``sum`` adds
     (``a`` 2-D, indexed in place: a row view would cost its reference count)."""
@@ -293,7 +278,7 @@ def py_sum_dot(a: Any, row: int, i0: int, b: Any, j0: int, n: int) -> float:
     return f
 
 
-@_jitable
+@jitable
 def py_sum(a: Any, n: int) -> float:
     """``sum(a[:n])`` of floats as this interpreter's ``sum`` adds."""
     if n == 0:
@@ -317,7 +302,7 @@ def py_sum(a: Any, n: int) -> float:
     return f
 
 
-@_jitable
+@jitable
 def inverse_map(ul: Any, vl: Any, u: float) -> float:
     """``InputMap.inverse_scalar``: ``v = f^-1(u)`` on the map's increasing part (eq 9)."""
     if u <= 0.0:
@@ -331,7 +316,7 @@ def inverse_map(ul: Any, vl: Any, u: float) -> float:
     return vl[j] + (u - ul[j]) * (vl[j + 1] - vl[j]) / (ul[j + 1] - ul[j])
 
 
-@_jitable
+@jitable
 def channel_reset(cs: Any, h: Any) -> None:
     """``PID.reset`` / ``GPC.reset``: no past, zero integral, ``u_prev = 0``."""
     for i in range(cs.shape[0]):
@@ -340,7 +325,7 @@ def channel_reset(cs: Any, h: Any) -> None:
         h[i] = 0.0
 
 
-@_jitable
+@jitable
 def pid_step(cf: Any, cs: Any, setpoint: float, measurement: float) -> float:
     """``PID.step``: derivative on measurement, conditional integration, u in [0, 1]."""
     sign = cf[Ch.SIGN]
@@ -364,7 +349,7 @@ def pid_step(cf: Any, cs: Any, setpoint: float, measurement: float) -> float:
     return pmin(pmax(p_d + cs[St.INTEGRAL], 0.0), 1.0)
 
 
-@_jitable
+@jitable
 def box2(h11: float, h12: float, h22: float, g1: float, g2: float) -> tuple[float, float]:
     """``qp.box2``: ``min 1/2 v'Hv + g'v`` over ``0 <= v <= 1``, two variables, exact."""
     det = h11 * h22 - h12 * h12
@@ -400,14 +385,14 @@ def box2(h11: float, h12: float, h22: float, g1: float, g2: float) -> tuple[floa
     return best_a, best_c
 
 
-@_jitable
+@jitable
 def _transform(cf: Any, p: float) -> float:
     if cf[Ch.LOG] != 0.0:
         return math.log(pmax(p, cf[Ch.FLOOR]))
     return p
 
 
-@_jitable
+@jitable
 def gpc_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: float,
              pressure_mpa: float) -> float:
     """``GPC.step`` on the closed-form path (``Nu <= 2``, no preview); ``u(k)`` in [0, 1]."""
@@ -455,7 +440,7 @@ def gpc_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: float,
     return u
 
 
-@_jitable
+@jitable
 def channel_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: float,
                  pressure_mpa: float) -> float:
     """One step of a channel law (PID/PI or GPC): the linearised input."""
@@ -468,7 +453,7 @@ def channel_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: fl
     return pid_step(cf, cs, pressure_ref_mpa, pressure_mpa)
 
 
-@_jitable
+@jitable
 def dead_zone_mode(sf: Any, ref: float, meas: float, previous: int) -> int:
     """``ErrorDeadZone.mode`` (eq 40 with the latch): MOTOR, VALVE or HOLD."""
     e = ref - meas
@@ -483,7 +468,7 @@ def dead_zone_mode(sf: Any, ref: float, meas: float, previous: int) -> int:
     return HOLD
 
 
-@_jitable
+@jitable
 def dead_zone_marginal(sf: Any, ref: float, meas: float) -> bool:
     """``ErrorDeadZone.marginal``: the error is below twice the band it crossed."""
     e = abs(ref - meas)
@@ -491,7 +476,7 @@ def dead_zone_marginal(sf: Any, ref: float, meas: float) -> bool:
     return e < 2.0 * pmax(k * ref, sf[Sp.FLOOR])
 
 
-@_jitable
+@jitable
 def split_step(sf: Any, ss: Any,
                mcf: Any, mcs: Any, mh: Any, mm: Any, mtt: Any,
                vcf: Any, vcs: Any, vh: Any, vm: Any, vtt: Any,

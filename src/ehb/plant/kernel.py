@@ -38,29 +38,13 @@ power and flow), all SI. Symbols as in ``ehb.plant.layout``.
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any
 
+from ehb.jit import USE_NUMBA, jitable
 from ehb.plant.layout import Output, Param, State
 
-_F = TypeVar("_F", bound=Callable[..., Any])
 
-_USE_NUMBA = os.environ.get("EHB_NO_NUMBA", "") in ("", "0")
-
-
-def _jitable(fn: _F) -> _F:
-    """Mark a part of the step: plain Python here, compiled into a jitted caller."""
-    if not _USE_NUMBA:
-        return fn
-    try:
-        from numba.extending import register_jitable
-    except ImportError:  # pragma: no cover - numba is a dependency
-        return fn
-    return register_jitable(fn)
-
-
-@_jitable
+@jitable
 def pump_node(pH: float, w: float, D: float, kpl: float, RT: float) -> tuple[float, float]:
     """Pump outlet pressure ``pTi`` and delivery ``q`` at speed ``w`` (eqs 2-3)."""
     # pTi = pH + RT*q,  q = D*w - kleak*pTi   (eq 2-3, pump node of no volume)
@@ -72,7 +56,7 @@ def pump_node(pH: float, w: float, D: float, kpl: float, RT: float) -> tuple[flo
     return pTi, q
 
 
-@_jitable
+@jitable
 def motor(w: float, stuck: bool, V: float, Tload: float, Rm: float, Ce: float, kf: float,
           bm: float, Tc: float, Tb: float, Jm: float, h: float,
           two_q: bool) -> tuple[float, bool, float]:
@@ -98,7 +82,7 @@ def motor(w: float, stuck: bool, V: float, Tload: float, Rm: float, Ce: float, k
     return w, stuck, Im
 
 
-@_jitable
+@jitable
 def delay_line(buf: Any, pos: int, n: int, value: float) -> tuple[float, int]:
     """A pure delay of ``n`` substeps (ring buffer ``buf``): push, return the oldest."""
     if n == 0:
@@ -111,7 +95,7 @@ def delay_line(buf: Any, pos: int, n: int, value: float) -> tuple[float, int]:
     return oldest, pos
 
 
-@_jitable
+@jitable
 def valve_coil(i: float, duty: float, kc: int, uv: float, Tv: float, h: float,
                tauc: float, Eh: float, n_period: int) -> tuple[float, float, int, float]:
     """One substep of valve 6's carrier and coil: current, latched duty, carrier
@@ -137,7 +121,7 @@ def valve_coil(i: float, duty: float, kc: int, uv: float, Tv: float, h: float,
     return i, duty, kc, on
 
 
-@_jitable
+@jitable
 def armature(x: float, engaged: bool, i: float, ipull: float, idrop: float, h: float,
              topen: float, tclose: float) -> tuple[float, bool]:
     """One substep of the armature: pull-in/drop-out hysteresis, finite stroke speed."""
@@ -152,7 +136,7 @@ def armature(x: float, engaged: bool, i: float, ipull: float, idrop: float, h: f
     return x, engaged
 
 
-@_jitable
+@jitable
 def hydraulics(pH: float, y: float, q_in: float, x_eff: float, a: float, c: float,
                klw: float, h: float, Cw_lin: float, pv_nl: bool, Vsoft: float, psoft: float,
                Kv: float, theta: float) -> tuple[float, float]:
@@ -171,7 +155,7 @@ def hydraulics(pH: float, y: float, q_in: float, x_eff: float, a: float, c: floa
     return (r1 * A22 + c * r2) / det, (A11 * r2 + c * r1) / det
 
 
-@_jitable
+@jitable
 def write_outputs(out: Any, row: int, y: float, pH: float, w: float, x: float,
                   mean_im: float, mean_pm: float, mean_pv: float, mean_qp: float) -> None:
     """One tick's output row: end-of-tick states and tick means."""
@@ -292,7 +276,7 @@ advance_py = _advance
 
 
 def _compile() -> Any:
-    if not _USE_NUMBA:
+    if not USE_NUMBA:
         return None
     try:
         import numba
