@@ -253,6 +253,25 @@ def pmin(a: float, b: float) -> float:
 
 
 @jitable
+def _neumaier(f: float, c: float, x: float) -> tuple[float, float]:
+    """One term of Neumaier's compensated sum (CPython 3.12+, Objects/bltinmodule.c)."""
+    t = f + x
+    if abs(f) >= abs(x):
+        c += (f - t) + x
+    else:
+        c += (x - t) + f
+    return t, c
+
+
+@jitable
+def _neumaier_end(f: float, c: float) -> float:
+    """The compensated sum's result: the running sum plus its finite correction."""
+    if c != 0.0 and math.isfinite(c):
+        return f + c
+    return f
+
+
+@jitable
 def py_sum_dot(a: Any, row: int, i0: int, b: Any, j0: int, n: int) -> float:
     """``sum(map(mul, a[row, i0:i0+n], b[j0:j0+n]))`` as this interpreter's ``sum`` adds
     (``a`` 2-D, indexed in place: a row view would cost its reference count)."""
@@ -263,19 +282,10 @@ def py_sum_dot(a: Any, row: int, i0: int, b: Any, j0: int, n: int) -> float:
         for i in range(1, n):
             f += a[row, i0 + i] * b[j0 + i]
         return f
-    # Neumaier's compensated sum (CPython 3.12+, Objects/bltinmodule.c)
     c = 0.0
     for i in range(1, n):
-        x = a[row, i0 + i] * b[j0 + i]
-        t = f + x
-        if abs(f) >= abs(x):
-            c += (f - t) + x
-        else:
-            c += (x - t) + f
-        f = t
-    if c != 0.0 and math.isfinite(c):
-        f += c
-    return f
+        f, c = _neumaier(f, c, a[row, i0 + i] * b[j0 + i])
+    return _neumaier_end(f, c)
 
 
 @jitable
@@ -290,16 +300,8 @@ def py_sum(a: Any, n: int) -> float:
         return f
     c = 0.0
     for i in range(1, n):
-        x = a[i]
-        t = f + x
-        if abs(f) >= abs(x):
-            c += (f - t) + x
-        else:
-            c += (x - t) + f
-        f = t
-    if c != 0.0 and math.isfinite(c):
-        f += c
-    return f
+        f, c = _neumaier(f, c, a[i])
+    return _neumaier_end(f, c)
 
 
 @jitable
