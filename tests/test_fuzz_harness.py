@@ -8,6 +8,7 @@ the harness and in README.md ("Bad input, refused cleanly").
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -28,5 +29,9 @@ def test_readers_survive_a_short_fuzzing_run(tmp_path) -> None:
                          text=True, timeout=600)
     tail = run.stderr[-3000:]
     assert run.returncode == 0, tail
-    assert "Done 400 runs" in run.stderr, tail
+    # libFuzzer counts the seed corpus it replays into the total, and how many of the
+    # seeds it re-runs varies (402 of 400 seen in CI): the budget is a floor, not a count.
+    done = re.search(r"Done (\d+) runs", run.stderr)
+    assert done is not None, tail
+    assert int(done.group(1)) >= 400, tail
     assert list(findings.iterdir()) == []
