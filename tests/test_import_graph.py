@@ -20,7 +20,9 @@ package needs):
 * ``fmi``: FMU export, import and co-simulation (plant, controllers, maneuvers);
 * ``experiments``: the paper's figures and their claims;
 * ``report``: the HTML report; ``sweep``: sweeps (run the batch engine, plot, write
-  HTML in the report's style); then ``reproduce``; then the CLI helpers; then the CLI.
+  HTML in the report's style); ``family bench``: the plant-family benchmark (the
+  whole chain, ``ehb design`` included, on plant variants); then ``reproduce``; then
+  the CLI helpers; then the CLI.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("experiments", ("ehb.experiments",)),
     ("report", ("ehb.report_html",)),
     ("sweep", ("ehb.sweep",)),
+    ("family bench", ("ehb.experiments.family", "ehb.experiments.family_table")),
     ("reproduce", ("ehb.reproduce",)),
     ("cli helpers", ("ehb.cli_common",)),
     ("cli commands", ("ehb.cli_identify", "ehb.cli_rcp", "ehb.cli_faults",

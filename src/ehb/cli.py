@@ -28,6 +28,8 @@ from ehb.cli_common import (
     RCP_PLANT_RUN_S,
     UsageError,
     delay_arg,
+    gpc_settings_args,
+    load_design_arg,
     load_models_arg,
     load_params,
     nonneg_float,
@@ -84,14 +86,16 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             preview: bool = False, brake_assist: bool = False,
             models: PlantModels | None = None,
             faults: Sequence[str] = (),
-            plant: PlantLike | None = None) -> tuple[SimResult, dict[str, object]]:
+            plant: PlantLike | None = None,
+            valve_gpc: GPCSettings | None = None) -> tuple[SimResult, dict[str, object]]:
     """Simulate one controller through one maneuver; the result and its metrics.
 
     ``faults`` (``KIND@T_S[:ARG]`` specs, docs/faults.md) run the plant with those faults.
     ``plant`` (a plant FMU, ``ehb.fmi.plant_fmu``) replaces the library plant.
 
     ``models`` (from a model file) gives the GPC controllers their models
-    instead of an identification of ``params``' plant. Step maneuvers also
+    instead of an identification of ``params``' plant; ``valve_gpc`` (from a
+    controller file, with ``motor_gpc``) the valve channel's settings. Step maneuvers also
     report ``t90_optimal_s``: the t90 of the full-motor run on the same plant
     (the physical limit).
     """
@@ -99,7 +103,8 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
     if models is not None:
         controller = controller_from_models(controller_name, models, dead_zone=dead_zone,
                                             motor_gpc=motor_gpc,
-                                            preview=maneuver.reference if preview else None)
+                                            preview=maneuver.reference if preview else None,
+                                            valve_gpc=valve_gpc)
     else:
         controller = make_controller(controller_name, params, dead_zone=dead_zone,
                                      motor_gpc=motor_gpc,
@@ -131,16 +136,6 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
     return result, metrics
 
 
-def _motor_gpc(args: argparse.Namespace) -> GPCSettings | None:
-    if args.np is None and args.nu is None and args.gamma is None:
-        return None
-    from dataclasses import replace
-
-    changes = {k: v for k, v in (("Np", args.np), ("Nu", args.nu), ("gamma", args.gamma))
-               if v is not None}
-    return replace(MOTOR_GPC, **changes)
-
-
 def write_run(out: Path, result: SimResult, metrics: dict[str, object]) -> list[Path]:
     """CSV time series, PNG plot and metrics.json of one run into ``out``."""
     from ehb.plot import plot_runs, save
@@ -167,6 +162,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.out is not None:
         out_dir(args.out)                    # a bad --out fails before the run, not after
     models = load_models_arg(args.models)
+    design = load_design_arg(args.design, args.models)
+    motor_gpc, valve_gpc = gpc_settings_args(args, design)
     controller = args.controller or (DEFAULT_MODEL_CONTROLLER if models is not None else "pid")
     try:
         maneuver = simulate_maneuver(args.maneuver, args.reference, args.duration, args.target)
@@ -174,8 +171,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
         with plant_fmu_arg(args) as plant_fmu:
             result, metrics = run_one(maneuver, controller, params, args.seed, args.dead_zone,
-                                      _motor_gpc(args), args.preview, args.brake_assist,
-                                      models, args.fault or (), plant=plant_fmu)
+                                      motor_gpc, args.preview, args.brake_assist,
+                                      models, args.fault or (), plant=plant_fmu,
+                                      valve_gpc=valve_gpc)
         if args.vehicle:
             from ehb.sim.stopping import vehicle_metrics
             from ehb.vehicle import VehicleParams
@@ -285,6 +283,10 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                      help="build the GPC on this model file (ehb identify DATA --out "
                           "FILE.toml) instead of on the simulated plant; --params stays the "
                           "plant simulated")
+    sim.add_argument("--design", metavar="FILE.toml",
+                     help="with --models: the GPC pair's settings from this controller file "
+                          "(ehb design MODEL.toml --out FILE.toml); --np/--nu/--gamma change "
+                          "its motor channel")
     sim.add_argument("--dead-zone", action="store_true",
                      help="put the controller behind the eq-40 error dead zone (pid -> pid-dz)")
     sim.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
@@ -437,6 +439,9 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                          "named)")
     rc.add_argument("--models", metavar="FILE.toml",
                     help="build the GPC on this model file (ehb identify DATA --out FILE.toml)")
+    rc.add_argument("--design", metavar="FILE.toml",
+                    help="with --models: the GPC pair's settings from this controller file "
+                         "(ehb design MODEL.toml --out FILE.toml)")
     rc.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     rr = rsub.add_parser("run", parents=[common],
@@ -450,6 +455,9 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     rr.add_argument("--models", metavar="FILE.toml",
                     help="build the GPC on this model file (ehb identify DATA --out FILE.toml) "
                          "instead of on the simulated plant")
+    rr.add_argument("--design", metavar="FILE.toml",
+                    help="with --models: the GPC pair's settings from this controller file "
+                         "(ehb design MODEL.toml --out FILE.toml)")
     rr.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     rr.add_argument("--brake-assist", action="store_true", help="wrap the controller in eq 24")
@@ -477,6 +485,9 @@ def build_parser() -> argparse.ArgumentParser:
     from ehb.cli_sweep import _add_sweep
 
     _add_sweep(sub)
+    from ehb.cli_design import add_parser as _add_design
+
+    _add_design(sub)
     return parser
 
 

@@ -6,12 +6,15 @@ import argparse
 import math
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN
+from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN, GPCSettings
 from ehb.params import PlantParams
 from ehb.sim.controllers import PlantModels
 from ehb.sim.maneuvers import Maneuver, make_maneuver
+
+if TYPE_CHECKING:
+    from ehb.design.file import ControllerDesign
 
 #: how long ``ehb rcp plant`` runs without ``--duration``
 RCP_PLANT_RUN_S = 3600.0
@@ -40,6 +43,52 @@ def load_models_arg(path: str | None) -> PlantModels | None:
         return load_plant_models(path)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+
+
+def load_design_arg(design: str | None, models: str | None) -> ControllerDesign | None:
+    """``--design FILE.toml``: a controller file (``ehb design``) for ``--models``, or ``None``.
+
+    Refused without ``--models`` and with a model file other than the one it
+    was designed on (their sha256 differ).
+    """
+    if design is None:
+        return None
+    if models is None:
+        raise UsageError(f"--design {design} needs --models MODEL.toml: the model file it was "
+                         "designed on")
+    from ehb.design.file import check_pair, load_design
+    from ehb.ident.modelfile import sha256_of
+
+    try:
+        d = load_design(design)
+        check_pair(d, design, sha256_of(models), models)
+    except (OSError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    return d
+
+
+def gpc_settings_args(args: argparse.Namespace, design: ControllerDesign | None
+                      ) -> tuple[GPCSettings | None, GPCSettings | None]:
+    """The motor and valve GPC settings of ``--np/--nu/--gamma`` and ``--design``.
+
+    A controller file gives both channels; the flags then change its motor
+    channel. ``(None, None)``: the shipped settings.
+    """
+    changes = {k: v for k, v in (("Np", getattr(args, "np", None)),
+                                 ("Nu", getattr(args, "nu", None)),
+                                 ("gamma", getattr(args, "gamma", None))) if v is not None}
+    if design is None and not changes:
+        return None, None
+    from dataclasses import replace
+
+    from ehb.sim.controllers import MOTOR_GPC
+
+    motor = design.motor if design is not None else MOTOR_GPC
+    try:
+        motor = replace(motor, **changes)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    return motor, design.valve if design is not None else None
 
 
 def simulate_maneuver(name: str | None, reference: str | None, duration_s: float | None,

@@ -12,6 +12,8 @@ from ehb.cli_common import (
     RCP_PLANT_RUN_S,
     UsageError,
     check_logs,
+    gpc_settings_args,
+    load_design_arg,
     load_models_arg,
     load_params,
     print_metrics,
@@ -36,10 +38,13 @@ def _rcp_maneuver(args: argparse.Namespace) -> Maneuver:
 def _controller(args: argparse.Namespace, params: PlantParams) -> Controller:
     """``--controller NAME``, on the models of ``--models FILE.toml`` when given."""
     models = load_models_arg(args.models)
+    design = load_design_arg(args.design, args.models)
+    motor_gpc, valve_gpc = gpc_settings_args(args, design)
     try:
         if models is None:
             return make_controller(args.controller, params)
-        return controller_from_models(args.controller or DEFAULT_MODEL_CONTROLLER, models)
+        return controller_from_models(args.controller or DEFAULT_MODEL_CONTROLLER, models,
+                                      motor_gpc=motor_gpc, valve_gpc=valve_gpc)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 

@@ -4,6 +4,8 @@
 ``gpc``, ``gpc-dz``: the constrained GPC pair (motor at 10 ms on eq 17's model,
 valve at 20 ms on eq 18's log model), without / with the error dead zone.
 ``stgpc-dz``: the same with FFRLS self-tuning of the motor model.
+``relay``: full motor PWM below ref - 0.2 MPa, full valve PWM above ref + 0.2 MPa
+(``ehb.control.relay``), the full-power bound of a plant.
 
 The GPC's models and input maps are what ``ehb identify --bench`` finds on the
 plant (identified once per parameter set and cached), so a user's parameter
@@ -23,6 +25,7 @@ import numpy as np
 from ehb.control.base import Controller
 from ehb.control.gpc import GPC, GPCSettings
 from ehb.control.pid import MotorPID, PIDSettings, ValvePI
+from ehb.control.relay import Relay, RelaySettings
 from ehb.control.selftuning import SelfTuningGPC
 from ehb.control.split import MotorValveController
 from ehb.control.supervisor import NO_DEAD_ZONE, ErrorDeadZone
@@ -146,6 +149,7 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "gpc": lambda p, **kw: gpc(p, dead_zone=False, **kw),
     "gpc-dz": lambda p, **kw: gpc(p, dead_zone=True, **kw),
     "stgpc-dz": lambda p, **kw: gpc(p, dead_zone=True, self_tuning=True, **kw),
+    "relay": lambda p, **kw: Relay(RelaySettings(dt_s=MOTOR_DT_S)),
 }
 
 

@@ -57,12 +57,13 @@ def load_plant_models(path: str | Path) -> PlantModels:
 
 def controller_from_models(name: str, models: PlantModels, dead_zone: bool = False,
                            motor_gpc: GPCSettings | None = None,
-                           preview: Callable[[np.ndarray], np.ndarray] | None = None
-                           ) -> MotorValveController:
+                           preview: Callable[[np.ndarray], np.ndarray] | None = None,
+                           valve_gpc: GPCSettings | None = None) -> MotorValveController:
     """The named GPC controller on ``models``; ``dead_zone`` turns ``gpc`` into ``gpc-dz``.
 
     The settings are those :func:`ehb.sim.controllers.make_controller` uses
-    (``motor_gpc`` overrides the motor channel's, ``--np/--nu/--gamma``).
+    (``motor_gpc`` overrides the motor channel's, ``--np/--nu/--gamma`` or a
+    controller file's; ``valve_gpc`` the valve channel's, a controller file's).
     """
     if dead_zone and not name.endswith("-dz"):
         name = f"{name}-dz"
@@ -71,4 +72,4 @@ def controller_from_models(name: str, models: PlantModels, dead_zone: bool = Fal
                          f"{name!r} does not use identified models")
     dz, st = MODEL_CONTROLLERS[name]
     return gpc_from_models(models, dead_zone=dz, self_tuning=st, motor=motor_gpc,
-                           preview=preview)
+                           valve=valve_gpc, preview=preview)

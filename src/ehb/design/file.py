@@ -1,0 +1,195 @@
+"""Controller files: what ``ehb design MODEL.toml --out controller.toml`` writes.
+
+A controller file holds the settings of the two GPC channels that the design
+chose, its cost, and the sha256 of the model file it was designed on, so that
+``--models m.toml --design c.toml`` can refuse a pair that do not belong
+together. It is TOML with comments; :func:`load_design` reads it back
+exactly and names the field of any error.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+from ehb import __version__
+from ehb.control.gpc import GPCSettings
+from ehb.design.search import DesignResult
+from ehb.ident.modelfile import ModelFileError, _f, _Reader, _s
+from ehb.io import write_text
+
+FORMAT = "ehb-controller"
+FORMAT_VERSION = 1
+#: the controller a design file configures
+CONTROLLER = "gpc-dz"
+
+_CHANNEL_KEYS = ("Np", "Nu", "gamma", "observer_pole", "observer_order", "hold_start",
+                 "floor_mpa")
+
+
+class DesignFileError(ModelFileError):
+    """A controller file that cannot be used; the message names the file and field."""
+
+
+@dataclass(frozen=True)
+class ControllerDesign:
+    """A controller file's content.
+
+    ``motor``/``valve`` the GPC channels' settings, ``model_sha256`` the
+    model file designed on, ``cost`` the design cost (``ehb design``).
+    """
+
+    motor: GPCSettings
+    valve: GPCSettings
+    model_file: str
+    model_sha256: str
+    cost: float
+    controller: str = CONTROLLER
+    date: str = ""
+    ehb_version: str = __version__
+
+
+def design_of(result: DesignResult, model_file: str, model_sha256: str) -> ControllerDesign:
+    """The controller file's content for a design result."""
+    now = datetime.now(UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z")
+    return ControllerDesign(result.motor, result.valve, model_file, model_sha256,
+                            result.best.cost, CONTROLLER, now, __version__)
+
+
+def _channel_toml(name: str, s: GPCSettings, what: str) -> list[str]:
+    return [f"[{name}]", f"# {what}",
+            f"Np = {s.Np}  # prediction horizon, samples",
+            f"Nu = {s.Nu}  # control horizon, samples",
+            f"gamma = {_f(s.gamma)}  # control weight",
+            f"observer_pole = {_f(s.observer_pole)}  # T = (1 - pole z^-1)^order (0: T = 1)",
+            f"observer_order = {s.observer_order}",
+            f"hold_start = {'true' if s.hold_start else 'false'}  # past input y/K on a restart",
+            f"floor_mpa = {_f(s.floor_mpa)}  # log channel: pressures below taken as this"]
+
+
+def design_toml(d: ControllerDesign) -> str:
+    """The controller file's text."""
+    lines = ["# ehb controller design; use with ehb simulate --models MODEL --design FILE,",
+             "# ehb rcp controller / ehb rcp run --models MODEL --design FILE.",
+             "# Written by ehb design: the GPC pair's settings for the model file below.",
+             f"format = {_s(FORMAT)}",
+             f"format_version = {FORMAT_VERSION}",
+             f"controller = {_s(d.controller)}  # the eq-40 dead zone with the GPC pair",
+             "",
+             "[design]",
+             f"model_file = {_s(d.model_file)}  # the model file designed on",
+             f"model_sha256 = {_s(d.model_sha256)}  # its sha256: --models must match",
+             f"cost = {_f(d.cost)}  # design cost (0.5 mean + 0.5 worst over the "
+             "uncertainty set; docs/design.md)",
+             f"date = {_s(d.date)}  # when it was designed (UTC)",
+             f"ehb_version = {_s(d.ehb_version)}",
+             "",
+             *_channel_toml("motor", d.motor, "the pressurising channel (motor), on eq 17's "
+                                              "model"),
+             "",
+             *_channel_toml("valve", d.valve, "the depressurising channel (valve 6), on eq 18's "
+                                              "log model")]
+    return "\n".join(lines) + "\n"
+
+
+def write_design(path: str | Path, d: ControllerDesign) -> Path:
+    """Write ``d`` to ``path`` atomically (whole or not at all)."""
+    return write_text(Path(path), design_toml(d))
+
+
+class _DReader(_Reader):
+    """The model file's typed reader, with the errors and hints of a controller file."""
+
+    def fail(self, key: str, why: str) -> DesignFileError:
+        name = f"{self.where}.{key}" if self.where else key
+        return DesignFileError(f"{self.path}: {name} {why}")
+
+    def get(self, key: str) -> object:
+        if key not in self.table:
+            raise self.fail(key, "is missing (a truncated file? write it again with ehb "
+                                 "design MODEL.toml --out FILE.toml)")
+        return self.table[key]
+
+    def sub(self, key: str) -> _DReader:
+        v = self.get(key)
+        if not isinstance(v, dict):
+            raise self.fail(key, "must be a table")
+        return _DReader(self.path, v, f"{self.where}.{key}" if self.where else key)
+
+
+def _channel(r: _DReader) -> GPCSettings:
+    r.unknown(set(_CHANNEL_KEYS))
+    hold = r.get("hold_start")
+    if not isinstance(hold, bool):
+        raise r.fail("hold_start", f"must be true or false, got {hold!r}")
+    try:
+        return GPCSettings(Np=r.integer("Np", 1), Nu=r.integer("Nu", 1), gamma=r.number("gamma"),
+                           observer_pole=r.number("observer_pole"),
+                           observer_order=r.integer("observer_order", 1), hold_start=hold,
+                           floor_mpa=r.number("floor_mpa"))
+    except ValueError as exc:
+        if isinstance(exc, ModelFileError):
+            raise
+        raise DesignFileError(f"{r.path}: [{r.where}] {exc}") from None
+
+
+def load_design(path: str | Path) -> ControllerDesign:
+    """Read a controller file written by ``ehb design``.
+
+    Raises
+    ------
+    DesignFileError
+        For a missing file, bad TOML, another format, a missing or ill-typed
+        field or settings the GPC refuses; the message names file and field.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DesignFileError(f"controller file {path} does not exist; write one with ehb "
+                              "design MODEL.toml --out FILE.toml") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DesignFileError(f"controller file {path} cannot be read: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignFileError(f"{path}: not valid TOML ({exc}); a truncated file? write it "
+                              "again with ehb design MODEL.toml --out FILE.toml") from None
+    top = _DReader(path, data, "")
+    fmt = data.get("format")
+    if fmt != FORMAT:
+        hint = (" (that is a model file: it goes to --models)" if fmt == "ehb-models" else "")
+        raise DesignFileError(f"{path}: format is {fmt!r}, not {FORMAT!r}: not an ehb "
+                              f"controller file{hint}")
+    if top.integer("format_version") != FORMAT_VERSION:
+        raise DesignFileError(f"{path}: format_version = {data['format_version']} is not "
+                              f"{FORMAT_VERSION}, the version this ehb reads")
+    top.unknown({"format", "format_version", "controller", "design", "motor", "valve"})
+    if top.string("controller") != CONTROLLER:
+        raise DesignFileError(f"{path}: controller = {data['controller']!r}; ehb design "
+                              f"writes {CONTROLLER!r} files only")
+    dr = top.sub("design")
+    dr.unknown({"model_file", "model_sha256", "cost", "date", "ehb_version"})
+    sha = dr.string("model_sha256")
+    if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):
+        raise DesignFileError(f"{path}: design.model_sha256 must be 64 lower-case hex digits, "
+                              f"got {sha!r}")
+    cost = dr.number("cost")
+    if not math.isfinite(cost):
+        raise DesignFileError(f"{path}: design.cost must be finite")
+    return ControllerDesign(_channel(top.sub("motor")), _channel(top.sub("valve")),
+                            dr.string("model_file"), sha, cost, CONTROLLER, dr.string("date"),
+                            dr.string("ehb_version"))
+
+
+def check_pair(design: ControllerDesign, design_path: str | Path, model_sha256: str,
+               model_path: str | Path) -> None:
+    """Refuse a controller file used with another model file than it was designed on."""
+    if design.model_sha256 != model_sha256:
+        raise DesignFileError(
+            f"{design_path} was designed on a model file with sha256 "
+            f"{design.model_sha256[:12]}... ({design.model_file}), but --models {model_path} "
+            f"has {model_sha256[:12]}...: run ehb design {model_path} --out FILE.toml")

@@ -1,0 +1,351 @@
+"""``ehb design``: tune the GPC pair for a model file by closed-loop simulation.
+
+Every candidate setting of the two GPC channels runs, with the eq-40 dead zone
+of ``gpc-dz``, on the identified models as a plant (:class:`ModelPlant`, the
+compiled :func:`run_surrogate`) and on each member of the uncertainty set
+(:data:`UNCERTAINTY`), through the design maneuvers (:data:`DESIGN_MANEUVERS`).
+Each run costs (:func:`run_cost`; docs/design.md states it with its weights)
+
+    J = (t90 / t90_full - 1) + 0.2 * overshoot_% + 2 * rms_MPa
+        + 0.01 * motor_starts + 0.002 * valve_switches + 0.05 * effort_s
+
+where ``t90_full`` is that model's own rise under full motor input (no
+controller rises faster on it), the overshoot is in % of the step (the
+undershoot for the release), the RMS error is taken after the maneuver's
+settle-in, and ``effort`` is the integral of the two PWM duties. A candidate's
+cost is ``0.5 * mean + 0.5 * worst`` over the uncertainty set of each model's
+mean over the maneuvers: it must hold on the worst member, not only on the
+identified one.
+
+The search is coordinate-wise on a stated grid (:data:`MOTOR_GRID`,
+:data:`VALVE_GRID`): every motor setting with the shipped valve channel, then
+every valve setting with the best motor channel. ``--np/--nu/--gamma`` fix
+the motor channel's setting by hand (the grid keeps only that value).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, replace
+from itertools import product
+
+import numpy as np
+
+from ehb.control.compiled import pack_controller
+from ehb.control.gpc import GPCSettings
+from ehb.control.split import MotorValveController
+from ehb.design.surrogate import (
+    NOISE_MPA,
+    RESOLUTION_MPA,
+    UNCERTAINTY,
+    Perturbation,
+    SurrogateArrays,
+    full_input_t90,
+    perturb,
+    run_surrogate,
+)
+from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC, PlantModels, gpc_from_models
+
+#: cost weights (module notes; docs/design.md)
+W_OVERSHOOT = 0.2        # per % of the step
+W_RMS = 2.0              # per MPa
+W_STARTS = 0.01          # per motor start
+W_SWITCHES = 0.002       # per valve switch
+W_EFFORT = 0.05          # per second of full duty
+#: share of the worst uncertainty member in a candidate's cost (the rest: the mean)
+W_WORST = 0.5
+
+#: the searched motor settings: Np, Nu, gamma, observer pole (hold start on)
+MOTOR_GRID: dict[str, tuple[float, ...]] = {
+    "Np": (6, 8, 10, 13, 16, 20, 25), "Nu": (1, 2), "gamma": (0.1, 1.0, 10.0),
+    "observer_pole": (0.0, 0.6, 0.8)}
+#: the searched valve settings: Np, gamma (Nu = 1, observer pole 0.8)
+VALVE_GRID: dict[str, tuple[float, ...]] = {"Np": (1, 2, 3, 5), "gamma": (0.001, 0.01, 0.1)}
+
+
+@dataclass(frozen=True)
+class DesignManeuver:
+    """A reference on the controller grid, and how its runs are judged.
+
+    ``kind``: ``"step"`` (rise and overshoot to ``target_mpa``), ``"release"``
+    (undershoot below ``target_mpa`` from ``y0_mpa``), ``"track"`` (RMS error
+    after ``settle_s``).
+    """
+
+    name: str
+    kind: str
+    knots_s: tuple[float, ...]
+    knots_mpa: tuple[float, ...]
+    duration_s: float
+    y0_mpa: float = 0.0
+    target_mpa: float = 0.0
+    settle_s: float = 0.0
+    sine_hz: float = 0.0
+    sine_amp_mpa: float = 0.0
+    sine_from_s: float = 0.0
+
+    def reference(self, ts_s: float) -> np.ndarray:
+        t = np.arange(int(round(self.duration_s / ts_s))) * ts_s
+        r = np.interp(t, self.knots_s, self.knots_mpa)
+        if self.sine_hz > 0:
+            on = t >= self.sine_from_s
+            r = r + np.where(on, self.sine_amp_mpa
+                             * np.sin(2 * np.pi * self.sine_hz * (t - self.sine_from_s)), 0.0)
+        return r
+
+
+def _step(target: float) -> DesignManeuver:
+    return DesignManeuver(f"step {target:g}", "step", (0.0, 0.1, 0.1), (0.0, 0.0, target), 2.0,
+                          target_mpa=target)
+
+
+#: The design maneuvers: steps to 2, 5, 8, 12 MPa; a release step 8 -> 2 MPa; a
+#: 10 MPa/s ramp to 10 MPa; a 1 Hz +-2 MPa sine about 5 MPa.
+DESIGN_MANEUVERS: tuple[DesignManeuver, ...] = (
+    _step(2.0), _step(5.0), _step(8.0), _step(12.0),
+    DesignManeuver("release 8-2", "release", (0.0, 0.2, 0.2), (8.0, 8.0, 2.0), 2.0, y0_mpa=8.0,
+                   target_mpa=2.0),
+    DesignManeuver("ramp 10 MPa/s", "track", (0.0, 0.5, 1.5, 3.0), (0.0, 0.0, 10.0, 10.0), 3.0,
+                   settle_s=1.0),
+    DesignManeuver("sine 1 Hz", "track", (0.0, 0.5, 1.0, 4.0), (0.0, 5.0, 5.0, 5.0), 4.0,
+                   settle_s=1.5, sine_hz=1.0, sine_amp_mpa=2.0, sine_from_s=1.0),
+)
+
+
+def _starts(u: np.ndarray) -> int:
+    on = u > 0.0
+    return int(np.count_nonzero(on[1:] & ~on[:-1]) + (1 if on.size and on[0] else 0))
+
+
+@dataclass(frozen=True)
+class RunScore:
+    """The judged numbers of one run on the surrogate, and its cost."""
+
+    cost: float
+    t90_ratio: float = math.nan
+    overshoot_pct: float = math.nan
+    rms_mpa: float = math.nan
+    motor_starts: int = 0
+    valve_switches: int = 0
+
+
+def run_cost(m: DesignManeuver, y: np.ndarray, vm: np.ndarray, vv: np.ndarray, ts_s: float,
+             t90_full_s: float) -> RunScore:
+    """Score one run (module notes): ``y`` true pressure, ``vm``/``vv`` duties per step."""
+    if not np.all(np.isfinite(y)):
+        return RunScore(math.inf)
+    t = np.arange(y.size) * ts_s
+    starts, switches = _starts(vm), _starts(vv)
+    j = W_STARTS * starts + W_SWITCHES * switches + W_EFFORT * float(np.sum(vm + vv)) * ts_s
+    t90 = os = rms = math.nan
+    ref = m.reference(ts_s)
+    if m.kind == "step":
+        after = t >= m.knots_s[1]
+        hit = np.flatnonzero(after & (y >= 0.9 * m.target_mpa))
+        t90_s = (t[hit[0]] - m.knots_s[1]) if hit.size else m.duration_s
+        t90 = t90_s / t90_full_s if math.isfinite(t90_full_s) else 1.0
+        os = max(0.0, float(y[after].max()) - m.target_mpa) / m.target_mpa * 100.0
+        j += (t90 - 1.0) + W_OVERSHOOT * os
+    elif m.kind == "release":
+        after = t >= m.knots_s[1]
+        drop = m.y0_mpa - m.target_mpa
+        os = max(0.0, m.target_mpa - float(y[after].min())) / drop * 100.0
+        tail = t >= m.knots_s[1] + 0.5
+        rms = float(np.sqrt(np.mean((y[tail] - ref[tail]) ** 2)))
+        j += W_OVERSHOOT * os + W_RMS * rms
+    else:
+        tail = t >= m.settle_s
+        rms = float(np.sqrt(np.mean((y[tail] - ref[tail]) ** 2)))
+        j += W_RMS * rms
+    return RunScore(j, t90, os, rms, starts, switches)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One setting of the pair and what it scored.
+
+    ``cost`` is the design cost (module notes); ``per_model`` the mean run
+    cost on each uncertainty member (in :data:`UNCERTAINTY`'s order);
+    ``nominal``/``worst`` the judged numbers on the identified model and the
+    worst over the set (max overshoot, max t90 ratio, max RMS, max starts).
+    """
+
+    motor: GPCSettings
+    valve: GPCSettings
+    cost: float
+    per_model: tuple[float, ...]
+    nominal: dict[str, float]
+    worst: dict[str, float]
+
+    def row(self) -> dict[str, object]:
+        """The candidate as a flat table row (``ehb design``'s table and ``--json``)."""
+        m, v = self.motor, self.valve
+        return {"motor_np": m.Np, "motor_nu": m.Nu, "motor_gamma": m.gamma,
+                "motor_observer_pole": m.observer_pole, "valve_np": v.Np, "valve_gamma": v.gamma,
+                "cost": self.cost, "cost_nominal": self.per_model[0],
+                "cost_worst": max(self.per_model),
+                **{f"nominal_{k}": x for k, x in self.nominal.items()},
+                **{f"worst_{k}": x for k, x in self.worst.items()}}
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """What ``ehb design`` found for one set of models.
+
+    ``ranked``: every candidate tried, best first; ``motor``/``valve`` the
+    chosen settings (the first's).
+    """
+
+    models: PlantModels
+    ranked: tuple[Candidate, ...]
+    uncertainty: tuple[Perturbation, ...]
+    maneuvers: tuple[DesignManeuver, ...]
+    noise_mpa: float
+    fixed: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def best(self) -> Candidate:
+        return self.ranked[0]
+
+    @property
+    def motor(self) -> GPCSettings:
+        return self.best.motor
+
+    @property
+    def valve(self) -> GPCSettings:
+        return self.best.valve
+
+    def controller(self) -> MotorValveController:
+        """``gpc-dz`` on the models with the chosen settings."""
+        return gpc_from_models(self.models, dead_zone=True, motor=self.motor, valve=self.valve)
+
+
+class _Evaluator:
+    """Scores candidates on the uncertainty set (plants, references, noise prepared once)."""
+
+    def __init__(self, models: PlantModels, uncertainty: Iterable[Perturbation],
+                 maneuvers: Iterable[DesignManeuver], noise_mpa: float, seed: int) -> None:
+        self.models = models
+        self.ts = models.motor_model.ts_s
+        self.maneuvers = tuple(maneuvers)
+        self.plants = [SurrogateArrays.of(perturb(models, p)) for p in uncertainty]
+        self.t90_full = [[full_input_t90(sa, m.target_mpa) if m.kind == "step" else math.nan
+                          for m in self.maneuvers] for sa in self.plants]
+        self.refs = [m.reference(self.ts) for m in self.maneuvers]
+        n = max(r.size for r in self.refs)
+        rng = np.random.default_rng(seed)
+        self.noise = [rng.standard_normal(n) for _ in self.maneuvers]
+        self.noise_mpa = noise_mpa
+
+    def score(self, motor: GPCSettings, valve: GPCSettings) -> Candidate:
+        ctrl = gpc_from_models(self.models, dead_zone=True, motor=motor, valve=valve)
+        cc = pack_controller(ctrl)
+        per_model: list[float] = []
+        scores: list[list[RunScore]] = []
+        for sa, t90s in zip(self.plants, self.t90_full, strict=True):
+            row = []
+            for m, ref, w, t90f in zip(self.maneuvers, self.refs, self.noise, t90s, strict=True):
+                r = run_surrogate(cc, sa, ref, m.y0_mpa, w, self.noise_mpa, RESOLUTION_MPA)
+                row.append(run_cost(m, r.y, r.motor_pwm, r.valve_pwm, self.ts, t90f))
+            scores.append(row)
+            per_model.append(float(np.mean([s.cost for s in row])))
+        cost = (1.0 - W_WORST) * float(np.mean(per_model)) + W_WORST * max(per_model)
+        return Candidate(motor, valve, cost, tuple(per_model), _summary(scores[:1]),
+                         _summary(scores))
+
+
+def _summary(scores: list[list[RunScore]]) -> dict[str, float]:
+    runs = [s for row in scores for s in row]
+
+    def worst(key: str) -> float:
+        xs = [getattr(s, key) for s in runs if not math.isnan(getattr(s, key))]
+        return float(max(xs)) if xs else math.nan
+
+    return {"overshoot_pct": worst("overshoot_pct"), "t90_ratio": worst("t90_ratio"),
+            "rms_mpa": worst("rms_mpa"), "motor_starts": float(worst("motor_starts")),
+            "valve_switches": float(worst("valve_switches"))}
+
+
+def _grid(grid: dict[str, tuple[float, ...]], fixed: dict[str, float]) -> list[dict[str, float]]:
+    keys = list(grid)
+    axes = [(fixed[k],) if k in fixed else grid[k] for k in keys]
+    return [dict(zip(keys, vals, strict=True)) for vals in product(*axes)]
+
+
+def motor_candidates(fixed: dict[str, float] | None = None) -> list[GPCSettings]:
+    """The motor settings searched (``fixed`` keys ``Np``/``Nu``/``gamma`` held)."""
+    out = []
+    for g in _grid(MOTOR_GRID, fixed or {}):
+        if g["Nu"] > g["Np"]:
+            continue
+        out.append(replace(MOTOR_GPC, Np=int(g["Np"]), Nu=int(g["Nu"]), gamma=float(g["gamma"]),
+                           observer_pole=float(g["observer_pole"])))
+    return out
+
+
+def valve_candidates() -> list[GPCSettings]:
+    """The valve settings searched."""
+    return [replace(VALVE_GPC, Np=int(g["Np"]), gamma=float(g["gamma"]))
+            for g in _grid(VALVE_GRID, {})]
+
+
+def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None,
+           gamma: float | None = None, noise_mpa: float = NOISE_MPA, seed: int = 0,
+           uncertainty: Iterable[Perturbation] = UNCERTAINTY,
+           maneuvers: Iterable[DesignManeuver] = DESIGN_MANEUVERS,
+           motor_grid: list[GPCSettings] | None = None,
+           valve_grid: list[GPCSettings] | None = None,
+           progress: Callable[[int, int], None] | None = None) -> DesignResult:
+    """Tune the ``gpc-dz`` pair for ``models`` (module notes).
+
+    Parameters
+    ----------
+    models : PlantModels
+        Both identified stages (``ehb.sim.model_file.load_plant_models``).
+    np_, nu, gamma : optional
+        Fix the motor channel's Np, Nu or gamma (``--np/--nu/--gamma``).
+    noise_mpa : float
+        Sensor noise sigma of the surrogate runs (MPa).
+    seed : int
+        Seed of the surrogate's sensor noise (design runs only).
+    uncertainty, maneuvers :
+        The uncertainty set and the maneuvers (default: the stated ones).
+    motor_grid, valve_grid : list of GPCSettings, optional
+        Replace the searched grids (tests; a user's own search).
+    progress : callable, optional
+        Called with (candidates done, candidates in all).
+
+    Returns
+    -------
+    DesignResult
+        Every candidate, ranked by cost; ``.controller()`` builds the best.
+    """
+    fixed: dict[str, float] = {}
+    for key, val in (("Np", np_), ("Nu", nu), ("gamma", gamma)):
+        if val is not None:
+            fixed[key] = val
+    uncertainty = tuple(uncertainty)
+    ev = _Evaluator(models, uncertainty, maneuvers, noise_mpa, seed)
+    motors = motor_grid if motor_grid is not None else motor_candidates(fixed)
+    if not motors:
+        raise ValueError(f"no motor setting to search with {fixed}: Nu must not exceed Np")
+    valves = valve_grid if valve_grid is not None else valve_candidates()
+    total = len(motors) + len(valves)
+    tried: dict[tuple[GPCSettings, GPCSettings], Candidate] = {}
+    done = 0
+    for ms in motors:
+        tried[(ms, VALVE_GPC)] = ev.score(ms, VALVE_GPC)
+        done += 1
+        if progress is not None:
+            progress(done, total)
+    best_motor = min(tried.values(), key=lambda c: c.cost).motor
+    for vs in valves:
+        pair = (best_motor, vs)
+        if pair not in tried:
+            tried[pair] = ev.score(best_motor, vs)
+        done += 1
+        if progress is not None:
+            progress(done, total)
+    ranked = tuple(sorted(tried.values(), key=lambda c: c.cost))
+    return DesignResult(models, ranked, uncertainty, ev.maneuvers, noise_mpa, fixed)
