@@ -1,5 +1,6 @@
 """End to end through the CLI, on a variant of the ``wide`` family: the bench record
-written to MF4, identified into a model file, and the GPC on that file run on the
+written to MF4, identified into a model file, the GPC designed for it
+(``ehb design``), and the GPC on that file, as shipped and as designed, run on the
 variant.
 
 Reference values: every step is checked against the same chain run in memory
@@ -18,6 +19,7 @@ import numpy as np
 import pytest
 
 from ehb.cli import main
+from ehb.design import design
 from ehb.ident.bench import BenchSettings, run_bench
 from ehb.ident.identify import identify_depressurize, identify_pressurize
 from ehb.ident.modelfile import load_models
@@ -66,3 +68,17 @@ def test_bench_identify_simulate_on_a_wide_variant(index: int, tmp_path: Path,
     # and the loop works: it gets there, within twice the physical limit, little overshoot
     assert got["t90_s"] is not None and got["t90_s"] < 2.0 * got["t90_optimal_s"]
     assert (got["overshoot_pct"] or 0.0) < 25.0
+
+    # ehb design on the model file, then the designed controller on the variant
+    c_toml = tmp_path / "c.toml"
+    assert main(["design", str(m_toml), "--out", str(c_toml), "--json"]) == 0
+    chosen = json.loads(capsys.readouterr().out)["chosen"]
+    assert main(["simulate", "--params", str(v_toml), "--models", str(m_toml), "--design",
+                 str(c_toml), "--json"]) == 0
+    got_d = json.loads(capsys.readouterr().out)
+    res = design(PlantModels.from_stages(press, rel))        # the same design in memory
+    assert res.best.row() == chosen
+    run_d = simulate(maneuver, res.controller(), params)
+    mine_d = compute_metrics(run_d, maneuver).to_dict()
+    assert {k: got_d[k] for k in mine_d} == json.loads(json.dumps(mine_d))
+    assert got_d["t90_s"] is not None and got_d["t90_s"] < 2.0 * got_d["t90_optimal_s"]

@@ -20,7 +20,8 @@ package needs):
 * ``fmi``: FMU export, import and co-simulation (plant, controllers, maneuvers);
 * ``experiments``: the paper's figures and their claims;
 * ``report``: the HTML report; ``sweep``: sweeps (run the batch engine, plot, write
-  HTML in the report's style); ``family bench``: the plant-family benchmark (the
+  HTML in the report's style); ``design``: ``ehb design`` (the identified models as a
+  plant, the search, controller files); ``family bench``: the plant-family benchmark (the
   whole chain, ``ehb design`` included, on plant variants); then ``reproduce``; then
   the CLI helpers; then the CLI.
 """
@@ -51,11 +52,12 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("experiments", ("ehb.experiments",)),
     ("report", ("ehb.report_html",)),
     ("sweep", ("ehb.sweep",)),
+    ("design", ("ehb.design",)),
     ("family bench", ("ehb.experiments.family", "ehb.experiments.family_table")),
     ("reproduce", ("ehb.reproduce",)),
     ("cli helpers", ("ehb.cli_common",)),
     ("cli commands", ("ehb.cli_identify", "ehb.cli_rcp", "ehb.cli_faults",
-                      "ehb.cli_fmu", "ehb.cli_sweep")),
+                      "ehb.cli_fmu", "ehb.cli_sweep", "ehb.cli_design")),
     ("cli", ("ehb.cli",)),
 ]
 

@@ -113,20 +113,23 @@ UNCERTAINTY: tuple[Perturbation, ...] = (
 
 
 def _shift_slow_pole(model: ARXModel, factor: float) -> ARXModel:
-    """``model`` with its slowest real pole's time constant times ``factor``, same gain."""
+    """``model`` with its slowest pole's time constant times ``factor``, same static gain.
+
+    The slowest pole is the one of largest magnitude ``r``; its time constant
+    is ``-Ts / ln r``. A complex pair moves together (its angle kept).
+    """
     if factor == 1.0 or model.na == 0:
         return model
     poles = np.roots(np.concatenate([[1.0], model.a]))
-    real = np.flatnonzero(np.abs(poles.imag) < 1e-12)
-    if real.size == 0:
-        raise ValueError("the pressurising model has no real pole to shift")
-    i = real[np.argmax(np.abs(poles[real].real))]
-    p = float(poles[i].real)
-    if not 0.0 < p < 1.0:
-        raise ValueError(f"the pressurising model's slowest pole {p:.4g} is not a stable lag")
-    tau = -model.ts_s / math.log(p)
-    poles = poles.copy()
-    poles[i] = math.exp(-model.ts_s / (tau * factor))
+    i = int(np.argmax(np.abs(poles)))
+    r = float(np.abs(poles[i]))
+    if not 0.0 < r < 1.0:
+        raise ValueError(f"the pressurising model's slowest pole (|p| = {r:.4g}) is not "
+                         "stable: identify again (docs/model-files.md)")
+    tau = -model.ts_s / math.log(r)
+    scale = math.exp(-model.ts_s / (tau * factor)) / r
+    moved = np.isclose(np.abs(poles), r, rtol=1e-9, atol=0.0)    # the pole, or the pair
+    poles = np.where(moved, poles * scale, poles)
     a = np.real(np.poly(poles))[1:]
     gain_old = model.b.sum() / (1.0 + model.a.sum())
     b = model.b * (gain_old * (1.0 + a.sum()) / model.b.sum())
