@@ -158,7 +158,7 @@ def test_identify_writes_both_stages_from_a_record(bench_dir: Path, tmp_path: Pa
 
 
 def test_bench_straight_to_a_model_file(tmp_path: Path, capsys) -> None:
-    from ehb.cli_identify import _dataset_sha256
+    from ehb.ident.modelfile import dataset_sha256 as _dataset_sha256
 
     f = tmp_path / "b.toml"
     assert main(["identify", "--bench", "--out", str(f), "--json"]) == 0
@@ -232,3 +232,29 @@ def test_rcp_builds_its_controller_from_the_file(bench_dir: Path, capsys) -> Non
             assert ctl.step(k * ctl.dt_s, r, y, None) == ref.step(k * ref.dt_s, r, y, None)
     assert main(["rcp", "run", "--models", str(bench_dir / "none.toml")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_named_gpc_controllers_take_the_users_path(monkeypatch) -> None:
+    """``gpc``/``gpc-dz``/``stgpc-dz`` (and so ``ehb reproduce``) get their models through a
+    model file's text, as a user's ``--models`` does: bench record -> identification ->
+    model file -> models read back (exact, so the numbers are those of the file)."""
+    import ehb.ident.modelfile as mfmod
+    from ehb.sim.controllers import identified_models
+
+    seen: list[str] = []
+    parse = mfmod.parse_models
+
+    def spy(text: str, path: object = "<model file>") -> ModelFile:
+        seen.append(text)
+        return parse(text, path)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(mfmod, "parse_models", spy)
+    identified_models.cache_clear()
+    try:
+        got = identified_models(PlantParams())
+    finally:
+        identified_models.cache_clear()
+    assert len(seen) == 1 and seen[0].startswith("# ehb identified models")
+    back = parse(seen[0])
+    assert _bits(got.motor_model.theta) == _bits(back.stages["pressurize"].model.theta)
+    assert _bits(got.valve_model.theta) == _bits(back.stages["depressurize"].model.theta)

@@ -8,8 +8,6 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from ehb.cli_common import UsageError, load_params, out_dir
 from ehb.io import jsonable, write_json
 
@@ -74,7 +72,12 @@ def _identify_bench(args: argparse.Namespace) -> int:
     from ehb.ident.bench import BenchSettings, run_bench
     from ehb.ident.data import write_csv_dataset, write_mf4_dataset
     from ehb.ident.identify import identify_depressurize, identify_pressurize
-    from ehb.ident.modelfile import model_file_from_results, provenance_of, write_models
+    from ehb.ident.modelfile import (
+        dataset_sha256,
+        model_file_from_results,
+        provenance_of,
+        write_models,
+    )
     from ehb.ident.report import describe, plot_fit
 
     params = load_params(args.params)
@@ -87,7 +90,7 @@ def _identify_bench(args: argparse.Namespace) -> int:
     result = {"pressurize": press.to_dict(), "depressurize": rel.to_dict()}
     if model_out is not None:                # a model file only: the record stays in memory
         prov = provenance_of(None, 1.0 / ds.dt_s, source=f"virtual bench (seed {args.seed})",
-                             sha256=_dataset_sha256(ds))
+                             sha256=dataset_sha256(ds))
         _write_model_file(model_out, [press, rel], prov, args.json)
     elif args.out is not None:
         out = Path(args.out)
@@ -124,16 +127,6 @@ def _model_path(out: str | None) -> Path | None:
         return check_writable_file(Path(out), "--out")
     except OutputError as exc:
         raise UsageError(str(exc)) from None
-
-
-def _dataset_sha256(ds: Dataset) -> str:
-    """sha256 of a record held in memory: its four signals as float64 bytes, in order."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for x in (ds.t, ds.motor_pwm, ds.valve_pwm, ds.pressure):
-        h.update(np.ascontiguousarray(x, dtype="<f8").tobytes())
-    return h.hexdigest()
 
 
 def _record_provenance(path: str, ds: Dataset) -> Provenance:

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from ehb import __version__
+from ehb.ident.data import Dataset
 from ehb.ident.identify import DEPRESSURIZE_TS_S, METHODS, PRESSURIZE_TS_S, StageResult
 from ehb.io import write_text
 from ehb.lti import ARXModel
@@ -120,6 +121,14 @@ def sha256_of(path: str | Path) -> str:
     with Path(path).open("rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
+    return h.hexdigest()
+
+
+def dataset_sha256(ds: Dataset) -> str:
+    """sha256 of a record held in memory: its four signals as float64 bytes, in order."""
+    h = hashlib.sha256()
+    for x in (ds.t, ds.motor_pwm, ds.valve_pwm, ds.pressure):
+        h.update(np.ascontiguousarray(x, dtype="<f8").tobytes())
     return h.hexdigest()
 
 
@@ -359,6 +368,12 @@ def load_models(path: str | Path) -> ModelFile:
                              "DATA --out FILE.toml") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ModelFileError(f"model file {path} cannot be read: {exc}") from None
+    return parse_models(text, path)
+
+
+def parse_models(text: str, path: str | Path = "<model file>") -> ModelFile:
+    """A model file's text (``models_toml``) read back; ``path`` names it in errors."""
+    path = Path(path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -91,12 +91,30 @@ class PlantModels:
 
 @lru_cache(maxsize=8)
 def identified_models(params: PlantParams, seed: int = 0) -> PlantModels:
-    """Run the virtual bench on ``params`` and identify both stages (cached)."""
+    """The GPC's models for ``params``: the user's path, on the virtual bench (cached).
+
+    Bench record (``run_bench``, the paper's experiment plan) -> identification
+    of both stages -> model file (its text, as ``ehb identify DATA --out
+    FILE.toml`` writes it) -> the models read back from that text. The file
+    keeps every bit, so this is what ``--models`` on that file gives.
+    """
     from ehb.ident.bench import BenchSettings, run_bench
     from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.modelfile import (
+        dataset_sha256,
+        model_file_from_results,
+        models_toml,
+        parse_models,
+        provenance_of,
+    )
+    from ehb.sim.model_file import plant_models
 
     ds = run_bench(params, BenchSettings(seed=seed))
-    return PlantModels.from_stages(identify_pressurize(ds), identify_depressurize(ds))
+    stages = [identify_pressurize(ds), identify_depressurize(ds)]
+    prov = provenance_of(None, 1.0 / ds.dt_s, source=f"virtual bench (seed {seed})",
+                         sha256=dataset_sha256(ds))
+    text = models_toml(model_file_from_results(stages, prov))
+    return plant_models(parse_models(text, f"virtual bench model file (seed {seed})"))
 
 
 def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
