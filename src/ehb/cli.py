@@ -45,6 +45,7 @@ from ehb.cli_common import (
 )
 from ehb.control.base import Controller
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN, GPCSettings
+from ehb.control.prediction import PredictionSettings
 from ehb.experiments import gpc_figures, ident_figures, pedal_figures
 from ehb.ident import PAPER_EQ17
 from ehb.ident.identify import (
@@ -87,7 +88,8 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             models: PlantModels | None = None,
             faults: Sequence[str] = (),
             plant: PlantLike | None = None,
-            valve_gpc: GPCSettings | None = None) -> tuple[SimResult, dict[str, object]]:
+            valve_gpc: GPCSettings | None = None,
+            predict: bool = False) -> tuple[SimResult, dict[str, object]]:
     """Simulate one controller through one maneuver; the result and its metrics.
 
     ``faults`` (``KIND@T_S[:ARG]`` specs, docs/faults.md) run the plant with those faults.
@@ -100,15 +102,20 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
     (the physical limit).
     """
     controller: Controller
+    if predict and preview:
+        raise ValueError("give either --preview (the future reference, known) or --predict "
+                         "(predicted from its rate), not both")
+    prediction = PredictionSettings() if predict else None
     if models is not None:
         controller = controller_from_models(controller_name, models, dead_zone=dead_zone,
                                             motor_gpc=motor_gpc,
                                             preview=maneuver.reference if preview else None,
-                                            valve_gpc=valve_gpc)
+                                            valve_gpc=valve_gpc, prediction=prediction)
     else:
         controller = make_controller(controller_name, params, dead_zone=dead_zone,
                                      motor_gpc=motor_gpc,
-                                     preview=maneuver.reference if preview else None)
+                                     preview=maneuver.reference if preview else None,
+                                     prediction=prediction)
     if brake_assist:
         if maneuver.pedal is None:
             raise ValueError("--brake-assist needs a pedal maneuver (pedal-...): it acts on "
@@ -173,7 +180,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             result, metrics = run_one(maneuver, controller, params, args.seed, args.dead_zone,
                                       motor_gpc, args.preview, args.brake_assist,
                                       models, args.fault or (), plant=plant_fmu,
-                                      valve_gpc=valve_gpc)
+                                      valve_gpc=valve_gpc, predict=args.predict)
         if args.vehicle:
             from ehb.sim.stopping import vehicle_metrics
             from ehb.vehicle import VehicleParams
@@ -306,6 +313,9 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                      help=f"GPC control weight of the motor channel (default {MOTOR_GPC.gamma})")
     sim.add_argument("--preview", action="store_true",
                      help="GPCs see the future reference (default: held constant)")
+    sim.add_argument("--predict", action="store_true",
+                     help="GPCs predict the reference from its own recent rate (no preview; "
+                          "docs/model.md §25)")
     sim.add_argument("--brake-assist", action="store_true",
                      help="add brake assist (eq 24) to the controller; pedal maneuvers only")
     sim.add_argument("--vehicle", action="store_true",

@@ -260,11 +260,28 @@ class GPC:
         self._PF2 = (D.T @ M @ F2).tolist()
         self._PW = D.T @ M
         self._pw = self._PW.sum(axis=1).tolist()
+        self._N1 = N1
+        self.set_rate_horizon(getattr(self, "rate_horizon_s", math.inf))
         self._pu = (D.T @ self.H[:, 0]).tolist()
         self._hv = self.Hv.tolist()
         self._na1 = G.shape[1]
         self._nb = F2.shape[1]
         self._fast = s.Nu <= 2 and not s.preview
+
+    def set_rate_horizon(self, horizon_s: float) -> None:
+        """Predict a moving reference as a ramp up to ``horizon_s`` ahead, held after.
+
+        With ``reference_rate`` set, the reference over the horizon is
+        ``W_j = r + rate * min(tau_j, horizon_s)``, ``tau_j = (N1 + j) Ts``
+        (``ehb.control.prediction``).
+        """
+        if not horizon_s >= 0.0:
+            raise ValueError(f"horizon_s must be >= 0, got {horizon_s!r}")
+        self.rate_horizon_s = horizon_s
+        self._tau = np.minimum((self._N1 + np.arange(self.settings.Np)) * self.model.ts_s,
+                               horizon_s)
+        # the ramp's part of the gradient, per unit rate
+        self._pt = (self._PW @ self._tau).tolist()
 
     def reset(self) -> None:
         """Forget the past: the next step starts from rest at its measurement."""
@@ -272,6 +289,9 @@ class GPC:
         self._dup = [0.0] * self._nb
         self.u_prev = 0.0
         self._t = 0.0
+        #: the reference's rate (MPa/s) the next step predicts it with over the horizon
+        #: (``MotorValveController`` with a predictor sets it; 0: held constant)
+        self.reference_rate = 0.0
 
     # -- one step ------------------------------------------------------------------
     def _transform(self, pressure_mpa: float) -> float:
@@ -296,9 +316,18 @@ class GPC:
         self._yp.insert(0, yt)
         self._yp.pop()
 
+    def _rate(self, pressure_ref_mpa: float) -> float:
+        """The reference's rate in the channel's output (for ``log``: d ln r/dt = rate/r)."""
+        if self.output == "log":
+            return self.reference_rate / max(pressure_ref_mpa, self.settings.floor_mpa)
+        return self.reference_rate
+
     def _reference(self, pressure_ref_mpa: float) -> np.ndarray | float:
         s = self.settings
         if not s.preview:
+            if self.reference_rate != 0.0:        # predicted as a ramp over the horizon
+                return (self._transform(pressure_ref_mpa)
+                        + self._rate(pressure_ref_mpa) * self._tau)
             return self._transform(pressure_ref_mpa)
         t = self._t + (self.pred.N1 + np.arange(s.Np)) * self.dt_s
         if self._preview is None:  # pragma: no cover - checked in __init__
@@ -335,6 +364,9 @@ class GPC:
             g0, f0 = self._PG[0], self._PF2[0]
             fv0 = (sum(map(mul, g0, yp)) + sum(map(mul, f0, dup))
                    - r * self._pw[0] - up * self._pu[0])
+            rate = self._rate(pressure_ref_mpa) if self.reference_rate != 0.0 else 0.0
+            if rate:
+                fv0 -= rate * self._pt[0]
             h = self._hv
             if len(h) == 1:
                 u = min(max(-fv0 / h[0][0], 0.0), 1.0)
@@ -342,6 +374,8 @@ class GPC:
                 g1, f1 = self._PG[1], self._PF2[1]
                 fv1 = (sum(map(mul, g1, yp)) + sum(map(mul, f1, dup))
                        - r * self._pw[1] - up * self._pu[1])
+                if rate:
+                    fv1 -= rate * self._pt[1]
                 u = box2(h[0][0], h[0][1], h[1][1], fv0, fv1)[0]
         else:
             qp = self.qp(pressure_ref_mpa)

@@ -12,6 +12,7 @@ command is held. An inactive channel is reset and outputs zero.
 from __future__ import annotations
 
 from ehb.control.base import ChannelController, PedalInput, PwmCommand
+from ehb.control.prediction import PredictionSettings, ReferenceRate
 from ehb.control.supervisor import HOLD, MOTOR, VALVE, ErrorDeadZone
 from ehb.maps import InputMap
 from ehb.ticks import whole_multiple
@@ -38,11 +39,17 @@ class MotorValveController:
         predicts (``u = 0`` is where the drive just balances friction), a
         stopped one stays stopped. When the supervisor holds, the motor is off
         (PWM 0) either way.
+    prediction : PredictionSettings, optional
+        Predict the reference from its own rate (``ehb.control.prediction``):
+        the supervisor judges the error against it ``lead_s`` ahead, and
+        channels with a ``reference_rate`` (the GPC) predict it as a ramp over
+        their horizon. ``None``: the reference as given.
     """
 
     def __init__(self, motor: ChannelController, valve: ChannelController,
                  supervisor: ErrorDeadZone, motor_map: InputMap, valve_map: InputMap,
-                 name: str = "controller", motor_idle_at_dead_zone: bool = False) -> None:
+                 name: str = "controller", motor_idle_at_dead_zone: bool = False,
+                 prediction: PredictionSettings | None = None) -> None:
         self.motor = motor
         self.valve = valve
         self.supervisor = supervisor
@@ -53,6 +60,12 @@ class MotorValveController:
         self._v_idle = motor_map.running_zero if motor_idle_at_dead_zone else 0.0
         self.dt_s = motor.dt_s
         self.valve_every = whole_multiple(valve.dt_s, motor.dt_s, "valve channel period")
+        self.prediction = prediction
+        self._rate = ReferenceRate(prediction, motor.dt_s) if prediction is not None else None
+        if prediction is not None:
+            for ch in (motor, valve):
+                if hasattr(ch, "set_rate_horizon"):
+                    ch.set_rate_horizon(prediction.horizon_s)
         self.reset()
 
     def reset(self) -> None:
@@ -63,17 +76,28 @@ class MotorValveController:
         self.mode = 0
         self._asks = 0
         self._asked = HOLD
+        if self._rate is not None:
+            self._rate.reset()
 
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
              pedal: PedalInput | None = None) -> PwmCommand:
         """One motor period (the pedal is not used: pressure tracking only)."""
-        mode = self.supervisor.mode(pressure_ref_mpa, pressure_mpa, self.mode)
+        ref_dz = pressure_ref_mpa
+        if self._rate is not None:
+            # the supervisor judges the error against the reference lead_s ahead; the
+            # channels predict it over their horizon from its rate
+            rate = self._rate.update(pressure_ref_mpa)
+            ref_dz = self._rate.lead(pressure_ref_mpa)
+            for ch in (self.motor, self.valve):
+                if hasattr(ch, "reference_rate"):
+                    ch.reference_rate = rate
+        mode = self.supervisor.mode(ref_dz, pressure_mpa, self.mode)
         sup = self.supervisor
         if mode != self.mode and mode != HOLD and sup.confirm > 1:
             # a marginal start must be asked for on `confirm` steps in a row
             self._asks = self._asks + 1 if mode == self._asked else 1
             self._asked = mode
-            if self._asks < sup.confirm and sup.marginal(pressure_ref_mpa, pressure_mpa):
+            if self._asks < sup.confirm and sup.marginal(ref_dz, pressure_mpa):
                 mode = self.mode if self.mode != MOTOR and self.mode != VALVE else HOLD
         else:
             self._asks, self._asked = 0, HOLD

@@ -25,6 +25,7 @@ import numpy as np
 from ehb.control.base import Controller
 from ehb.control.gpc import GPC, GPCSettings
 from ehb.control.pid import MotorPID, PIDSettings, ValvePI
+from ehb.control.prediction import PredictionSettings
 from ehb.control.relay import Relay, RelaySettings
 from ehb.control.selftuning import SelfTuningGPC
 from ehb.control.split import MotorValveController
@@ -128,22 +129,28 @@ def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
 
 def gpc(params: PlantParams, dead_zone: bool = False, self_tuning: bool = False,
         motor: GPCSettings | None = None, valve: GPCSettings | None = None,
-        preview: Callable[[np.ndarray], np.ndarray] | None = None) -> MotorValveController:
+        preview: Callable[[np.ndarray], np.ndarray] | None = None,
+        prediction: PredictionSettings | None = None) -> MotorValveController:
     """The GPC pair on the models identified on ``params``, optionally self-tuning."""
     return gpc_from_models(identified_models(params), dead_zone, self_tuning, motor, valve,
-                           preview)
+                           preview, prediction)
 
 
 def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: bool = False,
                     motor: GPCSettings | None = None, valve: GPCSettings | None = None,
-                    preview: Callable[[np.ndarray], np.ndarray] | None = None
-                    ) -> MotorValveController:
+                    preview: Callable[[np.ndarray], np.ndarray] | None = None,
+                    prediction: PredictionSettings | None = None) -> MotorValveController:
     """The GPC pair on given models: those identified on any plant (``run_bench``
     with ``plant=``, or a real bench's record), optionally self-tuning.
 
     ``motor``/``valve`` override the channels' settings (default ``MOTOR_GPC``,
-    ``VALVE_GPC``); ``preview`` gives both the future reference.
+    ``VALVE_GPC``); ``preview`` gives both the future reference; ``prediction``
+    predicts it from its own rate instead (``ehb.control.prediction``, no
+    preview; the name gets ``+pred``).
     """
+    if preview is not None and prediction is not None:
+        raise ValueError("give the GPC either the future reference (preview) or its "
+                         "prediction, not both")
     ms = motor if motor is not None else MOTOR_GPC
     vs = valve if valve is not None else VALVE_GPC
     if preview is not None:
@@ -156,9 +163,11 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
         motor_ch = GPC(models.motor_model, ms, preview=preview)
     valve_ch = GPC(models.valve_model, vs, output="log", preview=preview)
     name = ("st" if self_tuning else "") + "gpc" + ("-dz" if dead_zone else "")
+    if prediction is not None:
+        name += "+pred"
     return MotorValveController(motor_ch, valve_ch, DEAD_ZONE if dead_zone else NO_DEAD_ZONE,
                                 models.motor_map, models.valve_map, name=name,
-                                motor_idle_at_dead_zone=True)
+                                motor_idle_at_dead_zone=True, prediction=prediction)
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
@@ -173,19 +182,23 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
 
 def make_controller(name: str, params: PlantParams, dead_zone: bool = False,
                     motor_gpc: GPCSettings | None = None,
-                    preview: Callable[[np.ndarray], np.ndarray] | None = None) -> Controller:
+                    preview: Callable[[np.ndarray], np.ndarray] | None = None,
+                    prediction: PredictionSettings | None = None) -> Controller:
     """Build a controller by CLI name; ``dead_zone`` turns ``pid`` into ``pid-dz``.
 
     ``motor_gpc`` overrides the motor GPC's settings (``--np``, ``--nu``,
-    ``--gamma``); ``preview`` gives GPCs the future reference.
+    ``--gamma``); ``preview`` gives GPCs the future reference; ``prediction``
+    (``--predict``) has them predict it from its own rate.
     """
     if dead_zone and not name.endswith("-dz"):
         name = f"{name}-dz"
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     if not name.startswith(("gpc", "stgpc")):
-        if motor_gpc is not None or preview is not None:
-            raise ValueError(f"--np/--nu/--gamma/--preview apply to the GPC controllers, "
-                             f"not {name}")
+        if motor_gpc is not None or preview is not None or prediction is not None:
+            raise ValueError(f"--np/--nu/--gamma/--preview/--predict apply to the GPC "
+                             f"controllers, not {name}")
         return CONTROLLERS[name](params)
+    if prediction is not None:
+        return CONTROLLERS[name](params, motor=motor_gpc, preview=preview, prediction=prediction)
     return CONTROLLERS[name](params, motor=motor_gpc, preview=preview)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ehb.control.gpc import GPCSettings
+from ehb.control.prediction import PredictionSettings
 from ehb.control.split import MotorValveController
 from ehb.ident.modelfile import ModelFile, load_models
 from ehb.sim.controllers import PlantModels, gpc_from_models
@@ -58,7 +59,8 @@ def load_plant_models(path: str | Path) -> PlantModels:
 def controller_from_models(name: str, models: PlantModels, dead_zone: bool = False,
                            motor_gpc: GPCSettings | None = None,
                            preview: Callable[[np.ndarray], np.ndarray] | None = None,
-                           valve_gpc: GPCSettings | None = None) -> MotorValveController:
+                           valve_gpc: GPCSettings | None = None,
+                           prediction: PredictionSettings | None = None) -> MotorValveController:
     """The named GPC controller on ``models``; ``dead_zone`` turns ``gpc`` into ``gpc-dz``.
 
     The settings are those :func:`ehb.sim.controllers.make_controller` uses
@@ -72,4 +74,4 @@ def controller_from_models(name: str, models: PlantModels, dead_zone: bool = Fal
                          f"{name!r} does not use identified models")
     dz, st = MODEL_CONTROLLERS[name]
     return gpc_from_models(models, dead_zone=dz, self_tuning=st, motor=motor_gpc,
-                           valve=valve_gpc, preview=preview)
+                           valve=valve_gpc, preview=preview, prediction=prediction)
