@@ -509,6 +509,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"ehb: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader of stdout went away (`ehb ... | head`): what was asked for is done;
+        # point stdout at devnull so the interpreter's flush at exit does not fail again
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         # what was written is whole (ehb.io renames finished files into place);
         # the logs are flushed by their owners' finally blocks on the way here
