@@ -140,3 +140,41 @@ def test_plant_fmu_errors_name_the_problem(fmus, tmp_path, capsys) -> None:
     assert "--map valve_pwm=VARIABLE" in capsys.readouterr().err
     assert main(["fmu", "export", "plant", "--out", str(tmp_path / "x.zip")]) == 2
     assert "ends in .fmu" in capsys.readouterr().err
+
+
+def test_controller_fmu_on_a_model_file_and_its_design(fmus, tmp_path, capsys) -> None:
+    """``ehb fmu export controller --models m.toml --design c.toml``: both files travel in the
+    FMU, and the co-simulation gives the commands of the same controller in ehb simulate
+    (settings other than the shipped ones, so an FMU that ignored the design would differ)."""
+    from dataclasses import replace
+
+    from ehb.design import design, design_of, write_design
+    from ehb.ident.modelfile import sha256_of
+    from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC, identified_models
+    from ehb.sim.model_file import controller_from_models, load_plant_models
+
+    m_toml, c_toml, fmu = tmp_path / "m.toml", tmp_path / "c.toml", tmp_path / "c.fmu"
+    assert main(["identify", "--bench", "--out", str(m_toml)]) == 0
+    models = load_plant_models(m_toml)
+    res = design(models, motor_grid=[replace(MOTOR_GPC, Np=20, gamma=0.1)],
+                 valve_grid=[replace(VALVE_GPC, Np=5)])
+    write_design(c_toml, design_of(res, m_toml.name, sha256_of(m_toml)))
+    assert main(["fmu", "export", "controller", "--out", str(fmu), "--models", str(m_toml),
+                 "--design", str(c_toml)]) == 0
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        assert {"resources/ehb_models.toml", "resources/ehb_design.toml"} <= names
+        assert z.read("resources/ehb_models.toml") == m_toml.read_bytes()
+    params = PlantParams()
+    m = make_maneuver("step", duration_s=0.8)
+    co = cosimulate(fmus["plant"], fmu, m, params)
+    ctrl = controller_from_models("gpc-dz", models, motor_gpc=res.motor, valve_gpc=res.valve)
+    ref = simulate(m, ctrl, params)
+    np.testing.assert_allclose(co.motor_pwm, ref.motor_pwm, atol=1e-12)
+    shipped = simulate(m, make_controller("gpc-dz", params), params)
+    assert not np.allclose(shipped.motor_pwm, ref.motor_pwm)
+    assert identified_models(params).motor_model.delay_samples == models.motor_model.delay_samples
+    capsys.readouterr()
+    assert main(["fmu", "export", "controller", "--out", str(tmp_path / "x.fmu"),
+                 "--design", str(c_toml)]) == 2
+    assert "needs --models" in capsys.readouterr().err

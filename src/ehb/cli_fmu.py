@@ -2,7 +2,7 @@
 
     ehb fmu export plant --out ehb_plant.fmu [--params FILE]
     ehb fmu export controller --out ehb_ctrl.fmu [--controller NAME] [--brake-assist]
-                   [--params FILE]
+                   [--params FILE] [--models FILE.toml [--design FILE.toml]]
 """
 
 from __future__ import annotations
@@ -40,7 +40,8 @@ def cmd_fmu(args: argparse.Namespace) -> int:
         if args.part == "plant":
             written = export_plant(out, params)
         else:
-            written = export_controller(out, args.controller, params, args.brake_assist)
+            written = export_controller(out, args.controller, params, args.brake_assist,
+                                        models=args.models, design=args.design)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     print(f"wrote {written}")
@@ -63,6 +64,12 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
                       help="the controller (default: %(default)s)")
     ctrl.add_argument("--brake-assist", action="store_true",
                       help="add brake assist (eq 24); the FMU then reads pedal travel and speed")
+    ctrl.add_argument("--models", metavar="FILE.toml",
+                      help="build the GPC on this model file (ehb identify DATA --out FILE.toml); "
+                           "it travels inside the FMU")
+    ctrl.add_argument("--design", metavar="FILE.toml",
+                      help="with --models: the GPC pair's settings from this controller file "
+                           "(ehb design MODEL.toml --out FILE.toml)")
     for p in (plant, ctrl):
         p.add_argument("--out", required=True, metavar="FILE.fmu", help="the FMU to write")
         p.add_argument("--params", metavar="FILE",

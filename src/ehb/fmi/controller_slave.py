@@ -12,7 +12,9 @@ Variables:
   (1 while eq 24 fires);
 * the controller's name, whether brake assist is on, and the plant parameters
   it was designed on are fixed at export (``ehb_controller.json`` and
-  ``ehb_params.toml`` among the resources).
+  ``ehb_params.toml`` among the resources); exported with ``--models`` (and
+  ``--design``) the GPC is built on that model file (``ehb_models.toml``) with
+  that controller file's settings (``ehb_design.toml``).
 
 The controller steps at its own interval ``dt_s`` (10 ms) whatever the master's
 step: at each of its instants ``k dt_s`` inside a communication step
@@ -40,6 +42,9 @@ from ehb.sim.controllers import make_controller
 #: the controller's settings among the FMU's resources
 CONFIG_FILE = "ehb_controller.json"
 PARAMS_FILE = "ehb_params.toml"
+#: with ``--models`` (and ``--design``): the model file and the controller file
+MODELS_FILE = "ehb_models.toml"
+DESIGN_FILE = "ehb_design.toml"
 INPUTS = {"pressure_ref_mpa": ("MPa", "reference wheel pressure"),
           "pressure_mpa": ("MPa", "measured wheel pressure"),
           "pedal_travel_mm": ("mm", "filtered pedal travel (brake assist only)"),
@@ -86,7 +91,22 @@ class EhbController(Fmi2Slave):
     def exit_initialization_mode(self) -> None:
         params = (PlantParams.from_toml(self._params_file) if self._params_file.is_file()
                   else PlantParams())
-        ctrl: Controller = make_controller(self.controller_name, params)
+        ctrl: Controller
+        res = Path(self.resources or ".")
+        if (res / MODELS_FILE).is_file():               # exported with --models [--design]
+            from ehb.sim.model_file import controller_from_models, load_plant_models
+
+            motor = valve = None
+            if (res / DESIGN_FILE).is_file():
+                from ehb.design.file import load_design
+
+                d = load_design(res / DESIGN_FILE)
+                motor, valve = d.motor, d.valve
+            ctrl = controller_from_models(self.controller_name,
+                                          load_plant_models(res / MODELS_FILE),
+                                          motor_gpc=motor, valve_gpc=valve)
+        else:
+            ctrl = make_controller(self.controller_name, params)
         if self.with_brake_assist:
             ctrl = BrakeAssist(ctrl)
         ctrl.reset()

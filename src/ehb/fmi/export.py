@@ -57,18 +57,46 @@ def export_plant(out: str | Path, params: PlantParams | None = None) -> Path:
     return _build("plant_slave.py", Path(out), {"ehb_params.toml": p.to_toml()})
 
 
+#: a controller FMU's model file and controller file among its resources
+MODELS_FILE = "ehb_models.toml"
+DESIGN_FILE = "ehb_design.toml"
+
+
 def export_controller(out: str | Path, controller: str = "gpc-dz",
-                      params: PlantParams | None = None, brake_assist: bool = False) -> Path:
+                      params: PlantParams | None = None, brake_assist: bool = False,
+                      models: str | Path | None = None,
+                      design: str | Path | None = None) -> Path:
     """Write a controller FMU (``controller_slave.EhbController``).
 
     ``controller`` is a name of ``ehb simulate --list``; GPCs are designed on
-    the models identified on ``params``' plant when the FMU initialises.
+    the models identified on ``params``' plant when the FMU initialises, or,
+    with ``models`` (a model file, ``ehb identify DATA --out FILE.toml``), on
+    that file's models, with ``design`` (a controller file of ``ehb design``
+    for that model file) the settings it chose. Both files travel inside the
+    FMU as they are.
     """
     from ehb.sim.controllers import CONTROLLERS
+    from ehb.sim.model_file import MODEL_CONTROLLERS, load_plant_models
 
     if controller not in CONTROLLERS:
         raise ValueError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
     p = params if params is not None else PlantParams()
-    cfg = json.dumps({"controller": controller, "brake_assist": brake_assist})
-    return _build("controller_slave.py", Path(out),
-                  {"ehb_controller.json": cfg, "ehb_params.toml": p.to_toml()})
+    files = {"ehb_params.toml": p.to_toml()}
+    if design is not None and models is None:
+        raise ValueError(f"--design {design} needs --models MODEL.toml: the model file it was "
+                         "designed on")
+    if models is not None:
+        if controller not in MODEL_CONTROLLERS:
+            raise ValueError(f"--models builds a GPC controller: {', '.join(MODEL_CONTROLLERS)}; "
+                             f"{controller!r} does not use identified models")
+        load_plant_models(models)                       # refused here, not in the host
+        files[MODELS_FILE] = Path(models).read_text(encoding="utf-8")
+    if design is not None and models is not None:
+        from ehb.design.file import check_pair, load_design
+        from ehb.ident.modelfile import sha256_of
+
+        check_pair(load_design(design), design, sha256_of(models), models)
+        files[DESIGN_FILE] = Path(design).read_text(encoding="utf-8")
+    files["ehb_controller.json"] = json.dumps({"controller": controller,
+                                               "brake_assist": brake_assist})
+    return _build("controller_slave.py", Path(out), files)
