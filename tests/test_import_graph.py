@@ -15,13 +15,14 @@ package needs):
 * ``plot``: figures of results;
 * ``ident``: identification and its bench (runs the plant, plots its fits);
 * ``sim``: the closed loop, maneuvers, metrics, the controller registry;
+* ``design``: ``ehb design`` (the identified models as a plant, the search, controller
+  files);
 * ``rcp``: the two-node bench;
 * ``faults``: fault injection, the fault supervisor, the hydraulic fallback, the matrix;
 * ``fmi``: FMU export, import and co-simulation (plant, controllers, maneuvers);
 * ``experiments``: the paper's figures and their claims;
 * ``report``: the HTML report; ``sweep``: sweeps (run the batch engine, plot, write
-  HTML in the report's style); ``design``: ``ehb design`` (the identified models as a
-  plant, the search, controller files); ``family bench``: the plant-family benchmark (the
+  HTML in the report's style); ``family bench``: the plant-family benchmark (the
   whole chain, ``ehb design`` included, on plant variants); then ``reproduce``; then
   the CLI helpers; then the CLI.
 """
@@ -46,13 +47,13 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("plot", ("ehb.plot",)),
     ("ident", ("ehb.ident",)),
     ("sim", ("ehb.sim",)),
+    ("design", ("ehb.design",)),
     ("rcp", ("ehb.rcp",)),
     ("faults", ("ehb.faults",)),
     ("fmi", ("ehb.fmi",)),
     ("experiments", ("ehb.experiments",)),
     ("report", ("ehb.report_html",)),
     ("sweep", ("ehb.sweep",)),
-    ("design", ("ehb.design",)),
     ("family bench", ("ehb.experiments.family", "ehb.experiments.family_table")),
     ("reproduce", ("ehb.reproduce",)),
     ("cli helpers", ("ehb.cli_common",)),

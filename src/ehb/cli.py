@@ -315,7 +315,7 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                      help="GPCs see the future reference (default: held constant)")
     sim.add_argument("--predict", action="store_true",
                      help="GPCs predict the reference from its own recent rate (no preview; "
-                          "docs/model.md §25)")
+                          "docs/model.md, reference prediction)")
     sim.add_argument("--brake-assist", action="store_true",
                      help="add brake assist (eq 24) to the controller; pedal maneuvers only")
     sim.add_argument("--vehicle", action="store_true",

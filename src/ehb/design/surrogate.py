@@ -116,7 +116,9 @@ def _shift_slow_pole(model: ARXModel, factor: float) -> ARXModel:
     """``model`` with its slowest pole's time constant times ``factor``, same static gain.
 
     The slowest pole is the one of largest magnitude ``r``; its time constant
-    is ``-Ts / ln r``. A complex pair moves together (its angle kept).
+    is ``-Ts / ln r``. A complex pair moves together (its angle kept). A model
+    whose slowest pole is not inside the unit circle (an integrating pump: no
+    finite time constant) is returned as it is.
     """
     if factor == 1.0 or model.na == 0:
         return model
@@ -124,8 +126,7 @@ def _shift_slow_pole(model: ARXModel, factor: float) -> ARXModel:
     i = int(np.argmax(np.abs(poles)))
     r = float(np.abs(poles[i]))
     if not 0.0 < r < 1.0:
-        raise ValueError(f"the pressurising model's slowest pole (|p| = {r:.4g}) is not "
-                         "stable: identify again (docs/model-files.md)")
+        return model
     tau = -model.ts_s / math.log(r)
     scale = math.exp(-model.ts_s / (tau * factor)) / r
     moved = np.isclose(np.abs(poles), r, rtol=1e-9, atol=0.0)    # the pole, or the pair
@@ -146,6 +147,7 @@ def _shift_map(m: InputMap, dv: float) -> InputMap:
     v1 = min(max(v0 + dv, 0.0), 0.95)
     run = v >= v0
     knots = np.concatenate([[0.0], v1 + (v[run] - v0) * (1.0 - v1) / (1.0 - v0)])
+    knots[-1] = 1.0                        # exactly, whatever the rounding of the stretch
     vals = np.concatenate([[0.0], u[run]])
     keep = np.concatenate([[True], np.diff(knots) > 1e-12])
     return InputMap(knots[keep], vals[keep], name=m.name)
