@@ -1,0 +1,325 @@
+"""The family benchmark: the whole chain on held-out plant variants, four controllers.
+
+For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
+(evaluation seeds only: no variant of the ``"design"`` split is ever run here)
+:func:`run_variant` runs what a user with that unit would:
+
+1. the virtual bench on the variant (``run_bench(params, BenchSettings(seed=i))``);
+2. identification of both stages (``identify_pressurize``, ``identify_depressurize``
+   -> ``PlantModels.from_stages``);
+3. the design on those models (``ehb.design.design(models).controller()``);
+4. the runs: every maneuver of :func:`~ehb.experiments.family_maneuvers.maneuver_set`
+   with four controllers on the variant's physical plant, sensor noise seed
+   ``RUN_SEED_OFFSET + i`` (never the bench record's noise):
+
+   * ``gpc-dz (designed)``: step 3's controller;
+   * ``gpc-dz (shipped)``: ``gpc_from_models(identified_models(PlantParams()),
+     dead_zone=True)``, designed on the nominal plant and run on the variant;
+   * ``pid-dz``: ``ehb.sim.controllers.pid(params, dead_zone=True)``;
+   * ``relay``: ``ehb.control.relay.Relay``, the full-power bound.
+
+Runs go through the compiled loop (``ehb.sim.compiled.run_compiled``) where
+the controller has a compiled twin, else through ``ehb.sim.simulate``: the two
+give the same numbers (``tests/test_compiled_loop.py``).
+
+:func:`aggregate` gives p50/p95/max over variants per (controller, maneuver,
+metric), leaving out ramps a variant cannot physically follow (counted apart);
+``ehb.experiments.family_table`` formats it. :func:`run_family` spreads the
+variants over processes, one task per variant.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ehb.control.base import Controller
+from ehb.control.relay import Relay
+from ehb.experiments.family_maneuvers import (
+    METRICS,
+    FamilyManeuver,
+    cannot_follow,
+    full_pwm_slope,
+    full_pwm_time_s,
+    maneuver_set,
+    run_metrics,
+)
+from ehb.params import PlantParams
+from ehb.plant import Plant
+from ehb.plant.family import variant
+from ehb.results import SimResult
+from ehb.sim.controllers import PlantModels, gpc_from_models, identified_models, pid
+
+FAMILY = "wide"
+#: the benchmark judges: it runs evaluation variants only
+SPLIT = "eval"
+#: the closed-loop runs' sensor-noise seed is this plus the variant index
+#: (the bench record of variant i is seeded with i)
+RUN_SEED_OFFSET = 1000
+DESIGNED = "gpc-dz (designed)"
+SHIPPED = "gpc-dz (shipped)"
+CONTROLLERS = (DESIGNED, SHIPPED, "pid-dz", "relay")
+
+
+@dataclass(frozen=True)
+class VariantRun:
+    """What one variant gave.
+
+    Attributes
+    ----------
+    index : int
+        The variant's index in the ``"eval"`` split.
+    draws : dict
+        Its draws (``ehb.plant.family.Variant.draws``).
+    slope_mpa_s : float
+        Its full-PWM slope over 1-9 MPa (``family_maneuvers.full_pwm_slope``).
+    t90_full_s : dict
+        Full-PWM t90 per step key (``"step-5"`` ...), ``inf`` if unreachable.
+    cannot_follow : dict
+        Per ramp key: whether the variant's full-PWM slope is below the ramp's rate.
+    metrics : dict
+        ``metrics[controller][maneuver][metric]``, the values of ``run_metrics``.
+    errors : dict
+        ``"controller"`` or ``"controller/maneuver"`` -> one-line error, for
+        what failed (its metrics are missing).
+    """
+
+    index: int
+    draws: dict[str, float]
+    slope_mpa_s: float
+    t90_full_s: dict[str, float]
+    cannot_follow: dict[str, bool]
+    metrics: dict[str, dict[str, dict[str, float]]]
+    errors: dict[str, str] = field(default_factory=dict)
+
+
+def _error_text(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def designed_controller(models: PlantModels) -> Controller:
+    """The GPC pair ``ehb design`` tunes on ``models`` (its best candidate)."""
+    from ehb.design import design
+
+    return design(models).controller()
+
+
+def _simulate(fm: FamilyManeuver, controller: Controller, params: PlantParams, plant: Plant,
+              seed: int) -> SimResult:
+    """One run: the compiled loop where the controller has a twin, else ``simulate``."""
+    from ehb.control.compiled import pack_controller
+    from ehb.sim.compiled import LOOP_COMPILED, run_compiled
+    from ehb.sim.loop import simulate
+
+    if LOOP_COMPILED:
+        try:
+            cc = pack_controller(controller)
+        except ValueError:          # no compiled twin (the relay, Nu > 2, preview)
+            cc = None
+        if cc is not None:
+            return run_compiled(fm.maneuver, cc, plant, seed, controller.name)
+    return simulate(fm.maneuver, controller, params, seed=seed, plant=plant)
+
+
+def _controllers(params: PlantParams, models: PlantModels | None, wanted: Sequence[str],
+                 errors: dict[str, str]) -> dict[str, Controller]:
+    """The ``wanted`` controllers built for ``params``; a failure is recorded in ``errors``."""
+    out: dict[str, Controller] = {}
+    if DESIGNED in wanted and models is not None:
+        try:
+            out[DESIGNED] = designed_controller(models)
+        except Exception as exc:  # noqa: BLE001 - recorded, the other controllers go on
+            errors[DESIGNED] = f"design failed: {_error_text(exc)}"
+    if SHIPPED in wanted:
+        try:
+            out[SHIPPED] = gpc_from_models(identified_models(PlantParams()), dead_zone=True)
+        except Exception as exc:  # noqa: BLE001
+            errors[SHIPPED] = _error_text(exc)
+    if "pid-dz" in wanted:
+        out["pid-dz"] = pid(params, dead_zone=True)
+    if "relay" in wanted:
+        out["relay"] = Relay()
+    return out
+
+
+def run_variant(index: int, family: str = FAMILY,
+                maneuvers: Sequence[FamilyManeuver] | None = None,
+                controllers: Sequence[str] = CONTROLLERS) -> VariantRun:
+    """The whole chain on evaluation variant ``index`` of ``family`` (module notes).
+
+    Parameters
+    ----------
+    index : int
+        Variant index in the ``"eval"`` split (the bench record's seed too).
+    family : str
+        A family of ``ehb.plant.family.FAMILIES``.
+    maneuvers : sequence of FamilyManeuver, optional
+        Default: the whole ``maneuver_set()``.
+    controllers : sequence of str
+        A subset of ``CONTROLLERS``.
+
+    Returns
+    -------
+    VariantRun
+        A failure (identification, design, a run) is recorded in ``errors``;
+        what does not depend on it is still run.
+    """
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown:
+        raise ValueError(f"unknown benchmark controller(s) {unknown}; known: "
+                         f"{', '.join(CONTROLLERS)}")
+    from ehb.ident.bench import BenchSettings, run_bench
+    from ehb.ident.identify import identify_depressurize, identify_pressurize
+
+    v = variant(family, index, split=SPLIT)
+    params = v.params
+    mans = tuple(maneuvers) if maneuvers is not None else maneuver_set()
+    errors: dict[str, str] = {}
+    models: PlantModels | None = None
+    if DESIGNED in controllers:
+        try:
+            ds = run_bench(params, BenchSettings(seed=index))              # the bench
+            models = PlantModels.from_stages(identify_pressurize(ds),      # identification
+                                             identify_depressurize(ds))
+        except Exception as exc:  # noqa: BLE001 - recorded; the fixed controllers go on
+            errors[DESIGNED] = f"identification failed: {_error_text(exc)}"
+    built = _controllers(params, models, controllers, errors)              # the design
+    t90_full = {fm.key: full_pwm_time_s(params, 0.9 * fm.t90_target_mpa)
+                for fm in mans if fm.t90_target_mpa is not None}
+    slope = full_pwm_slope(params)
+    plant = Plant(params)
+    seed = RUN_SEED_OFFSET + index
+    metrics: dict[str, dict[str, dict[str, float]]] = {}
+    for name in controllers:
+        ctrl = built.get(name)
+        if ctrl is None:
+            continue
+        per: dict[str, dict[str, float]] = {}
+        for fm in mans:                                                    # the runs
+            try:
+                result = _simulate(fm, ctrl, params, plant, seed)
+                if not np.all(np.isfinite(result.pressure)):
+                    raise FloatingPointError("numeric blow-up: the pressure is not finite")
+                per[fm.key] = run_metrics(result, fm, t90_full.get(fm.key))
+            except Exception as exc:  # noqa: BLE001 - recorded, the benchmark goes on
+                errors[f"{name}/{fm.key}"] = _error_text(exc)
+        metrics[name] = per
+    return VariantRun(index, dict(v.draws), slope, t90_full,
+                      {fm.key: cannot_follow(slope, fm) for fm in mans
+                       if fm.ramp_rate_mpa_s is not None},
+                      metrics, errors)
+
+
+def _failed(index: int, exc: BaseException) -> VariantRun:
+    """A variant whose task failed as a whole: no numbers, the error under ``"variant"``."""
+    return VariantRun(index, {}, math.nan, {}, {}, {}, {"variant": _error_text(exc)})
+
+
+def run_family(n_variants: int, workers: int = 1, family: str = FAMILY,
+               maneuvers: Sequence[FamilyManeuver] | None = None,
+               progress: Callable[[VariantRun], None] | None = None) -> list[VariantRun]:
+    """:func:`run_variant` on evaluation variants ``0 .. n_variants - 1``, in index order.
+
+    ``workers > 1`` runs one task per variant on that many processes;
+    ``progress`` is called with each variant as it is done.
+    """
+    if isinstance(n_variants, bool) or not isinstance(n_variants, int) or n_variants < 1:
+        raise ValueError(f"the number of variants must be a whole number >= 1, "
+                         f"got {n_variants!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
+    variant(family, 0, split=SPLIT)                 # an unknown family fails here, at once
+    out: dict[int, VariantRun] = {}
+    if workers == 1:
+        for i in range(n_variants):
+            try:
+                out[i] = run_variant(i, family, maneuvers)
+            except Exception as exc:  # noqa: BLE001 - recorded, the other variants go on
+                out[i] = _failed(i, exc)
+            if progress is not None:
+                progress(out[i])
+    else:
+        # forkserver: numba's threads and caches are not forked half-way
+        ctx = multiprocessing.get_context("forkserver")
+        with ProcessPoolExecutor(max_workers=min(workers, n_variants), mp_context=ctx) as ex:
+            futures = {ex.submit(run_variant, i, family, maneuvers): i
+                       for i in range(n_variants)}
+            for fut in as_completed(futures):
+                try:
+                    r = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker loses one variant
+                    r = _failed(futures[fut], exc)
+                out[r.index] = r
+                if progress is not None:
+                    progress(r)
+    return [out[i] for i in range(n_variants)]
+
+
+@dataclass(frozen=True)
+class Stat:
+    """p50, p95 and max over variants of one (controller, maneuver, metric).
+
+    ``n`` values went in; ``excluded`` variants could not follow (ramps);
+    ``missing`` variants have no value (the run failed). ``nan`` without values.
+    """
+
+    p50: float
+    p95: float
+    max: float
+    n: int
+    excluded: int = 0
+    missing: int = 0
+
+
+def stat(values: Sequence[float], excluded: int = 0, missing: int = 0) -> Stat:
+    """p50/p95/max of ``values`` (``numpy.percentile``, linear); ``inf`` stays ``inf``."""
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        return Stat(math.nan, math.nan, math.nan, 0, excluded, missing)
+    with np.errstate(invalid="ignore"):          # inf - inf inside the interpolation
+        p50, p95 = (float(q) for q in np.percentile(x, [50.0, 95.0]))
+    # between two infinite values numpy's interpolation gives nan: it is inf
+    p50, p95 = (math.inf if math.isnan(q) else q for q in (p50, p95))
+    return Stat(p50, p95, float(np.max(x)), int(x.size), excluded, missing)
+
+
+Table = dict[str, dict[str, dict[str, Stat]]]
+
+
+def aggregate(runs: Sequence[VariantRun],
+              maneuvers: Sequence[FamilyManeuver] | None = None) -> Table:
+    """``table[controller][maneuver][metric]``: the :class:`Stat` over variants.
+
+    Not-applicable values (``nan``) are left out; on a ramp, variants that
+    cannot follow it are left out and counted in ``excluded``.
+    """
+    mans = tuple(maneuvers) if maneuvers is not None else maneuver_set()
+    table: Table = {}
+    for name in CONTROLLERS:
+        if not any(name in r.metrics for r in runs):
+            continue
+        per: dict[str, dict[str, Stat]] = {}
+        for fm in mans:
+            follow = [r for r in runs if not r.cannot_follow.get(fm.key, False)]
+            excluded = len(runs) - len(follow)
+            have = [r.metrics[name][fm.key] for r in follow
+                    if fm.key in r.metrics.get(name, {})]
+            missing = len(follow) - len(have)
+            per[fm.key] = {m: stat([h[m] for h in have if not math.isnan(h[m])],
+                                   excluded, missing) for m in METRICS}
+        table[name] = per
+    return table
+
+
+def cannot_follow_counts(runs: Sequence[VariantRun]) -> dict[str, int]:
+    """Per ramp: how many variants cannot follow it."""
+    keys = sorted({k for r in runs for k in r.cannot_follow},
+                  key=lambda k: float(k.split("-")[1]))
+    return {k: sum(r.cannot_follow.get(k, False) for r in runs) for k in keys}
+
