@@ -276,3 +276,14 @@ def test_a_complex_slow_pair_moves_together(models) -> None:
     np.testing.assert_allclose(np.abs(p), math.exp(-0.01 / (0.7 * tau)), rtol=1e-9)
     np.testing.assert_allclose(np.sort(np.abs(np.angle(p))), [th, th], rtol=1e-9)
     assert q.b.sum() / (1 + q.a.sum()) == pytest.approx(m.b.sum() / (1 + m.a.sum()), rel=1e-12)
+
+
+def test_worst_share_weights_the_worst_member(models) -> None:
+    grid = [replace(MOTOR_GPC, Np=n) for n in (8, 20)]
+    for w in (0.0, 1.0):
+        res = design(models, motor_grid=grid, valve_grid=[VALVE_GPC], worst_share=w)
+        for c in res.ranked:
+            expect = max(c.per_model) if w == 1.0 else float(np.mean(c.per_model))
+            assert c.cost == pytest.approx(expect)
+    with pytest.raises(ValueError, match="worst_share"):
+        design(models, motor_grid=grid, valve_grid=[VALVE_GPC], worst_share=1.5)

@@ -225,7 +225,9 @@ class _Evaluator:
     """Scores candidates on the uncertainty set (plants, references, noise prepared once)."""
 
     def __init__(self, models: PlantModels, uncertainty: Iterable[Perturbation],
-                 maneuvers: Iterable[DesignManeuver], noise_mpa: float, seed: int) -> None:
+                 maneuvers: Iterable[DesignManeuver], noise_mpa: float, seed: int,
+                 worst_share: float = W_WORST) -> None:
+        self.worst_share = worst_share
         self.models = models
         self.ts = models.motor_model.ts_s
         self.maneuvers = tuple(maneuvers)
@@ -250,7 +252,8 @@ class _Evaluator:
                 row.append(run_cost(m, r.y, r.motor_pwm, r.valve_pwm, self.ts, t90f))
             scores.append(row)
             per_model.append(float(np.mean([s.cost for s in row])))
-        cost = (1.0 - W_WORST) * float(np.mean(per_model)) + W_WORST * max(per_model)
+        w = self.worst_share
+        cost = (1.0 - w) * float(np.mean(per_model)) + w * max(per_model)
         return Candidate(motor, valve, cost, tuple(per_model), _summary(scores[:1]),
                          _summary(scores))
 
@@ -296,7 +299,8 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
            maneuvers: Iterable[DesignManeuver] = DESIGN_MANEUVERS,
            motor_grid: list[GPCSettings] | None = None,
            valve_grid: list[GPCSettings] | None = None,
-           progress: Callable[[int, int], None] | None = None) -> DesignResult:
+           progress: Callable[[int, int], None] | None = None,
+           worst_share: float = W_WORST) -> DesignResult:
     """Tune the ``gpc-dz`` pair for ``models`` (module notes).
 
     Parameters
@@ -315,6 +319,9 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
         Replace the searched grids (tests; a user's own search).
     progress : callable, optional
         Called with (candidates done, candidates in all).
+    worst_share : float
+        Share of the worst uncertainty member in a candidate's cost, in [0, 1]
+        (the rest: the mean over the set).
 
     Returns
     -------
@@ -325,8 +332,10 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     for key, val in (("Np", np_), ("Nu", nu), ("gamma", gamma)):
         if val is not None:
             fixed[key] = val
+    if not 0.0 <= worst_share <= 1.0:
+        raise ValueError(f"worst_share must lie in [0, 1], got {worst_share!r}")
     uncertainty = tuple(uncertainty)
-    ev = _Evaluator(models, uncertainty, maneuvers, noise_mpa, seed)
+    ev = _Evaluator(models, uncertainty, maneuvers, noise_mpa, seed, worst_share)
     motors = motor_grid if motor_grid is not None else motor_candidates(fixed)
     if not motors:
         raise ValueError(f"no motor setting to search with {fixed}: Nu must not exceed Np")
