@@ -1,4 +1,4 @@
-"""The family benchmark: four controllers on held-out variants of the ``wide`` family.
+"""The family benchmark: five controllers on held-out variants of the ``wide`` family.
 
 For each evaluation variant (``ehb.plant.family.sample("wide", N, split="eval")``):
 the virtual bench, identification of both stages, the design on those models,

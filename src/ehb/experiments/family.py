@@ -1,4 +1,4 @@
-"""The family benchmark: the whole chain on held-out plant variants, four controllers.
+"""The family benchmark: the whole chain on held-out plant variants, five controllers.
 
 For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
 (evaluation seeds only: no variant of the ``"design"`` split is ever run here)
@@ -9,10 +9,12 @@ For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
    -> ``PlantModels.from_stages``);
 3. the design on those models (``ehb.design.design(models).controller()``);
 4. the runs: every maneuver of :func:`~ehb.experiments.family_maneuvers.maneuver_set`
-   with four controllers on the variant's physical plant, sensor noise seed
+   with five controllers on the variant's physical plant, sensor noise seed
    ``RUN_SEED_OFFSET + i`` (never the bench record's noise):
 
    * ``gpc-dz (designed)``: step 3's controller;
+   * ``gpc-dz+pred (designed)``: the same settings, predicting the reference
+     from its own rate (``ehb.control.prediction``, ``--predict``; no preview);
    * ``gpc-dz (shipped)``: ``gpc_from_models(identified_models(PlantParams()),
      dead_zone=True)``, designed on the nominal plant and run on the variant;
    * ``pid-dz``: ``ehb.sim.controllers.pid(params, dead_zone=True)``;
@@ -63,7 +65,9 @@ SPLIT = "eval"
 RUN_SEED_OFFSET = 1000
 DESIGNED = "gpc-dz (designed)"
 SHIPPED = "gpc-dz (shipped)"
-CONTROLLERS = (DESIGNED, SHIPPED, "pid-dz", "relay")
+#: the designed pair predicting the reference from its rate (``--predict``, no preview)
+PREDICTING = "gpc-dz+pred (designed)"
+CONTROLLERS = (DESIGNED, PREDICTING, SHIPPED, "pid-dz", "relay")
 
 
 @dataclass(frozen=True)
@@ -110,6 +114,16 @@ def designed_controller(models: PlantModels) -> Controller:
     return design(models).controller()
 
 
+def designed_controllers(models: PlantModels) -> tuple[Controller, Controller]:
+    """``ehb design``'s pair on ``models``, without and with reference prediction."""
+    from ehb.control.prediction import PredictionSettings
+    from ehb.design import design
+
+    d = design(models)
+    return d.controller(), gpc_from_models(models, dead_zone=True, motor=d.motor,
+                                           valve=d.valve, prediction=PredictionSettings())
+
+
 def _simulate(fm: FamilyManeuver, controller: Controller, params: PlantParams, plant: Plant,
               seed: int) -> SimResult:
     """One run: the compiled loop where the controller has a twin, else ``simulate``."""
@@ -131,11 +145,16 @@ def _controllers(params: PlantParams, models: PlantModels | None, wanted: Sequen
                  errors: dict[str, str]) -> dict[str, Controller]:
     """The ``wanted`` controllers built for ``params``; a failure is recorded in ``errors``."""
     out: dict[str, Controller] = {}
-    if DESIGNED in wanted and models is not None:
+    if (DESIGNED in wanted or PREDICTING in wanted) and models is not None:
         try:
-            out[DESIGNED] = designed_controller(models)
+            designed, predicting = designed_controllers(models)
+            for name, ctrl in ((DESIGNED, designed), (PREDICTING, predicting)):
+                if name in wanted:
+                    out[name] = ctrl
         except Exception as exc:  # noqa: BLE001 - recorded, the other controllers go on
-            errors[DESIGNED] = f"design failed: {_error_text(exc)}"
+            for name in (DESIGNED, PREDICTING):
+                if name in wanted:
+                    errors[name] = f"design failed: {_error_text(exc)}"
     if SHIPPED in wanted:
         try:
             out[SHIPPED] = gpc_from_models(identified_models(PlantParams()), dead_zone=True)
@@ -182,13 +201,15 @@ def run_variant(index: int, family: str = FAMILY,
     mans = tuple(maneuvers) if maneuvers is not None else maneuver_set()
     errors: dict[str, str] = {}
     models: PlantModels | None = None
-    if DESIGNED in controllers:
+    if DESIGNED in controllers or PREDICTING in controllers:
         try:
             ds = run_bench(params, BenchSettings(seed=index))              # the bench
             models = PlantModels.from_stages(identify_pressurize(ds),      # identification
                                              identify_depressurize(ds))
         except Exception as exc:  # noqa: BLE001 - recorded; the fixed controllers go on
-            errors[DESIGNED] = f"identification failed: {_error_text(exc)}"
+            for name in (DESIGNED, PREDICTING):
+                if name in controllers:
+                    errors[name] = f"identification failed: {_error_text(exc)}"
     built = _controllers(params, models, controllers, errors)              # the design
     t90_full = {fm.key: full_pwm_time_s(params, 0.9 * fm.t90_target_mpa)
                 for fm in mans if fm.t90_target_mpa is not None}
