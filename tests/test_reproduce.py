@@ -54,7 +54,7 @@ def test_results_hold_every_experiment_and_its_claims(quick_run: Path) -> None:
     assert results["quick"] is True and results["ehb_version"] == __version__
     assert list(results["experiments"]) == list(reproduce.EXPERIMENTS)
     assert set(reproduce.EXPERIMENTS) == {"suite", "5", "10", "13", "16", "18", "20", "21",
-                                          "22", "24"}
+                                          "22", "24", "family"}
     assert all("error" not in e for e in results["experiments"].values())
     # the flat list is each experiment's claims in order, tagged with its figure
     claims = results["claims"]

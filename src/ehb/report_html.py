@@ -100,8 +100,12 @@ def _models_table(entry: dict[str, Any]) -> str:
 
 def _values_table(values: dict[str, Any]) -> str:
     rows = []
+    pre = ""
     for k, v in values.items():
         if k in ("pressurize", "depressurize", "paper_eq17", "paper_eq18"):
+            continue
+        if k == "table" and isinstance(v, str):        # a text table, shown as it is
+            pre = f"<pre>{html.escape(v)}</pre>"
             continue
         if isinstance(v, dict) and v and all(isinstance(x, dict) for x in v.values()):
             for kk, vv in v.items():
@@ -114,7 +118,8 @@ def _values_table(values: dict[str, Any]) -> str:
             rows.append((k, _fmt(v)))
     body = "".join(f"<tr><td>{html.escape(a)}</td><td>{html.escape(b)}</td></tr>"
                    for a, b in rows)
-    return f"<details><summary>measured numbers</summary><table>{body}</table></details>"
+    return (f"{pre}<details><summary>measured numbers</summary><table>{body}</table>"
+            "</details>")
 
 
 def write_report(out: Path, results: dict[str, Any]) -> Path:

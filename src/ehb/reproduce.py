@@ -4,7 +4,9 @@
 * the paper's identification figures (5-8, ``ehb.experiments.ident_figures``),
   pedal figures (10-16, 24-27, ``ehb.experiments.pedal_figures``)
   and controller figures (18-23, ``ehb.experiments.gpc_figures``), each with
-  its claims judged from the run.
+  its claims judged from the run;
+* ``family``: the family benchmark on a few held-out plant variants
+  (``ehb.experiments.family_figure``; ``bench/family.py`` runs 50).
 
 Everything measured goes to ``results.json``: per experiment its numbers and
 files, and a flat list of claims with the paper's statement, the measured value
@@ -23,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ehb import __version__
-from ehb.experiments import gpc_figures, ident_figures, pedal_figures
+from ehb.experiments import family_figure, gpc_figures, ident_figures, pedal_figures
 from ehb.experiments.claims import Experiment
 from ehb.io import write_csv, write_json
 from ehb.params import PlantParams
@@ -57,7 +59,8 @@ def suite(params: PlantParams, out: Path, quick: bool = False) -> Experiment:
 
 
 EXPERIMENTS: dict[str, Callable[[PlantParams, Path, bool], Experiment]] = {
-    "suite": suite, **ident_figures.FIGURES, **pedal_figures.FIGURES, **gpc_figures.FIGURES}
+    "suite": suite, **ident_figures.FIGURES, **pedal_figures.FIGURES, **gpc_figures.FIGURES,
+    **family_figure.FIGURES}
 EXPERIMENTS = dict(sorted(EXPERIMENTS.items(), key=lambda kv: (kv[0] != "suite",
                                                                len(kv[0]), kv[0])))
 ALIASES = {**ident_figures.ALIASES, **pedal_figures.ALIASES, **gpc_figures.ALIASES}

@@ -252,8 +252,8 @@ class _Evaluator:
                 row.append(run_cost(m, r.y, r.motor_pwm, r.valve_pwm, self.ts, t90f))
             scores.append(row)
             per_model.append(float(np.mean([s.cost for s in row])))
-        w = self.worst_share
-        cost = (1.0 - w) * float(np.mean(per_model)) + w * max(per_model)
+        share = self.worst_share
+        cost = (1.0 - share) * float(np.mean(per_model)) + share * max(per_model)
         return Candidate(motor, valve, cost, tuple(per_model), _summary(scores[:1]),
                          _summary(scores))
 

@@ -100,9 +100,10 @@ def format_table(table: Table, per_maneuver: bool = False,
                  maneuvers: Sequence[FamilyManeuver] | None = None) -> str:
     """The table as text: one row per controller and group (or maneuver), p50/p95/max."""
     w = 18
-    head1 = f"{'controller':18s} {'maneuvers':18s}" + "".join(
+    wc = max([18, *(len(c) for c in CONTROLLERS if c in table)])    # the controller column
+    head1 = f"{'controller':{wc}s} {'maneuvers':18s}" + "".join(
         f" | {METRIC_HEADS[m]:^{w}s}" for m in METRICS)
-    head2 = f"{'':18s} {'':18s}" + "".join(
+    head2 = f"{'':{wc}s} {'':18s}" + "".join(
         f" | {'p50':>6s}{'p95':>6s}{'max':>6s}" for _ in METRICS)
     lines = [head1, head2, "-" * len(head1)]
     last = None
@@ -113,7 +114,7 @@ def format_table(table: Table, per_maneuver: bool = False,
         last = name
         cells = "".join(f" | {fmt(s.p50):>6s}{fmt(s.p95):>6s}{fmt(s.max):>6s}"
                         for s in (stats[m] for m in METRICS))
-        lines.append(f"{label:18s} {what:18s}{cells}")
+        lines.append(f"{label:{wc}s} {what:18s}{cells}")
     return "\n".join(lines)
 
 
