@@ -44,7 +44,11 @@ def test_every_figure_exists_and_is_a_png(quick_run: Path) -> None:
     files = [f for e in results["experiments"].values() for f in e["files"]]
     for n in (5, 6, 7, 8, 10, 11, 13, 14, 15, 16, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27):
         assert f"fig{n}.png" in files
+    assert "family.png" in files and "family-table.txt" in files
     for f in files:
+        if not f.endswith(".png"):
+            assert (quick_run / f).stat().st_size > 0, f
+            continue
         w, h = _png_size(quick_run / f)
         assert w > 300 and h > 200
 

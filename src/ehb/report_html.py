@@ -18,6 +18,10 @@ from ehb.io import write_text
 PAPER_SAYS = {
     "suite": "Not a figure of the paper: every maneuver with PID, PID with dead zone and "
              "GPC with dead zone, as a baseline for the figures below.",
+    "family": "Not a figure of the paper: the paper's workflow (bench record, "
+              "identification, GPC design, run) on units it was not designed on, held-out "
+              "variants of the 'wide' plant family, against the GPC as shipped, the PID and a "
+              "full-power relay (bench/family.py runs 50 variants; docs/family-bench.md).",
     "5": "Figures 5-8: PWM below about 0.3 moves no fluid; the valve has a dead zone and a "
          "saturation; delays about 0.05 s (pressurising) and 0.03 s (releasing); eq 17 "
          "A = 1 - 1.842 z^-1 + 0.8452 z^-2, B = 0.0466 + 0.0441 z^-1 at 10 ms; eq 18 "
