@@ -210,3 +210,17 @@ def test_simulate_fault_flag_runs_and_refuses_bad_specs(capsys) -> None:
     assert faulty["t90_s"] > healthy["t90_s"] + 0.3
     assert main(["simulate", "--fault", "sensor-offset@x"]) == 2
     assert "not a number of seconds" in capsys.readouterr().err
+
+
+def test_fallback_pressure_trace_is_the_lagged_master_cylinder() -> None:
+    """A force held from t = 0: p(t) = p_mc (1 - exp(-t/tau)), the exact solution of the
+    first-order lag behind the lines (docs/model.md §22), sampled at the trace's steps."""
+    from ehb.faults.fallback import MasterCylinder, fallback_pressure_mpa
+
+    mc = MasterCylinder()
+    t = np.arange(0.0, 0.3, 1e-3)
+    p = fallback_pressure_mpa(t, np.full(t.size, 500.0))
+    expect = mc.pressure_mpa(500.0) * (1.0 - np.exp(-t / mc.lag_s()))
+    np.testing.assert_allclose(p, expect, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="1-D arrays of one length"):
+        fallback_pressure_mpa(t, np.zeros(3))

@@ -200,6 +200,11 @@ def test_fig16_brake_assist_overtakes_the_ehb_then_the_booster(tmp_path,
     for name in ("pedal-fast-apply", "pedal-panic-apply"):
         assert (stop[f"{name} EHB + BA"]["stopping_distance_m"]
                 < stop[f"{name} EHB"]["stopping_distance_m"])
+        # in the hydraulic fallback the same driver's force (266 N at 18 mm on the PFS)
+        # on the unboosted master cylinder gives 2.13 MPa: the car still stops, far later
+        fb = stop[f"{name} fallback"]
+        assert fb["stopping_distance_m"] > 2.0 * stop[f"{name} EHB"]["stopping_distance_m"]
+        assert 1.5 < fb["mean_fully_developed_decel_m_s2"] < 4.0
 
 
 def test_fig24_slow_pedal_gpc_dz_against_pid(tmp_path, params: PlantParams) -> None:

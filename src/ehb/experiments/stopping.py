@@ -1,9 +1,10 @@
 """The report's stopping figure: the pedal maneuvers' pressures braking a car (ehb.vehicle).
 
-Each fast-apply run of Figure 16 (without and with brake assist, and the vacuum
-booster's pressure on the same pedal) brakes the laden mid-size car of
-``ehb.vehicle.VehicleParams`` from 100 km/h on dry asphalt, without ABS; the
-metrics are timed from the pedal's first movement.
+Each fast-apply run of Figure 16 (without and with brake assist, the vacuum
+booster's pressure on the same pedal, and the hydraulic fallback: the same
+driver's force on the master cylinder when the unit is off, docs/model.md §22)
+brakes the laden mid-size car of ``ehb.vehicle.VehicleParams`` from 100 km/h on
+dry asphalt, without ABS; the metrics are timed from the pedal's first movement.
 """
 
 from __future__ import annotations
@@ -14,7 +15,11 @@ import numpy as np
 
 
 def stopping_figure(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
-    """Stopping from 100 km/h on dry asphalt: each maneuver with and without BA, and the VBB."""
+    """Stopping from 100 km/h on dry asphalt: each maneuver with and without BA, the VBB
+    and the hydraulic fallback (the driver's force on the PFS, eq 19, on the master
+    cylinder instead)."""
+    from ehb.faults.fallback import fallback_pressure_mpa
+    from ehb.pedal.pfs import PFSParams
     from ehb.plot import plt
     from ehb.sim.stopping import DEFAULT_SPEED_KM_H, brake_onset_s
     from ehb.vehicle import VehicleParams, simulate_stop, stopping_metrics
@@ -26,8 +31,12 @@ def stopping_figure(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
     styles = {"pedal-fast-apply": "-", "pedal-panic-apply": "--"}
     for name, r in runs.items():
         onset = brake_onset_s(r["no_ba"])
-        traces = {"VBB": r["vbb"], "EHB": r["no_ba"].pressure, "EHB + BA": r["with_ba"].pressure}
-        for label, color in (("VBB", "b"), ("EHB", "g"), ("EHB + BA", "r")):
+        pedal = r["no_ba"].pedal
+        force = PFSParams().force(pedal.travel_true_mm)
+        traces = {"VBB": r["vbb"], "EHB": r["no_ba"].pressure, "EHB + BA": r["with_ba"].pressure,
+                  "fallback": fallback_pressure_mpa(r["no_ba"].t, force)}
+        for label, color in (("VBB", "b"), ("EHB", "g"), ("EHB + BA", "r"),
+                             ("fallback", "0.45")):
             run = simulate_stop(r["no_ba"].t, traces[label], v0, veh)
             values[f"{name} {label}"] = stopping_metrics(run, onset)
             x0 = float(np.interp(onset, run.t, run.distance_m))

@@ -162,3 +162,27 @@ def fallback_table(forces_n: tuple[float, ...] = (300.0, 500.0),
                      "normal_pressure_mpa": normal_pressure_mpa(F),
                      "normal_pedal_travel_mm": pfs_travel_mm(F)})
     return rows
+
+
+def fallback_pressure_mpa(t_s: np.ndarray, force_n: np.ndarray,
+                          params: PlantParams | None = None,
+                          cylinder: MasterCylinder | None = None) -> np.ndarray:
+    """Wheel pressure (MPa) over time in fallback, for the pedal force ``force_n`` (N) at ``t_s``.
+
+    The master cylinder's static pressure for each force, behind the lines'
+    first-order lag ``tau`` (``MasterCylinder.lag_s``), exact for a force held
+    over each step: ``p(k+1) = p(k) + (1 - exp(-dt/tau)) (p_mc(k) - p(k))``,
+    from ``p(0) = 0`` (what ``FaultyPlant`` does tick by tick).
+    """
+    mc = cylinder if cylinder is not None else MasterCylinder()
+    t = np.asarray(t_s, dtype=float)
+    f = np.asarray(force_n, dtype=float)
+    if t.shape != f.shape or t.ndim != 1:
+        raise ValueError("t_s and force_n must be 1-D arrays of one length")
+    tau = mc.lag_s(params)
+    p_mc = np.array([mc.pressure_mpa(float(x), params) for x in f])
+    p = np.zeros(t.size)
+    for k in range(t.size - 1):
+        a = 1.0 - math.exp(-(t[k + 1] - t[k]) / tau)
+        p[k + 1] = p[k] + a * (p_mc[k] - p[k])
+    return p
