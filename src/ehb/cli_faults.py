@@ -55,6 +55,8 @@ def table(out: dict[str, Any]) -> str:
     lines.append(f"late or missed: {', '.join(t['late_or_missed']) or 'none'}")
     lines.append(f"not in the safe state within {t['safe_within_s'] * 1e3:g} ms of detection: "
                  f"{', '.join(t['not_safe_in_time']) or 'none'}")
+    lines.append(f"left below the fallback's pressure by more than "
+                 f"{t['below_fallback_tol_mpa']:g} MPa: {', '.join(t['below_fallback']) or 'none'}")
     return "\n".join(lines) + "\n"
 
 

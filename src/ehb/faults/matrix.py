@@ -16,7 +16,15 @@ the fallback. ``max_pressure_error_mpa`` is the largest difference of the wheel
 pressure from the same run without the fault, from the injection until the
 fallback (or the end): what the fault did before the fallback took over;
 ``fallback_pressure_mpa`` the wheel pressure at the end of the run, in
-fallback, under the driver's pedal force.
+fallback, under the driver's pedal force. ``below_fallback_mpa`` is the
+largest shortfall of the wheel pressure, from the injection on, below what the
+driver is owed: the hydraulic fallback's pressure for the driver's force at
+that time (``fallback.fallback_pressure_mpa``: the master cylinder behind the
+lines' lag), or the fault-free by-wire run's where that is lower (during a
+fast apply the pump's dead time keeps the by-wire pressure below the master
+cylinder's for a moment, with or without a fault). ``below_fallback_s`` is how
+long it is short by more than ``BELOW_FALLBACK_TOL_MPA``. The target: no fault
+leaves the driver with less than the fallback.
 """
 
 from __future__ import annotations
@@ -29,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from ehb.faults.fallback import force_for_reference_n
+from ehb.faults.fallback import fallback_pressure_mpa, force_for_reference_n
 from ehb.faults.monitor import WINDOW, MonitorSettings, Supervisor
 from ehb.faults.plant import FaultyPlant
 from ehb.faults.spec import KINDS, Fault
@@ -97,6 +105,7 @@ class CaseRun:
     detector: str | None
     t_safe_s: float | None
     t_fallback_s: float | None
+    driver_force_n: Callable[[float], float] = lambda t: 0.0
 
 
 def run_case(fault: Fault | None, maneuver: Maneuver, params: PlantParams | None = None,
@@ -123,7 +132,8 @@ def run_case(fault: Fault | None, maneuver: Maneuver, params: PlantParams | None
         t_det, who = plant.unit_safe_tick * dt, "watchdog"
     return CaseRun(result, fault, t_obs, t_det, who,
                    None if plant.safe_tick is None else plant.safe_tick * dt,
-                   None if plant.fallback_tick is None else plant.fallback_tick * dt)
+                   None if plant.fallback_tick is None else plant.fallback_tick * dt,
+                   plant.pedal_force_n or (lambda t: 0.0))
 
 
 def fault_time(kind: str, maneuver_name: str) -> float:
@@ -149,6 +159,13 @@ def case_row(run: CaseRun, nominal: SimResult) -> dict[str, Any]:
                                             "before the run ended")
     elif t_det is None:
         reason = "observable, but no detector fired (see docs/faults.md)"
+    force = np.array([run.driver_force_n(float(t)) for t in r.t])
+    owed = np.minimum(fallback_pressure_mpa(r.t, force), nominal.pressure)
+    short = owed - r.pressure
+    after = r.t >= f.t_s
+    below = float(max(short[after].max(), 0.0)) if np.any(after) else 0.0
+    below_s = float(np.count_nonzero(short[after] > BELOW_FALLBACK_TOL_MPA)
+                    * (r.t[1] - r.t[0])) if r.t.size > 1 else 0.0
     return {
         "fault": f.spec, "kind": f.kind, "maneuver": r.maneuver,
         "detected": t_det is not None, "detector": run.detector,
@@ -163,6 +180,8 @@ def case_row(run: CaseRun, nominal: SimResult) -> dict[str, Any]:
         "fallback_pressure_mpa": (round(float(r.pressure[-1]), 4)
                                   if run.t_fallback_s is not None else None),
         "not_detectable_reason": reason,
+        "below_fallback_mpa": round(below, 4),
+        "below_fallback_s": round(below_s, 6),
     }
 
 
@@ -203,6 +222,9 @@ def fault_matrix(params: PlantParams | None = None, quick: bool = False,
 #: the issue's targets: detection within 3 control periods, safe within 1 more
 DETECT_WITHIN_S = 0.03
 SAFE_WITHIN_S = 0.01
+#: a shortfall below the fallback's pressure counts above this (MPa): five sigmas of
+#: the default sensor's noise, what the by-wire loop's own ripple can be
+BELOW_FALLBACK_TOL_MPA = 0.1
 
 
 def targets(cases: list[dict[str, Any]], false_alarms: int) -> dict[str, Any]:
@@ -213,8 +235,11 @@ def targets(cases: list[dict[str, Any]], false_alarms: int) -> dict[str, Any]:
     slow = [c["fault"] + " " + c["maneuver"] for c in detectable
             if c["detected"] and (c["safe_time_s"] is None
                                   or c["safe_time_s"] > SAFE_WITHIN_S + 1e-9)]
+    short = [c["fault"] + " " + c["maneuver"] for c in cases
+             if c.get("below_fallback_mpa", 0.0) > BELOW_FALLBACK_TOL_MPA]
     return {"detect_within_s": DETECT_WITHIN_S, "safe_within_s": SAFE_WITHIN_S,
             "observable_cases": len(detectable),
             "detected_in_time": len(detectable) - len(late), "late_or_missed": late,
             "not_safe_in_time": slow, "false_alarms": false_alarms,
-            "all_met": not late and not slow and false_alarms == 0}
+            "below_fallback": short, "below_fallback_tol_mpa": BELOW_FALLBACK_TOL_MPA,
+            "all_met": not late and not slow and false_alarms == 0 and not short}
