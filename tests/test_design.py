@@ -287,3 +287,33 @@ def test_worst_share_weights_the_worst_member(models) -> None:
             assert c.cost == pytest.approx(expect)
     with pytest.raises(ValueError, match="worst_share"):
         design(models, motor_grid=grid, valve_grid=[VALVE_GPC], worst_share=1.5)
+
+
+def test_a_predicting_design_travels_in_the_controller_file(models, model_toml: Path,
+                                                            tmp_path: Path, capsys) -> None:
+    """``ehb design --predict``: the file gets a [prediction] table, read back exactly, and
+    ``ehb simulate --models --design`` runs the designed pair with that prediction (the
+    numbers of the same controller built in memory)."""
+    from ehb.control.prediction import PredictionSettings
+    from ehb.sim import compute_metrics
+
+    out = tmp_path / "cp.toml"
+    assert main(["design", str(model_toml), "--out", str(out), "--predict", "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["prediction"] == {"window": 5, "lead_s": 0.06, "max_rate_mpa_s": 60.0,
+                                 "horizon_s": 0.15}
+    d = load_design(out)
+    assert d.prediction == PredictionSettings()
+    assert "[prediction]" in out.read_text()
+    assert main(["simulate", "--models", str(model_toml), "--design", str(out), "--maneuver",
+                 "sine", "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    res = design(models, prediction=PredictionSettings())
+    assert res.controller().name == "gpc-dz+pred"
+    sine = make_maneuver("sine")
+    mine = compute_metrics(simulate(sine, res.controller(), PlantParams()), sine).to_dict()
+    assert {k: sim[k] for k in mine} == json.loads(json.dumps(mine))
+    text = out.read_text().replace("horizon_s = 0.15", "horizon_s = -1.0")
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(DesignFileError, match=r"\[prediction\] horizon_s must lie in"):
+        load_design(tmp_path / "bad.toml")

@@ -23,6 +23,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ehb.cli_common import (
     RCP_PLANT_RUN_S,
@@ -69,6 +70,8 @@ from ehb.sim.metrics import compute_metrics
 from ehb.sim.model_file import DEFAULT_MODEL_CONTROLLER, controller_from_models
 from ehb.sim.stopping import DEFAULT_SPEED_KM_H
 
+if TYPE_CHECKING:
+    from ehb.design.file import ControllerDesign
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from ehb.cli_identify import cmd_identify as run
@@ -89,7 +92,7 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             faults: Sequence[str] = (),
             plant: PlantLike | None = None,
             valve_gpc: GPCSettings | None = None,
-            predict: bool = False) -> tuple[SimResult, dict[str, object]]:
+            predict: bool | PredictionSettings = False) -> tuple[SimResult, dict[str, object]]:
     """Simulate one controller through one maneuver; the result and its metrics.
 
     ``faults`` (``KIND@T_S[:ARG]`` specs, docs/faults.md) run the plant with those faults.
@@ -97,7 +100,9 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
 
     ``models`` (from a model file) gives the GPC controllers their models
     instead of an identification of ``params``' plant; ``valve_gpc`` (from a
-    controller file, with ``motor_gpc``) the valve channel's settings. Step maneuvers also
+    controller file, with ``motor_gpc``) the valve channel's settings;
+    ``predict`` (``--predict``, or a controller file's settings) has the GPCs
+    predict the reference from its rate. Step maneuvers also
     report ``t90_optimal_s``: the t90 of the full-motor run on the same plant
     (the physical limit).
     """
@@ -105,7 +110,8 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
     if predict and preview:
         raise ValueError("give either --preview (the future reference, known) or --predict "
                          "(predicted from its rate), not both")
-    prediction = PredictionSettings() if predict else None
+    prediction = (predict if isinstance(predict, PredictionSettings)
+                  else PredictionSettings() if predict else None)
     if models is not None:
         controller = controller_from_models(controller_name, models, dead_zone=dead_zone,
                                             motor_gpc=motor_gpc,
@@ -141,6 +147,13 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             metrics["t90_optimal_s"] = None
             metrics["t90_optimal_reason"] = str(exc)
     return result, metrics
+
+
+def _prediction_arg(flag: bool, design: ControllerDesign | None) -> bool | PredictionSettings:
+    """``--predict``, or a controller file's prediction settings."""
+    if design is not None and design.prediction is not None:
+        return design.prediction
+    return flag
 
 
 def write_run(out: Path, result: SimResult, metrics: dict[str, object]) -> list[Path]:
@@ -180,7 +193,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             result, metrics = run_one(maneuver, controller, params, args.seed, args.dead_zone,
                                       motor_gpc, args.preview, args.brake_assist,
                                       models, args.fault or (), plant=plant_fmu,
-                                      valve_gpc=valve_gpc, predict=args.predict)
+                                      valve_gpc=valve_gpc,
+                                      predict=_prediction_arg(args.predict, design))
         if args.vehicle:
             from ehb.sim.stopping import vehicle_metrics
             from ehb.vehicle import VehicleParams

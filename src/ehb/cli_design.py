@@ -12,6 +12,7 @@ the ranked candidates and writes the best as a controller file for
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -63,6 +64,9 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
                     help="seed of the design runs' sensor noise (default %(default)s)")
     ds.add_argument("--top", type=int, default=TOP, metavar="K",
                     help="candidates printed (default %(default)s)")
+    ds.add_argument("--predict", action="store_true",
+                    help="the designed controller predicts the reference from its own rate "
+                         "(no preview; the file gets a [prediction] table)")
     ds.add_argument("--json", action="store_true",
                     help="print the design (chosen settings, every candidate) as one JSON object")
     ds.add_argument("--quiet", action="store_true", help="no progress line")
@@ -102,6 +106,8 @@ def design_json(result: DesignResult, model_path: str, sha: str, out: str | None
         "uncertainty": [p.name for p in result.uncertainty],
         "maneuvers": [m.name for m in result.maneuvers],
         "noise_mpa": result.noise_mpa,
+        "prediction": (None if result.prediction is None
+                       else dataclasses.asdict(result.prediction)),
         "cost_weights": {"t90_ratio": 1.0, "overshoot_pct": W_OVERSHOOT, "rms_mpa": W_RMS,
                          "motor_starts": W_STARTS, "valve_switches": W_SWITCHES,
                          "effort_s": W_EFFORT, "worst_share": W_WORST},
@@ -138,8 +144,11 @@ def cmd_design(args: argparse.Namespace) -> int:
             print(f"\rdesign: {done}/{total} candidates", end="", file=sys.stderr, flush=True)
 
     try:
+        from ehb.control.prediction import PredictionSettings
+
         result = design(models, np_=args.np, nu=args.nu, gamma=args.gamma, noise_mpa=args.noise,
-                        seed=args.seed, progress=progress)
+                        seed=args.seed, progress=progress,
+                        prediction=PredictionSettings() if args.predict else None)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if not args.quiet and not args.json and sys.stderr.isatty():

@@ -44,7 +44,8 @@ def _controller(args: argparse.Namespace, params: PlantParams) -> Controller:
         if models is None:
             return make_controller(args.controller, params)
         return controller_from_models(args.controller or DEFAULT_MODEL_CONTROLLER, models,
-                                      motor_gpc=motor_gpc, valve_gpc=valve_gpc)
+                                      motor_gpc=motor_gpc, valve_gpc=valve_gpc,
+                                      prediction=design.prediction if design else None)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 

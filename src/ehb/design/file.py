@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ehb import __version__
 from ehb.control.gpc import GPCSettings
+from ehb.control.prediction import PredictionSettings
 from ehb.design.search import DesignResult
 from ehb.ident.modelfile import ModelFileError, _f, _Reader, _s
 from ehb.io import write_text
@@ -39,7 +40,8 @@ class ControllerDesign:
     """A controller file's content.
 
     ``motor``/``valve`` the GPC channels' settings, ``model_sha256`` the
-    model file designed on, ``cost`` the design cost (``ehb design``).
+    model file designed on, ``cost`` the design cost (``ehb design``),
+    ``prediction`` the reference prediction (``ehb design --predict``) or None.
     """
 
     motor: GPCSettings
@@ -50,13 +52,14 @@ class ControllerDesign:
     controller: str = CONTROLLER
     date: str = ""
     ehb_version: str = __version__
+    prediction: PredictionSettings | None = None
 
 
 def design_of(result: DesignResult, model_file: str, model_sha256: str) -> ControllerDesign:
     """The controller file's content for a design result."""
     now = datetime.now(UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z")
     return ControllerDesign(result.motor, result.valve, model_file, model_sha256,
-                            result.best.cost, CONTROLLER, now, __version__)
+                            result.best.cost, CONTROLLER, now, __version__, result.prediction)
 
 
 def _channel_toml(name: str, s: GPCSettings, what: str) -> list[str]:
@@ -92,6 +95,16 @@ def design_toml(d: ControllerDesign) -> str:
              "",
              *_channel_toml("valve", d.valve, "the depressurising channel (valve 6), on eq 18's "
                                               "log model")]
+    if d.prediction is not None:
+        p = d.prediction
+        lines += ["", "[prediction]",
+                  "# the reference predicted from its own rate (docs/model.md, reference "
+                  "prediction)",
+                  f"window = {p.window}  # first differences the rate's median is taken of",
+                  f"lead_s = {_f(p.lead_s)}  # the dead zone judges the reference this far "
+                  "ahead, s",
+                  f"max_rate_mpa_s = {_f(p.max_rate_mpa_s)}  # the rate is clipped to this",
+                  f"horizon_s = {_f(p.horizon_s)}  # the GPC extrapolates the ramp this far, s"]
     return "\n".join(lines) + "\n"
 
 
@@ -167,7 +180,8 @@ def load_design(path: str | Path) -> ControllerDesign:
     if top.integer("format_version") != FORMAT_VERSION:
         raise DesignFileError(f"{path}: format_version = {data['format_version']} is not "
                               f"{FORMAT_VERSION}, the version this ehb reads")
-    top.unknown({"format", "format_version", "controller", "design", "motor", "valve"})
+    top.unknown({"format", "format_version", "controller", "design", "motor", "valve",
+                 "prediction"})
     if top.string("controller") != CONTROLLER:
         raise DesignFileError(f"{path}: controller = {data['controller']!r}; ehb design "
                               f"writes {CONTROLLER!r} files only")
@@ -180,9 +194,22 @@ def load_design(path: str | Path) -> ControllerDesign:
     cost = dr.number("cost")
     if not math.isfinite(cost):
         raise DesignFileError(f"{path}: design.cost must be finite")
+    prediction = _prediction(top.sub("prediction")) if "prediction" in data else None
     return ControllerDesign(_channel(top.sub("motor")), _channel(top.sub("valve")),
                             dr.string("model_file"), sha, cost, CONTROLLER, dr.string("date"),
-                            dr.string("ehb_version"))
+                            dr.string("ehb_version"), prediction)
+
+
+def _prediction(r: _DReader) -> PredictionSettings:
+    r.unknown({"window", "lead_s", "max_rate_mpa_s", "horizon_s"})
+    try:
+        return PredictionSettings(window=r.integer("window", 1), lead_s=r.number("lead_s"),
+                                  max_rate_mpa_s=r.number("max_rate_mpa_s"),
+                                  horizon_s=r.number("horizon_s"))
+    except ValueError as exc:
+        if isinstance(exc, ModelFileError):
+            raise
+        raise DesignFileError(f"{r.path}: [{r.where}] {exc}") from None
 
 
 def check_pair(design: ControllerDesign, design_path: str | Path, model_sha256: str,

@@ -34,6 +34,7 @@ import numpy as np
 
 from ehb.control.compiled import pack_controller
 from ehb.control.gpc import GPCSettings
+from ehb.control.prediction import PredictionSettings
 from ehb.control.split import MotorValveController
 from ehb.design.surrogate import (
     NOISE_MPA,
@@ -194,7 +195,9 @@ class DesignResult:
     """What ``ehb design`` found for one set of models.
 
     ``ranked``: every candidate tried, best first; ``motor``/``valve`` the
-    chosen settings (the first's).
+    chosen settings (the first's); ``prediction`` the reference prediction the
+    controller adds (``ehb design --predict``; the search ranks the settings
+    without it).
     """
 
     models: PlantModels
@@ -203,6 +206,7 @@ class DesignResult:
     maneuvers: tuple[DesignManeuver, ...]
     noise_mpa: float
     fixed: dict[str, float] = field(default_factory=dict)
+    prediction: PredictionSettings | None = None
 
     @property
     def best(self) -> Candidate:
@@ -217,8 +221,9 @@ class DesignResult:
         return self.best.valve
 
     def controller(self) -> MotorValveController:
-        """``gpc-dz`` on the models with the chosen settings."""
-        return gpc_from_models(self.models, dead_zone=True, motor=self.motor, valve=self.valve)
+        """``gpc-dz`` on the models with the chosen settings (and the prediction, if any)."""
+        return gpc_from_models(self.models, dead_zone=True, motor=self.motor, valve=self.valve,
+                               prediction=self.prediction)
 
 
 class _Evaluator:
@@ -300,7 +305,8 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
            motor_grid: list[GPCSettings] | None = None,
            valve_grid: list[GPCSettings] | None = None,
            progress: Callable[[int, int], None] | None = None,
-           worst_share: float = W_WORST) -> DesignResult:
+           worst_share: float = W_WORST,
+           prediction: PredictionSettings | None = None) -> DesignResult:
     """Tune the ``gpc-dz`` pair for ``models`` (module notes).
 
     Parameters
@@ -322,6 +328,9 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     worst_share : float
         Share of the worst uncertainty member in a candidate's cost, in [0, 1]
         (the rest: the mean over the set).
+    prediction : PredictionSettings, optional
+        The reference prediction the designed controller adds
+        (``ehb.control.prediction``); the candidates are ranked without it.
 
     Returns
     -------
@@ -357,4 +366,4 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
         if progress is not None:
             progress(done, total)
     ranked = tuple(sorted(tried.values(), key=lambda c: c.cost))
-    return DesignResult(models, ranked, uncertainty, ev.maneuvers, noise_mpa, fixed)
+    return DesignResult(models, ranked, uncertainty, ev.maneuvers, noise_mpa, fixed, prediction)

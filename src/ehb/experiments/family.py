@@ -36,7 +36,7 @@ import math
 import multiprocessing
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -120,8 +120,7 @@ def designed_controllers(models: PlantModels) -> tuple[Controller, Controller]:
     from ehb.design import design
 
     d = design(models)
-    return d.controller(), gpc_from_models(models, dead_zone=True, motor=d.motor,
-                                           valve=d.valve, prediction=PredictionSettings())
+    return d.controller(), replace(d, prediction=PredictionSettings()).controller()
 
 
 def _simulate(fm: FamilyManeuver, controller: Controller, params: PlantParams, plant: Plant,

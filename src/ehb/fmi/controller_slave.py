@@ -96,15 +96,15 @@ class EhbController(Fmi2Slave):
         if (res / MODELS_FILE).is_file():               # exported with --models [--design]
             from ehb.sim.model_file import controller_from_models, load_plant_models
 
-            motor = valve = None
+            motor = valve = prediction = None
             if (res / DESIGN_FILE).is_file():
                 from ehb.design.file import load_design
 
                 d = load_design(res / DESIGN_FILE)
-                motor, valve = d.motor, d.valve
+                motor, valve, prediction = d.motor, d.valve, d.prediction
             ctrl = controller_from_models(self.controller_name,
                                           load_plant_models(res / MODELS_FILE),
-                                          motor_gpc=motor, valve_gpc=valve)
+                                          motor_gpc=motor, valve_gpc=valve, prediction=prediction)
         else:
             ctrl = make_controller(self.controller_name, params)
         if self.with_brake_assist:
