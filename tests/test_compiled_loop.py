@@ -128,3 +128,18 @@ def test_hold_scan_compiled_equals_the_plain_scan() -> None:
         for min_len, tol in [(300, 0.03), (2, 0.0), (50, 0.1)]:
             np.testing.assert_array_equal(metrics._hold_ends_fn(ref, min_len, tol),
                                           metrics._hold_ends(ref, min_len, tol))
+
+
+@pytest.mark.parametrize("maneuver", ALL_MANEUVERS)
+@pytest.mark.parametrize("nu", [1, 2])
+def test_reference_prediction_compiled_equals_python(maneuver: str, nu: int,
+                                                     params: PlantParams) -> None:
+    """gpc-dz with ``--predict`` (ehb.control.prediction): the twin's median rate, lead
+    and ramp term give the Python loop's commands on every maneuver, on both QP paths."""
+    from ehb.control.prediction import PredictionSettings
+
+    settings = replace(MOTOR_GPC, Nu=nu, Np=10) if nu == 2 else None
+    ctrl = make_controller("gpc-dz", params, motor_gpc=settings,
+                           prediction=PredictionSettings(window=5 if nu == 1 else 3))
+    m = make_maneuver(maneuver)
+    assert_same_run(simulate(m, ctrl, params, seed=5), simulate_compiled(m, ctrl, params, seed=5))

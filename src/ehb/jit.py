@@ -27,3 +27,43 @@ def jitable(fn: _F) -> _F:
     except ImportError:  # pragma: no cover - numba is a dependency
         return fn
     return register_jitable(fn)
+
+
+def njit_cached(fn: _F, depends: tuple[str, ...] = (), **options: Any) -> _F:
+    """``numba.njit(cache=True, **options)(fn)``, its cache dropped when a dependency changed.
+
+    numba's on-disk cache is keyed on the source file of ``fn`` alone: a
+    ``jitable`` twin it compiles in from another module (``depends``, module
+    names) can change and the stale machine code would still be loaded. Here a
+    digest of ``fn``'s module and of ``depends`` is kept beside numba's cache
+    files (``__pycache__/<module>.<function>.deps``); when it differs, this
+    function's cache files are removed before numba looks for them. Where
+    ``__pycache__`` cannot be written numba keeps its cache elsewhere and an
+    install replaces every file at once, so nothing is done there.
+    """
+    import hashlib
+    import inspect
+    import sys
+    from pathlib import Path
+
+    import numba
+
+    digest = hashlib.sha256()
+    for name in (fn.__module__, *depends):
+        mod = sys.modules.get(name) or __import__(name, fromlist=["_"])
+        digest.update(Path(inspect.getfile(mod)).read_bytes())
+    src = Path(inspect.getfile(fn))
+    cache = src.parent / "__pycache__"
+    prefix = f"{src.stem}.{fn.__qualname__}"
+    stamp = cache / f"{prefix}.deps"
+    try:
+        if not stamp.is_file() or stamp.read_text() != digest.hexdigest():
+            for old in cache.glob(f"{prefix}-*.nb[ic]"):
+                old.unlink(missing_ok=True)
+            cache.mkdir(exist_ok=True)
+            tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
+            tmp.write_text(digest.hexdigest())
+            os.replace(tmp, stamp)
+    except OSError:       # a read-only install: numba's own locator applies
+        pass
+    return numba.njit(cache=True, **options)(fn)

@@ -13,7 +13,9 @@ that numba can compile it into a closed loop (``ehb.sim.compiled``):
 * :func:`gpc_step` is ``GPC.step`` on its closed-form path (``Nu <= 2``, no
   preview; ``control/gpc.py``): the T-filter of the past (``y_f = y/T``,
   ``Du_f = Du/T``), the hold start, the box QP of eq 37 in level coordinates
-  (:func:`box2` is ``qp.box2``).
+  (:func:`box2` is ``qp.box2``), the predicted ramp reference's term;
+* :func:`reference_rate` is ``ReferenceRate.update`` (``control/prediction.py``):
+  the median of the last differences of the reference, for ``--predict``.
 
 Nothing here is designed anew: :func:`pack_controller` reads every number
 from a built :class:`~ehb.control.split.MotorValveController` (its settings,
@@ -78,6 +80,8 @@ class Ch(IntEnum):
     H01 = 19
     H11 = 20
     NT = 21       # length of tt
+    PT0 = 22      # GPC: the predicted ramp's gradient row per unit rate (GPC._pt)
+    PT1 = 23
 
 
 N_CH = len(Ch)
@@ -91,6 +95,7 @@ class St(IntEnum):
     U_PREV = 1    # GPC: u(k-1); PID: the last measurement
     INTEGRAL = 2  # PID
     DERIV = 3     # PID: filtered derivative
+    RATE = 4      # GPC: the reference's rate (GPC.reference_rate), set by the split
 
 
 N_ST = len(St)
@@ -107,16 +112,30 @@ class Sp(IntEnum):
     CONFIRM = 5
     VALVE_EVERY = 6
     V_IDLE = 7
+    PRED = 8          # 1: the reference is predicted (ReferenceRate)
+    DT = 9            # the rate's sample time (the motor period), s
+    WINDOW = 10
+    LEAD = 11
+    MAX_RATE = 12
     # state (``ss``)
     K = 0
     UV = 1
     MODE = 2
     ASKS = 3
     ASKED = 4
+    R_LAST = 5        # ReferenceRate: the last reference
+    R_HAS = 6         # 1: there is a last reference
+    R_N = 7           # differences held
+    R_RATE = 8        # the rate estimate
+    R_DIFFS = 9       # the differences, oldest first (MAX_WINDOW slots)
 
 
-N_SF = 8
-N_SS = 5
+#: the longest window of ``PredictionSettings``
+MAX_WINDOW = 15
+#: where the differences start in ``ss`` (a plain int for the compiled twins)
+R_DIFFS0 = int(Sp.R_DIFFS)
+N_SF = 13
+N_SS = Sp.R_DIFFS + 2 * MAX_WINDOW      # the differences, then a scratch copy to sort
 
 
 @dataclass(frozen=True)
@@ -185,8 +204,10 @@ def _pack_gpc(g: GPC) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cf[Ch.NU] = s.Nu
     cf[Ch.NA1], cf[Ch.NB], cf[Ch.NT] = g._na1, g._nb, tt.size
     cf[Ch.PW0], cf[Ch.PU0], cf[Ch.H00] = g._pw[0], g._pu[0], g._hv[0][0]
+    cf[Ch.PT0] = g._pt[0]
     if s.Nu == 2:
         cf[Ch.PW1], cf[Ch.PU1] = g._pw[1], g._pu[1]
+        cf[Ch.PT1] = g._pt[1]
         cf[Ch.H01], cf[Ch.H11] = g._hv[0][1], g._hv[1][1]
     m = np.hstack([np.array(g._PG, dtype=float).reshape(s.Nu, g._na1),
                    np.array(g._PF2, dtype=float).reshape(s.Nu, g._nb)])
@@ -220,9 +241,6 @@ def pack_controller(controller: object) -> CompiledController:
     if type(controller) is not MotorValveController:
         raise ValueError(f"the compiled loop runs MotorValveController only, not "
                          f"{type(controller).__name__}; run it through ehb.sim.simulate")
-    if controller.prediction is not None:
-        raise ValueError("the compiled loop has no twin of the reference prediction; run "
-                         "the controller through ehb.sim.simulate")
     mcf, mm, mtt = _pack_channel(controller.motor)
     vcf, vm, vtt = _pack_channel(controller.valve)
     sup = controller.supervisor
@@ -233,6 +251,13 @@ def pack_controller(controller: object) -> CompiledController:
     sf[Sp.CONFIRM] = sup.confirm
     sf[Sp.VALVE_EVERY] = controller.valve_every
     sf[Sp.V_IDLE] = controller._v_idle
+    pred = controller.prediction
+    if pred is not None:
+        if pred.window > MAX_WINDOW:  # pragma: no cover - PredictionSettings checks it
+            raise ValueError(f"the compiled loop holds up to {MAX_WINDOW} differences")
+        sf[Sp.PRED], sf[Sp.DT] = 1.0, controller.dt_s
+        sf[Sp.WINDOW], sf[Sp.LEAD], sf[Sp.MAX_RATE] = (pred.window, pred.lead_s,
+                                                        pred.max_rate_mpa_s)
     mul, mvl = _map_tables(controller.motor_map)
     vul, vvl = _map_tables(controller.valve_map)
     return CompiledController(controller.name, controller.dt_s, mcf, mm, mtt, vcf, vm, vtt,
@@ -427,11 +452,21 @@ def gpc_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: float,
     r = _transform(cf, pressure_ref_mpa)
     fv0 = (py_sum_dot(m, 0, 0, h, 0, na1) + py_sum_dot(m, 0, na1, h, na1, nb)
            - r * cf[Ch.PW0] - up * cf[Ch.PU0])
+    # a predicted ramp reference (GPC._rate): d ln r/dt = rate/r on the log channel
+    rate = 0.0
+    if cs[St.RATE] != 0.0:
+        rate = cs[St.RATE]
+        if cf[Ch.LOG] != 0.0:
+            rate = rate / pmax(pressure_ref_mpa, cf[Ch.FLOOR])
+    if rate != 0.0:
+        fv0 -= rate * cf[Ch.PT0]
     if cf[Ch.NU] == 1.0:
         u = pmin(pmax(-fv0 / cf[Ch.H00], 0.0), 1.0)
     else:
         fv1 = (py_sum_dot(m, 1, 0, h, 0, na1) + py_sum_dot(m, 1, na1, h, na1, nb)
                - r * cf[Ch.PW1] - up * cf[Ch.PU1])
+        if rate != 0.0:
+            fv1 -= rate * cf[Ch.PT1]
         u = box2(cf[Ch.H00], cf[Ch.H01], cf[Ch.H11], fv0, fv1)[0]
     if nb:
         # Du_f(k) = Du(k) - t1 Du_f(k-1) - ...   (Du_f = Du/T)
@@ -482,20 +517,61 @@ def dead_zone_marginal(sf: Any, ref: float, meas: float) -> bool:
 
 
 @jitable
+def reference_rate(sf: Any, ss: Any, pressure_ref_mpa: float) -> float:
+    """``ReferenceRate.update``: the median of the last ``window`` differences, clipped."""
+    window = int(sf[Sp.WINDOW])
+    d0 = R_DIFFS0
+    n = int(ss[Sp.R_N])
+    if ss[Sp.R_HAS] != 0.0:
+        diff = (pressure_ref_mpa - ss[Sp.R_LAST]) / sf[Sp.DT]
+        if n == window:                       # drop the oldest (list.pop(0))
+            for i in range(n - 1):
+                ss[d0 + i] = ss[d0 + i + 1]
+            n -= 1
+        ss[d0 + n] = diff
+        n += 1
+        ss[Sp.R_N] = n
+    ss[Sp.R_LAST] = pressure_ref_mpa
+    ss[Sp.R_HAS] = 1.0
+    if n >= 2:
+        s0 = d0 + MAX_WINDOW                  # sorted(): insertion sort into the scratch
+        for i in range(n):
+            x = ss[d0 + i]
+            j = i
+            while j > 0 and ss[s0 + j - 1] > x:
+                ss[s0 + j] = ss[s0 + j - 1]
+                j -= 1
+            ss[s0 + j] = x
+        if n % 2 == 1:
+            med = ss[s0 + n // 2]
+        else:
+            med = 0.5 * (ss[s0 + n // 2 - 1] + ss[s0 + n // 2])
+        ss[Sp.R_RATE] = pmin(pmax(med, -sf[Sp.MAX_RATE]), sf[Sp.MAX_RATE])
+    return ss[Sp.R_RATE]
+
+
+@jitable
 def split_step(sf: Any, ss: Any,
                mcf: Any, mcs: Any, mh: Any, mm: Any, mtt: Any,
                vcf: Any, vcs: Any, vh: Any, vm: Any, vtt: Any,
                mul: Any, mvl: Any, vul: Any, vvl: Any,
                pressure_ref_mpa: float, pressure_mpa: float) -> tuple[float, float]:
     """``MotorValveController.step``: the applied motor and valve PWM duties."""
+    ref_dz = pressure_ref_mpa
+    if sf[Sp.PRED] != 0.0:
+        # ReferenceRate.update and .lead; the rate goes to both channels (GPC.reference_rate)
+        rate = reference_rate(sf, ss, pressure_ref_mpa)
+        ref_dz = pmax(pressure_ref_mpa + rate * sf[Sp.LEAD], 0.0)
+        mcs[St.RATE] = rate
+        vcs[St.RATE] = rate
     prev = int(ss[Sp.MODE])
-    mode = dead_zone_mode(sf, pressure_ref_mpa, pressure_mpa, prev)
+    mode = dead_zone_mode(sf, ref_dz, pressure_mpa, prev)
     confirm = int(sf[Sp.CONFIRM])
     if mode != prev and mode != HOLD and confirm > 1:
         # a marginal start must be asked for on `confirm` steps in a row
         ss[Sp.ASKS] = ss[Sp.ASKS] + 1.0 if mode == int(ss[Sp.ASKED]) else 1.0
         ss[Sp.ASKED] = mode
-        if ss[Sp.ASKS] < confirm and dead_zone_marginal(sf, pressure_ref_mpa, pressure_mpa):
+        if ss[Sp.ASKS] < confirm and dead_zone_marginal(sf, ref_dz, pressure_mpa):
             mode = prev if prev != MOTOR and prev != VALVE else HOLD
     else:
         ss[Sp.ASKS] = 0.0

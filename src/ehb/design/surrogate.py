@@ -319,9 +319,12 @@ _loop_fn: Any
 if HAVE_NUMBA and USE_NUMBA:
     import numba
 
+    from ehb.jit import njit_cached
+
     _measure = numba.njit(cache=True)(_measure)
     _interp = numba.njit(cache=True)(_interp)
-    _loop_fn = numba.njit(cache=True, nogil=True)(_loop)
+    # the controller's twins are compiled into the loop: its cache goes when they change
+    _loop_fn = njit_cached(_loop, depends=("ehb.control.compiled",), nogil=True)
 else:  # pragma: no cover - without numba the same code runs as Python
     _loop_fn = _loop
 

@@ -90,12 +90,13 @@ def _measure(y: Any, w: Any, every: int, noise: float, resolution: float, offset
 def _compile(fn: Any) -> Any:
     if not HAVE_NUMBA or os.environ.get("EHB_NO_NUMBA", "") not in ("", "0"):
         return fn
-    import numba
+    from ehb.jit import njit_cached
 
     # without numba's reference counting (the loop allocates nothing): each array
-    # handed to a twin cost an atomic count up and down, about 300 ns a control step
-    options: dict[str, Any] = {"cache": True, "nogil": True, "_nrt": False}
-    return numba.njit(**options)(fn)
+    # handed to a twin cost an atomic count up and down, about 300 ns a control step;
+    # the cache is dropped when a twin compiled into the loop changes
+    return njit_cached(fn, depends=("ehb.control.compiled", "ehb.plant.embed",
+                                    "ehb.plant.kernel"), nogil=True, _nrt=False)
 
 
 _loop_fn = _compile(_loop)
