@@ -196,8 +196,8 @@ class DesignResult:
 
     ``ranked``: every candidate tried, best first; ``motor``/``valve`` the
     chosen settings (the first's); ``prediction`` the reference prediction the
-    controller adds (``ehb design --predict``; the search ranks the settings
-    without it).
+    controller predicts with (``ehb design --predict``; every candidate was run
+    with it).
     """
 
     models: PlantModels
@@ -231,8 +231,10 @@ class _Evaluator:
 
     def __init__(self, models: PlantModels, uncertainty: Iterable[Perturbation],
                  maneuvers: Iterable[DesignManeuver], noise_mpa: float, seed: int,
-                 worst_share: float = W_WORST) -> None:
+                 worst_share: float = W_WORST,
+                 prediction: PredictionSettings | None = None) -> None:
         self.worst_share = worst_share
+        self.prediction = prediction
         self.models = models
         self.ts = models.motor_model.ts_s
         self.maneuvers = tuple(maneuvers)
@@ -246,7 +248,8 @@ class _Evaluator:
         self.noise_mpa = noise_mpa
 
     def score(self, motor: GPCSettings, valve: GPCSettings) -> Candidate:
-        ctrl = gpc_from_models(self.models, dead_zone=True, motor=motor, valve=valve)
+        ctrl = gpc_from_models(self.models, dead_zone=True, motor=motor, valve=valve,
+                               prediction=self.prediction)
         cc = pack_controller(ctrl)
         per_model: list[float] = []
         scores: list[list[RunScore]] = []
@@ -329,8 +332,8 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
         Share of the worst uncertainty member in a candidate's cost, in [0, 1]
         (the rest: the mean over the set).
     prediction : PredictionSettings, optional
-        The reference prediction the designed controller adds
-        (``ehb.control.prediction``); the candidates are ranked without it.
+        The reference prediction the designed controller predicts with
+        (``ehb.control.prediction``); every candidate runs with it.
 
     Returns
     -------
@@ -344,7 +347,7 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     if not 0.0 <= worst_share <= 1.0:
         raise ValueError(f"worst_share must lie in [0, 1], got {worst_share!r}")
     uncertainty = tuple(uncertainty)
-    ev = _Evaluator(models, uncertainty, maneuvers, noise_mpa, seed, worst_share)
+    ev = _Evaluator(models, uncertainty, maneuvers, noise_mpa, seed, worst_share, prediction)
     motors = motor_grid if motor_grid is not None else motor_candidates(fixed)
     if not motors:
         raise ValueError(f"no motor setting to search with {fixed}: Nu must not exceed Np")

@@ -36,7 +36,7 @@ import math
 import multiprocessing
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -119,8 +119,8 @@ def designed_controllers(models: PlantModels) -> tuple[Controller, Controller]:
     from ehb.control.prediction import PredictionSettings
     from ehb.design import design
 
-    d = design(models)
-    return d.controller(), replace(d, prediction=PredictionSettings()).controller()
+    return (design(models).controller(),
+            design(models, prediction=PredictionSettings()).controller())
 
 
 def _simulate(fm: FamilyManeuver, controller: Controller, params: PlantParams, plant: Plant,
