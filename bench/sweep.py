@@ -6,9 +6,14 @@ motor-resistance variants x ``step`` and ``track`` x ``pid-dz`` and
 dask cluster of 1 and then 2 worker processes, each into a fresh folder, and
 prints for each: wall time with the cluster's start, the time from the first
 chunk handed out to the last one back (workers already warm), plant-seconds per
-second over that time, and the workers' busy share of it (what chunking and
-scheduling leave idle is the rest). Then the 2-worker efficiency: the
-2-worker throughput over twice the 1-worker one.
+second over that time, the workers' busy share of it (what chunking and
+scheduling leave idle is the rest), plant-seconds per CPU second of the
+workers' task threads (what the runs cost on cores of their own), and the
+workers' CPU time over their share of the window (below 100 % when other jobs
+hold the cores). Then the 2-worker efficiency: the 2-worker throughput over
+twice the 1-worker one by wall time, and as the CPU time gives it (each
+worker's plant-s per CPU second times its busy share, 2 workers over 1): on a
+machine shared with other jobs the wall-time figure mostly measures them.
 
 ``--memory`` instead runs a 20,000-run sweep of short runs (5,000 variants x
 ``step`` and ``ramp`` x ``pid`` and ``pid-dz``, 0.6 s each) with 2 workers and
@@ -24,6 +29,7 @@ Usage: ``python bench/sweep.py [--samples N] [--controller NAME ...] [--memory]`
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import threading
 import time
@@ -49,17 +55,23 @@ def throughput(samples: int, controllers: tuple[str, ...]) -> None:
     spec = build_spec(args)
     plant_s = samples * len(controllers) * sum(run_duration_s(spec, m) for m in spec.maneuvers)
     print(f"sweep: {spec.n_runs} runs, {plant_s:g} plant-s "
-          f"({samples} variants x step, track x {', '.join(controllers)})")
+          f"({samples} variants x step, track x {', '.join(controllers)}); "
+          f"load average {os.getloadavg()[0]:.2f} on {psutil.cpu_count()} cores")
     print(f"{'workers':>7s} {'wall s':>8s} {'run s':>8s} {'plant-s/s':>10s} {'busy %':>7s} "
-          f"{'chunk':>6s}")
-    rate = {}
+          f"{'plant-s/cpu-s':>13s} {'cpu %':>6s} {'chunk':>6s}")
+    rate, cpu_rate, busy = {}, {}, {}
     for w in (1, 2):
         o = _sweep(args, w)
         rate[w] = o.plant_s / o.run_wall_s
+        cpu_rate[w] = o.plant_s / o.cpu_s
+        busy[w] = o.busy_s / (o.workers * o.run_wall_s)
         print(f"{w:7d} {o.wall_time_s:8.2f} {o.run_wall_s:8.2f} {rate[w]:10.0f} "
-              f"{100 * o.busy_s / (o.workers * o.run_wall_s):7.1f} {o.chunk_runs:6d}")
-    print(f"2-worker efficiency: {100 * rate[2] / (2 * rate[1]):.0f} % "
-          f"(target 80 %; {psutil.cpu_count()} cores here)")
+              f"{100 * busy[w]:7.1f} {cpu_rate[w]:13.0f} "
+              f"{100 * o.cpu_s / (o.workers * o.run_wall_s):6.1f} {o.chunk_runs:6d}")
+    # on cores of their own, w workers would give w * cpu_rate[w] * busy[w]
+    print(f"2-worker efficiency: {100 * rate[2] / (2 * rate[1]):.0f} % by wall time; "
+          f"{100 * cpu_rate[2] * busy[2] / (cpu_rate[1] * busy[1]):.0f} % by the workers' CPU "
+          f"time and busy share (target 80 %); load average now {os.getloadavg()[0]:.2f}")
 
 
 def memory(samples: int) -> None:

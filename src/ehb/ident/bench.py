@@ -16,17 +16,29 @@ and quantisation. Two experiments, run back to back in one recording:
   ``prbs_s`` (a two-level PRBS in PWM is one in the linearised input too).
   The motor stage gets no PRBS: with the pump's check valves the pressure
   cannot follow a falling motor input, so steps from rest are its experiment.
+
+The plan is a list of steps (``_plan``: "run these duties for so long", "run
+the motor until the pressure reaches X"), drawn before anything runs (the
+PRBS does not depend on the plant). A rig carries them out: on the library
+plant one compiled call runs the whole plan (``_run_plan``, numba, calling the
+plant kernel as ``Plant.advance_into`` does, once per step); ``compiled=False``
+runs the same steps from Python one ``advance_into`` at a time, the readable
+twin, and gives the same record to the bit (``tests/test_ident_speed.py``).
 """
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ehb.ident.data import Dataset
 from ehb.params import PlantParams
 from ehb.plant import Plant, PlantLike, PlantTrace, as_reading
+from ehb.plant.embed import HAVE_NUMBA, OUTPUT_Y, STATE_Y, kernel, kernel_arrays, runs_kernel
 from ehb.plant.sensors import PressureSensor
 
 MOTOR_LEVELS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8,
@@ -56,6 +68,166 @@ class BenchSettings:
             lv = getattr(self, name)
             if not lv or any(not 0.0 < x <= 1.0 for x in lv):
                 raise ValueError(f"bench {name} must be PWM levels in (0, 1]")
+
+
+class _Step(NamedTuple):
+    """One step of the plan: ``run`` holds ``um``/``uv`` for ``seconds``; ``until``
+    runs the motor at ``um`` in blocks of ``every_s`` until the pressure reaches
+    ``pressure_mpa``, for at most ``limit_s``."""
+
+    kind: str
+    um: float
+    uv: float
+    seconds: float = 0.0
+    pressure_mpa: float = 0.0
+    limit_s: float = 0.0
+    every_s: float = 0.0
+
+
+def _plan(s: BenchSettings) -> list[_Step]:
+    """The experiment plan as steps, in order (the PRBS drawn here: it does not
+    depend on the plant)."""
+    steps: list[_Step] = []
+    for level in s.motor_levels:
+        steps.append(_Step("run", 0.0, 0.0, s.rest_s))
+        steps.append(_Step("until", level, 0.0, pressure_mpa=s.max_pressure_mpa,
+                           limit_s=s.step_s, every_s=0.02))
+        steps.append(_Step("run", 0.0, 1.0, s.release_s))
+    for level in s.valve_levels:
+        steps.append(_Step("until", 1.0, 0.0, pressure_mpa=s.release_from_mpa, limit_s=3.0,
+                           every_s=0.02))
+        steps.append(_Step("run", 0.0, 0.0, s.rest_s))
+        steps.append(_Step("run", 0.0, level, s.step_s))
+        steps.append(_Step("run", 0.0, 1.0, s.release_s))
+    rng = np.random.default_rng(s.seed + 500)
+    for _ in range(s.prbs_runs if s.prbs_s > 0 else 0):
+        steps.append(_Step("until", 1.0, 0.0, pressure_mpa=s.release_from_mpa, limit_s=3.0,
+                           every_s=0.02))
+        steps.append(_Step("run", 0.0, 0.0, s.rest_s))
+        elapsed = 0.0
+        level = s.prbs_level
+        while elapsed < s.prbs_s - 1e-9:
+            hold = 0.02 * int(rng.integers(1, 6))       # 20-100 ms
+            steps.append(_Step("run", 0.0, level, hold))
+            level = 0.0 if level > 0 else s.prbs_level
+            elapsed += hold
+        steps.append(_Step("run", 0.0, 1.0, s.release_s))
+    return steps
+
+
+def _blocks(limit_s: float, every_s: float) -> int:
+    """How many blocks ``_Rig.until``'s clock allows (the same float sums)."""
+    n, t = 0, 0.0
+    while t < limit_s - 1e-9:
+        n += 1
+        t += every_s
+    return n
+
+
+_advance = kernel()
+_EMPTY_PLAN = ("the bench plan runs no tick: give its rest, step or release times at "
+               "least one plant tick")
+
+
+def _run_plan(P: Any, X: Any, bufq: Any, bufx: Any, out: Any, until: Any, um: Any, uv: Any,
+              n_ticks: Any, pressure_mpa: Any, blocks: Any, y: Any, um_rec: Any,
+              uv_rec: Any) -> int:  # pragma: no cover - jit
+    """The whole plan on the library plant, as ``_LibraryRig`` runs it step by step.
+
+    ``y[0]`` gets the start pressure and ``y[1 + k]``, ``um_rec[k]``, ``uv_rec[k]``
+    tick ``k``'s true pressure (MPa) and duties; returns the number of ticks.
+    """
+    level = X[STATE_Y] * 1e-6              # Plant.pressure_mpa
+    y[0] = level
+    row = 0
+    for i in range(until.shape[0]):
+        reps = blocks[i] if until[i] else 1
+        n = n_ticks[i]
+        for _ in range(reps):
+            if until[i] and not level < pressure_mpa[i]:
+                break
+            if n <= 0:
+                break
+            # one Plant.advance_into(um, uv, n, trace, 0) on a trace of n ticks
+            _advance(P, X, bufq, bufx, um[i], uv[i], n, out, 0)
+            for k in range(n):
+                y[1 + row + k] = out[k, OUTPUT_Y] * 1e-6    # PlantTrace.pressure_mpa
+                um_rec[row + k] = um[i]
+                uv_rec[row + k] = uv[i]
+            row += n
+            level = X[STATE_Y] * 1e-6
+    return row
+
+
+def _measure(y: Any, w: Any, every: int, noise: float, resolution: float, offset: float,
+             lo: float, hi: float, out: Any) -> None:  # pragma: no cover - jit
+    """``PressureSensor.measure`` on a whole record: the same sums, half-to-even
+    rounding and clipping, held between sample ticks."""
+    held = 0.0
+    for j in range(out.shape[0]):
+        if j % every == 0:
+            v = y[j] + offset + noise * w[j]
+            if resolution > 0.0:
+                # np.round: half to even, and the sign of a value rounded to zero
+                q = v / resolution
+                v = math.copysign(round(q), q) * resolution
+            # np.clip keeps v where it equals a bound (a rounded -0.0 stays -0.0)
+            if v < lo:
+                v = lo
+            if v > hi:
+                v = hi
+            held = v
+        out[j] = held
+
+
+def _compile(fn: Any) -> Any:
+    if not HAVE_NUMBA or os.environ.get("EHB_NO_NUMBA", "") not in ("", "0"):
+        return None
+    from ehb.jit import njit_cached
+
+    # the plant kernel is compiled in: its cache goes when the kernel changes
+    return njit_cached(fn, depends=("ehb.plant.kernel", "ehb.plant.embed"), nogil=True)
+
+
+_run_plan_jit = _compile(_run_plan)
+_measure_jit = _compile(_measure)
+
+
+def _record_compiled(plant: Plant, sensor: PressureSensor, rng: np.random.Generator,
+                     steps: list[_Step]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The measured pressure and both duties of ``steps`` on the library plant, in
+    one compiled call (the record ``_LibraryRig`` makes; ``sensor`` for its
+    constants, ``rng`` its generator, not drawn from before)."""
+    dt = plant.dt_s
+    for st in steps:        # what Plant.advance_into checks on each call
+        for name, duty in (("motor_pwm", st.um), ("valve_pwm", st.uv)):
+            if not 0.0 <= duty <= 1.0:
+                raise ValueError(f"{name} must be a duty in [0, 1], got {duty!r}")
+    until = np.array([st.kind == "until" for st in steps], dtype=np.bool_)
+    n_ticks = np.array([round((st.every_s if st.kind == "until" else st.seconds) / dt)
+                        for st in steps], dtype=np.int64)
+    blocks = np.array([_blocks(st.limit_s, st.every_s) if st.kind == "until" else 1
+                       for st in steps], dtype=np.int64)
+    um = np.array([st.um for st in steps], dtype=float)
+    uv = np.array([st.uv for st in steps], dtype=float)
+    p_stop = np.array([st.pressure_mpa for st in steps], dtype=float)
+    most = int(np.sum(np.maximum(n_ticks, 0) * blocks))
+    trace = PlantTrace(max(1, int(n_ticks.max(initial=1))))
+    ka = kernel_arrays(plant, trace)
+    y = np.empty(most + 1)
+    um_rec = np.empty(most)
+    uv_rec = np.empty(most)
+    n = _run_plan_jit(ka.P, ka.X, ka.bufq, ka.bufx, ka.out, until, um, uv, n_ticks, p_stop,
+                      blocks, y, um_rec, uv_rec)
+    if n == 0:
+        raise ValueError(_EMPTY_PLAN)
+    # the sensor's draws for ticks 0..n in one call: a Generator's stream does not
+    # depend on how it is drawn in chunks, so they are those of sensor.measure
+    w = rng.standard_normal(n + 1)
+    measured = np.empty(n + 1)
+    _measure_jit(y[:n + 1], w, sensor.every, sensor.noise, sensor.resolution, sensor.offset,
+                 sensor.lo, sensor.hi, measured)
+    return measured, um_rec[:n], uv_rec[:n]
 
 
 class _Rig:
@@ -131,7 +303,7 @@ class _PlantLikeRig(_Rig):
 
 
 def run_bench(params: PlantParams | None = None, settings: BenchSettings | None = None,
-              *, plant: Plant | PlantLike | None = None) -> Dataset:
+              *, plant: Plant | PlantLike | None = None, compiled: bool = True) -> Dataset:
     """Run the experiment plan; the 1 kHz record as the bench's sensor saw it.
 
     Parameters
@@ -146,6 +318,10 @@ def run_bench(params: PlantParams | None = None, settings: BenchSettings | None 
         ``settings.seed``. Any other object meeting :class:`~ehb.plant.PlantLike`
         is reset to 0 MPa and stepped tick by tick; its readings are the record
         (ehb adds no sensor), the first row is the 0 MPa it was reset to.
+    compiled : bool
+        On the library plant, run the whole plan in one compiled call (default,
+        when numba is there); ``False`` steps it from Python. The record is the
+        same to the bit.
 
     Decisions of the plan ("run the motor until the pressure reaches X", the
     safety limit) use what the bench reads: a plug-in plant's reading, as on a
@@ -155,36 +331,30 @@ def run_bench(params: PlantParams | None = None, settings: BenchSettings | None 
     identified from it would change.
     """
     s = settings if settings is not None else BenchSettings()
+    steps = _plan(s)
     rig: _Rig
     if plant is None or isinstance(plant, Plant):
         lib = plant if plant is not None else Plant(params)
         lib.reset(0.0)
-        sensor = PressureSensor(lib.params.sensor, lib.dt_s, np.random.default_rng(s.seed))
+        rng = np.random.default_rng(s.seed)
+        sensor = PressureSensor(lib.params.sensor, lib.dt_s, rng)
+        if compiled and _run_plan_jit is not None and runs_kernel(lib):
+            pressure, um, uv = _record_compiled(lib, sensor, rng, steps)
+            um = np.concatenate([um, um[-1:]])
+            uv = np.concatenate([uv, uv[-1:]])
+            return Dataset(np.arange(pressure.size) * lib.dt_s, um, uv, pressure,
+                           source="virtual bench")
         rig = _LibraryRig(lib, sensor)
     else:
         plant.reset(0.0)
         rig = _PlantLikeRig(plant, 0.0)
-    for level in s.motor_levels:
-        rig.run(0.0, 0.0, s.rest_s)
-        rig.until(level, s.max_pressure_mpa, limit_s=s.step_s, every_s=0.02)
-        rig.run(0.0, 1.0, s.release_s)
-    for level in s.valve_levels:
-        rig.until(1.0, s.release_from_mpa, limit_s=3.0, every_s=0.02)
-        rig.run(0.0, 0.0, s.rest_s)
-        rig.run(0.0, level, s.step_s)
-        rig.run(0.0, 1.0, s.release_s)
-    rng = np.random.default_rng(s.seed + 500)
-    for _ in range(s.prbs_runs if s.prbs_s > 0 else 0):
-        rig.until(1.0, s.release_from_mpa, limit_s=3.0, every_s=0.02)
-        rig.run(0.0, 0.0, s.rest_s)
-        elapsed = 0.0
-        level = s.prbs_level
-        while elapsed < s.prbs_s - 1e-9:
-            hold = 0.02 * int(rng.integers(1, 6))       # 20-100 ms
-            rig.run(0.0, level, hold)
-            level = 0.0 if level > 0 else s.prbs_level
-            elapsed += hold
-        rig.run(0.0, 1.0, s.release_s)
+    for st in steps:
+        if st.kind == "until":
+            rig.until(st.um, st.pressure_mpa, limit_s=st.limit_s, every_s=st.every_s)
+        else:
+            rig.run(st.um, st.uv, st.seconds)
+    if not rig.um:
+        raise ValueError(_EMPTY_PLAN)
     pressure = rig.measured()
     um = np.concatenate([*rig.um, rig.um[-1][-1:]])
     uv = np.concatenate([*rig.uv, rig.uv[-1][-1:]])

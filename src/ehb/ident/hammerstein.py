@@ -36,17 +36,18 @@ class StepTest:
 def find_steps(cmd: np.ndarray, other: np.ndarray, n_window: int) -> list[tuple[int, float]]:
     """Indices where ``cmd`` jumps from 0 to a level held for ``n_window`` samples
     while ``other`` (the other actuator) stays at 0."""
-    out = []
-    k = 1
+    out: list[tuple[int, float]] = []
     n = cmd.size
-    while k < n - n_window:
-        if cmd[k - 1] == 0.0 and cmd[k] > 0.0:
-            seg = cmd[k:k + n_window]
-            if np.all(seg == cmd[k]) and np.all(other[k - 1:k + n_window] == 0.0):
-                out.append((k, float(cmd[k])))
-                k += n_window
-                continue
-        k += 1
+    # the rises 0 -> level, in order; a step taken skips the rises inside its window
+    rises = np.flatnonzero((cmd[:-1] == 0.0) & (cmd[1:] > 0.0)) + 1
+    free = 1
+    for k in rises[rises < n - n_window].tolist():
+        if k < free:
+            continue
+        seg = cmd[k:k + n_window]
+        if np.all(seg == cmd[k]) and np.all(other[k - 1:k + n_window] == 0.0):
+            out.append((k, float(cmd[k])))
+            free = k + n_window
     return out
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from ehb.ident.arx import ARXModel, fit_percent
 from ehb.ident.data import DataError, Dataset
-from ehb.ident.estimators import RLS, arx_regressors, batch_ls, stack_records
+from ehb.ident.estimators import RLS, StackedRecords, batch_ls
 from ehb.ident.hammerstein import estimate_motor_map, estimate_valve_map
 from ehb.maps import InputMap
 
@@ -185,8 +185,9 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
     delays = [delay] if delay is not None else list(range(max_delay + 1))
     errors: dict[int, float] = {}
     thetas: dict[int, np.ndarray] = {}
+    stacked = StackedRecords(est)       # joined once; each delay's rows by indexing
     for d in delays:
-        Phi, Y = stack_records(est, na, nb, d)
+        Phi, Y = stacked.regressors(na, nb, d)
         th = _estimate(Phi, Y, method)
         thetas[d] = th
         errors[d] = float(np.sqrt(np.mean((Y - Phi @ th) ** 2)))
@@ -232,11 +233,12 @@ def identify_depressurize(ds: Dataset, delay: int | None = None, linear_input: b
     delays = [delay] if delay is not None else list(range(max_delay + 1))
     errors: dict[int, float] = {}
     b_by_d: dict[int, float] = {}
+    stacked = StackedRecords(est)
     for d in delays:
-        parts = [arx_regressors(u, ly, 1, 1, d) for u, ly in est]
+        rows, Y1 = stacked.regressors(1, 1, d)
         # drop the fixed A: target ln y(k) - ln y(k-1), regressor u(k-1-d)
-        Phi = np.concatenate([p[0][:, 1] for p in parts])[:, None]
-        Y = np.concatenate([p[1] + p[0][:, 0] for p in parts])
+        Phi = np.ascontiguousarray(rows[:, 1:])
+        Y = Y1 + rows[:, 0]
         th = _estimate(Phi, Y, method)
         b_by_d[d] = float(th[0])
         errors[d] = float(np.sqrt(np.mean((Y - Phi[:, 0] * th[0]) ** 2)))

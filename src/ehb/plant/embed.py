@@ -15,7 +15,10 @@ kernel and its slot layout stay internal to ``ehb.plant``:
   ...) stay valid after a compiled run;
 * :data:`STATE_Y` -- the state slot of the wheel pressure ``y`` (Pa), the
   one value a loop reads between calls (``Plant.pressure_mpa`` is
-  ``X[STATE_Y] * 1e-6``).
+  ``X[STATE_Y] * 1e-6``), and :data:`OUTPUT_Y`, its column in a trace's rows
+  (``PlantTrace.pressure_mpa`` is ``out[:, OUTPUT_Y] * 1e-6``);
+* :func:`runs_kernel` -- whether a plant steps with :func:`kernel` (a plant
+  built with ``compiled=False`` runs the plain-Python twin instead).
 """
 
 from __future__ import annotations
@@ -26,12 +29,14 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ehb.plant import kernel as K
-from ehb.plant.layout import State
+from ehb.plant.layout import Output, State
 from ehb.plant.model import Plant
 from ehb.plant.trace import PlantTrace
 
 #: state slot of the wheel-cylinder pressure y (Pa)
 STATE_Y = int(State.Y)
+#: output column of the wheel-cylinder pressure y (Pa), end of tick
+OUTPUT_Y = int(Output.Y)
 #: whether :func:`kernel` is numba-compiled (else plain Python)
 HAVE_NUMBA = K.HAVE_NUMBA
 
@@ -49,6 +54,11 @@ class KernelArrays(NamedTuple):
 def kernel() -> Callable[..., Any]:
     """The plant's advance function (the one ``Plant.advance_into`` calls)."""
     return K.advance
+
+
+def runs_kernel(plant: Plant) -> bool:
+    """Whether ``plant`` advances with :func:`kernel` (not a ``compiled=False`` twin)."""
+    return plant._kernel is K.advance
 
 
 def kernel_arrays(plant: Plant, trace: PlantTrace) -> KernelArrays:

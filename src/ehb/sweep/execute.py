@@ -66,6 +66,10 @@ class Outcome:
     run_wall_s : float
         Wall time from the first chunk handed out to the last one back (the
         cluster's start and the workers' warm-up left out).
+    cpu_s : float
+        CPU time the workers' task threads spent inside the runs (sum over
+        chunks): what the runs cost on cores of their own, however busy the
+        machine was with other work.
     """
 
     runs: int
@@ -77,6 +81,7 @@ class Outcome:
     workers: int
     chunk_runs: int
     run_wall_s: float
+    cpu_s: float = 0.0
 
 
 @lru_cache(maxsize=64)
@@ -108,13 +113,15 @@ def _result_row(base: dict[str, Any], res: RunResult, run_time_s: float) -> dict
     return row
 
 
-def run_chunk(chunk: list[tuple[dict[str, Any], RunSpec]]) -> tuple[list[dict[str, Any]], float]:
-    """One task: run the chunk's specs in one batch; its rows and the time it took.
+def run_chunk(chunk: list[tuple[dict[str, Any], RunSpec]]
+              ) -> tuple[list[dict[str, Any]], float, float]:
+    """One task: run the chunk's specs in one batch; its rows, the wall time it took
+    and the CPU time of the thread that ran it.
 
     A run's ``run_time_s`` is the time since the run finished before it (the
     first GPC run of a set also carries the set's identification).
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     done: list[tuple[int, float]] = []
     results = run_batch([spec for _, spec in chunk],
                         progress=lambda r: done.append((id(r), time.perf_counter())))
@@ -123,7 +130,7 @@ def run_chunk(chunk: list[tuple[dict[str, Any], RunSpec]]) -> tuple[list[dict[st
         took[rid], prev = t - prev, t
     rows = [_result_row(base, res, took[id(res)])
             for (base, _), res in zip(chunk, results, strict=True)]
-    return rows, time.perf_counter() - t0
+    return rows, time.perf_counter() - t0, time.thread_time() - c0
 
 
 def _chunks(spec: SweepSpec, pending: Iterable[Run], chunk_runs: int,
@@ -251,7 +258,7 @@ def execute(spec: SweepSpec, out: Path, *, workers: int | None = None,
             size = chunk_runs or auto_chunk_runs(spec, n_pending, threads)
             bar = tqdm(total=spec.n_runs, initial=len(done), unit="run", disable=not progress,
                        dynamic_ncols=True, smoothing=0.1)
-            busy, plant_s, computed = 0.0, 0.0, 0
+            busy, cpu, plant_s, computed = 0.0, 0.0, 0.0, 0
 
             def record(rows: list[dict[str, Any]]) -> None:
                 nonlocal computed
@@ -267,7 +274,7 @@ def execute(spec: SweepSpec, out: Path, *, workers: int | None = None,
                     break
             for fut in ac:
                 try:
-                    rows, took = fut.result()
+                    rows, took, took_cpu = fut.result()
                 except Exception as exc:
                     for f in list(ac.futures):
                         f.cancel()
@@ -277,6 +284,7 @@ def execute(spec: SweepSpec, out: Path, *, workers: int | None = None,
                                           "finish") from None
                 fut.release()
                 busy += took
+                cpu += took_cpu
                 plant_s += sum(r["plant_s"] for r in rows)
                 record(rows)
                 nxt = next(chunks, None)
@@ -290,6 +298,6 @@ def execute(spec: SweepSpec, out: Path, *, workers: int | None = None,
             if cluster is not None:
                 cluster.close()
         return Outcome(spec.n_runs, len(done), computed, time.perf_counter() - t_start,
-                       plant_s, busy, threads, size, run_wall)
+                       plant_s, busy, threads, size, run_wall, cpu)
     finally:
         os.close(lock)
