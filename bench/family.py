@@ -8,7 +8,7 @@ and how each metric is defined: docs/family-bench.md). Prints issue 13's target
 table, the table by maneuver group (p50/p95/max over variants), how many
 variants cannot physically follow each ramp, and the wall time, date and machine.
 
-Usage: ``python bench/family.py [--variants N] [--workers W] [--json FILE]
+Usage: ``python bench/family.py [--variants N] [--workers W | --scheduler ADDRESS] [--json FILE]
 [--per-maneuver] [--markdown]``
 """
 
@@ -68,7 +68,10 @@ def main() -> int:
     ap.add_argument("--variants", type=_positive, default=50,
                     help="evaluation variants of the wide family (default: %(default)s)")
     ap.add_argument("--workers", type=_positive, default=os.cpu_count() or 1,
-                    help="worker processes, one variant per task (default: the CPU count)")
+                    help="worker processes of a local dask cluster, one variant per task "
+                         "(default: the CPU count)")
+    ap.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run on this dask.distributed scheduler (tcp://HOST:8786) instead")
     ap.add_argument("--json", metavar="FILE", help="write every number to FILE as JSON")
     ap.add_argument("--per-maneuver", action="store_true",
                     help="one row per maneuver instead of per maneuver group")
@@ -87,7 +90,7 @@ def main() -> int:
         print(f"\rvariant {r.index:3d} done ({done}/{a.variants}, "
               f"{time.perf_counter() - t0:.0f} s)", end="", file=sys.stderr, flush=True)
 
-    runs = run_family(a.variants, workers=a.workers, progress=progress)
+    runs = run_family(a.variants, workers=a.workers, progress=progress, scheduler=a.scheduler)
     wall_s = time.perf_counter() - t0
     print(file=sys.stderr)
     table = aggregate(runs)

@@ -232,3 +232,15 @@ def test_a_subset_of_controllers_builds_only_those() -> None:
     run = run_variant(0, maneuvers=mans, controllers=("relay", "pid-dz"))
     assert set(run.metrics) == {"relay", "pid-dz"} and run.errors == {}
     assert run.metrics["relay"]["step-5"]["t90_ratio"] == pytest.approx(1.0, abs=0.03)
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_same_numbers_as_one_process() -> None:
+    """``workers=2``: one task per variant on a local dask cluster (the engine of ehb
+    sweep); the same variants in one process give the same numbers, in index order."""
+    mans = tuple(fm for fm in maneuver_set() if fm.key in ("step-5",))
+    one = run_family(2, workers=1, maneuvers=mans)
+    two = run_family(2, workers=2, maneuvers=mans)
+    assert [r.index for r in two] == [0, 1]
+    assert [r.metrics for r in two] == [r.metrics for r in one]
+    assert all(r.errors == {} for r in two)

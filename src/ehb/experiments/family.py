@@ -27,15 +27,13 @@ give the same numbers (``tests/test_compiled_loop.py``).
 :func:`aggregate` gives p50/p95/max over variants per (controller, maneuver,
 metric), leaving out ramps a variant cannot physically follow (counted apart);
 ``ehb.experiments.family_table`` formats it. :func:`run_family` spreads the
-variants over processes, one task per variant.
+variants over a dask cluster (local or ``--scheduler``), one task per variant.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,7 +51,7 @@ from ehb.experiments.family_maneuvers import (
 )
 from ehb.params import PlantParams
 from ehb.plant import Plant
-from ehb.plant.family import variant
+from ehb.plant.family import sample, variant
 from ehb.results import SimResult
 from ehb.sim.controllers import PlantModels, gpc_from_models, identified_models, pid
 
@@ -243,20 +241,25 @@ def _failed(index: int, exc: BaseException) -> VariantRun:
 
 def run_family(n_variants: int, workers: int = 1, family: str = FAMILY,
                maneuvers: Sequence[FamilyManeuver] | None = None,
-               progress: Callable[[VariantRun], None] | None = None) -> list[VariantRun]:
+               progress: Callable[[VariantRun], None] | None = None,
+               scheduler: str | None = None) -> list[VariantRun]:
     """:func:`run_variant` on evaluation variants ``0 .. n_variants - 1``, in index order.
 
-    ``workers > 1`` runs one task per variant on that many processes;
-    ``progress`` is called with each variant as it is done.
+    ``workers > 1`` runs one task per variant on a local dask cluster of that
+    many worker processes (the engine of ``ehb sweep``), ``scheduler``
+    (``tcp://HOST:8786``) on an existing dask.distributed cluster instead;
+    ``progress`` is called with each variant as it is done. A task that fails
+    as a whole (a worker lost more often than dask retries) loses its variant
+    only: it is recorded with the error under ``"variant"``.
     """
     if isinstance(n_variants, bool) or not isinstance(n_variants, int) or n_variants < 1:
         raise ValueError(f"the number of variants must be a whole number >= 1, "
                          f"got {n_variants!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
-    variant(family, 0, split=SPLIT)                 # an unknown family fails here, at once
+    sample(family, 0, split=SPLIT)                  # an unknown family fails here, at once
     out: dict[int, VariantRun] = {}
-    if workers == 1:
+    if workers == 1 and scheduler is None:
         for i in range(n_variants):
             try:
                 out[i] = run_variant(i, family, maneuvers)
@@ -264,20 +267,33 @@ def run_family(n_variants: int, workers: int = 1, family: str = FAMILY,
                 out[i] = _failed(i, exc)
             if progress is not None:
                 progress(out[i])
+        return [out[i] for i in range(n_variants)]
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        # loopback only; the dashboard on a free port, not a fixed one another holds
+        cluster = LocalCluster(n_workers=min(workers, n_variants), threads_per_worker=1,
+                               processes=True, host="127.0.0.1", dashboard_address=":0")
+        client = Client(cluster)
     else:
-        # forkserver: numba's threads and caches are not forked half-way
-        ctx = multiprocessing.get_context("forkserver")
-        with ProcessPoolExecutor(max_workers=min(workers, n_variants), mp_context=ctx) as ex:
-            futures = {ex.submit(run_variant, i, family, maneuvers): i
-                       for i in range(n_variants)}
-            for fut in as_completed(futures):
-                try:
-                    r = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker loses one variant
-                    r = _failed(futures[fut], exc)
-                out[r.index] = r
-                if progress is not None:
-                    progress(r)
+        client = Client(scheduler, timeout="30s")
+        client.wait_for_workers(1, timeout=60)
+    try:
+        futures = {client.submit(run_variant, i, family, maneuvers, pure=False): i
+                   for i in range(n_variants)}
+        for fut in as_completed(futures):
+            try:
+                r = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a lost worker loses one variant
+                r = _failed(futures[fut], exc)
+            out[r.index] = r
+            if progress is not None:
+                progress(r)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
     return [out[i] for i in range(n_variants)]
 
 
