@@ -35,18 +35,10 @@ from ehb.design import (
 )
 from ehb.design.search import DESIGN_MANEUVERS, run_cost, valve_candidates
 from ehb.design.surrogate import SurrogateArrays, full_input_t90, run_surrogate
-from ehb.ident.bench import BenchSettings, run_bench
-from ehb.ident.identify import identify_depressurize, identify_pressurize
-from ehb.ident.modelfile import model_file_from_results, provenance_of, sha256_of, write_models
+from ehb.ident.modelfile import sha256_of, write_models
 from ehb.params import PlantParams
 from ehb.sim import make_maneuver, simulate
 from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC, PlantModels, gpc_from_models
-
-
-@pytest.fixture(scope="module")
-def stages():
-    ds = run_bench(PlantParams(), BenchSettings(seed=0))
-    return identify_pressurize(ds), identify_depressurize(ds)
 
 
 @pytest.fixture(scope="module")
@@ -55,10 +47,9 @@ def models(stages) -> PlantModels:
 
 
 @pytest.fixture(scope="module")
-def model_toml(stages, tmp_path_factory) -> Path:
+def model_toml(model_file, tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("design") / "m.toml"
-    prov = provenance_of(None, 1000.0, source="virtual bench", sha256="0" * 64)
-    write_models(path, model_file_from_results(list(stages), prov))
+    write_models(path, model_file)
     return path
 
 

@@ -17,31 +17,16 @@ import pytest
 
 from ehb.cli import build_parser, main
 from ehb.ident.bench import BenchSettings, run_bench
-from ehb.ident.identify import identify_depressurize, identify_pressurize
 from ehb.ident.modelfile import (
     ModelFile,
     ModelFileError,
     load_models,
-    model_file_from_results,
     models_toml,
-    provenance_of,
     write_models,
 )
 from ehb.params import PlantParams
 from ehb.sim.controllers import identified_models, make_controller
 from ehb.sim.model_file import load_plant_models
-
-
-@pytest.fixture(scope="module")
-def stages():
-    ds = run_bench(PlantParams(), BenchSettings(seed=0))
-    return identify_pressurize(ds), identify_depressurize(ds)
-
-
-@pytest.fixture(scope="module")
-def model_file(stages) -> ModelFile:
-    prov = provenance_of(None, 1000.0, source="virtual bench (seed 0)", sha256="0" * 64)
-    return model_file_from_results(list(stages), prov)
 
 
 def _bits(x: np.ndarray) -> bytes:

@@ -113,27 +113,7 @@ def write_design(path: str | Path, d: ControllerDesign) -> Path:
     return write_text(Path(path), design_toml(d))
 
 
-class _DReader(_Reader):
-    """The model file's typed reader, with the errors and hints of a controller file."""
-
-    def fail(self, key: str, why: str) -> DesignFileError:
-        name = f"{self.where}.{key}" if self.where else key
-        return DesignFileError(f"{self.path}: {name} {why}")
-
-    def get(self, key: str) -> object:
-        if key not in self.table:
-            raise self.fail(key, "is missing (a truncated file? write it again with ehb "
-                                 "design MODEL.toml --out FILE.toml)")
-        return self.table[key]
-
-    def sub(self, key: str) -> _DReader:
-        v = self.get(key)
-        if not isinstance(v, dict):
-            raise self.fail(key, "must be a table")
-        return _DReader(self.path, v, f"{self.where}.{key}" if self.where else key)
-
-
-def _channel(r: _DReader) -> GPCSettings:
+def _channel(r: _Reader) -> GPCSettings:
     r.unknown(set(_CHANNEL_KEYS))
     hold = r.get("hold_start")
     if not isinstance(hold, bool):
@@ -171,7 +151,7 @@ def load_design(path: str | Path) -> ControllerDesign:
     except tomllib.TOMLDecodeError as exc:
         raise DesignFileError(f"{path}: not valid TOML ({exc}); a truncated file? write it "
                               "again with ehb design MODEL.toml --out FILE.toml") from None
-    top = _DReader(path, data, "")
+    top = _Reader(path, data, "", DesignFileError, "ehb design MODEL.toml --out FILE.toml")
     fmt = data.get("format")
     if fmt != FORMAT:
         hint = (" (that is a model file: it goes to --models)" if fmt == "ehb-models" else "")
@@ -200,7 +180,7 @@ def load_design(path: str | Path) -> ControllerDesign:
                             dr.string("ehb_version"), prediction)
 
 
-def _prediction(r: _DReader) -> PredictionSettings:
+def _prediction(r: _Reader) -> PredictionSettings:
     r.unknown({"window", "lead_s", "max_rate_mpa_s", "horizon_s"})
     try:
         return PredictionSettings(window=r.integer("window", 1), lead_s=r.number("lead_s"),

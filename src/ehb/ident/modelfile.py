@@ -238,17 +238,20 @@ def model_file_from_results(results: list[StageResult], provenance: Provenance) 
 class _Reader:
     """Typed access to one table, every error naming the file and field."""
 
-    def __init__(self, path: Path, table: dict[str, Any], where: str) -> None:
+    def __init__(self, path: Path, table: dict[str, Any], where: str,
+                 error: type[ModelFileError] = ModelFileError,
+                 rewrite: str = "ehb identify DATA --out FILE.toml") -> None:
         self.path, self.table, self.where = path, table, where
+        self.error, self.rewrite = error, rewrite       # the file kind's error, its writer
 
     def fail(self, key: str, why: str) -> ModelFileError:
         name = f"{self.where}.{key}" if self.where else key
-        return ModelFileError(f"{self.path}: {name} {why}")
+        return self.error(f"{self.path}: {name} {why}")
 
     def get(self, key: str) -> Any:
         if key not in self.table:
-            raise self.fail(key, "is missing (a truncated file? write it again with ehb "
-                                 "identify DATA --out FILE.toml)")
+            raise self.fail(key, f"is missing (a truncated file? write it again with "
+                                 f"{self.rewrite})")
         return self.table[key]
 
     def string(self, key: str) -> str:
@@ -290,7 +293,7 @@ class _Reader:
         if not isinstance(v, dict):
             raise self.fail(key, "must be a table")
         name = f"{self.where}.{key}" if self.where else key
-        return _Reader(self.path, v, name)
+        return _Reader(self.path, v, name, self.error, self.rewrite)
 
     def unknown(self, known: set[str]) -> None:
         extra = sorted(set(self.table) - known)
