@@ -51,7 +51,7 @@ from ehb.experiments.family_maneuvers import (
 )
 from ehb.params import PlantParams
 from ehb.plant import Plant
-from ehb.plant.family import sample, variant
+from ehb.plant.family import variant
 from ehb.results import SimResult
 from ehb.sim.controllers import PlantModels, gpc_from_models, identified_models, pid
 
@@ -257,7 +257,7 @@ def run_family(n_variants: int, workers: int = 1, family: str = FAMILY,
                          f"got {n_variants!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
-    sample(family, 0, split=SPLIT)                  # an unknown family fails here, at once
+    variant(family, 0, split=SPLIT)                 # an unknown family fails here, at once
     out: dict[int, VariantRun] = {}
     if workers == 1 and scheduler is None:
         for i in range(n_variants):
