@@ -308,3 +308,27 @@ def test_a_predicting_design_travels_in_the_controller_file(models, model_toml: 
     (tmp_path / "bad.toml").write_text(text)
     with pytest.raises(DesignFileError, match=r"\[prediction\] horizon_s must lie in"):
         load_design(tmp_path / "bad.toml")
+
+
+def test_rcp_builds_the_designed_controller(models, model_toml: Path, tmp_path: Path,
+                                            capsys) -> None:
+    """``ehb rcp controller|run --models m.toml --design c.toml``: the bench's controller
+    is the designed pair (its channels' settings are the file's), and a controller file
+    of another model file is refused before the bench starts."""
+    import argparse
+
+    from ehb.cli_rcp import _controller
+
+    out = tmp_path / "c.toml"
+    res = design(models, motor_grid=[replace(MOTOR_GPC, Np=20, gamma=0.1)],
+                 valve_grid=[replace(VALVE_GPC, Np=5)])
+    write_design(out, design_of(res, model_toml.name, sha256_of(model_toml)))
+    args = argparse.Namespace(models=str(model_toml), design=str(out), controller=None,
+                              np=None, nu=None, gamma=None)
+    ctrl = _controller(args, PlantParams())
+    assert ctrl.motor.settings == res.motor and ctrl.valve.settings == res.valve
+    other = tmp_path / "other.toml"
+    other.write_text(model_toml.read_text() + "\n# another unit\n")
+    assert main(["rcp", "run", "--threads", "--models", str(other), "--design", str(out),
+                 "--duration", "0.2"]) == 2
+    assert "designed on a model file with sha256" in capsys.readouterr().err
