@@ -17,7 +17,10 @@ import pytest
 
 from ehb.cli import build_parser, main
 from ehb.cli_common import RCP_PLANT_RUN_S
+from ehb.cli_design import TOP
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN, GPCSettings
+from ehb.design.search import MOTOR_GRID
+from ehb.design.surrogate import NOISE_MPA
 from ehb.ident import PAPER_EQ17
 from ehb.ident.bench import BenchSettings
 from ehb.ident.identify import (
@@ -34,7 +37,7 @@ from ehb.sim.maneuvers import make_maneuver
 from ehb.sim.stopping import DEFAULT_SPEED_KM_H
 
 COMMANDS = [(), ("simulate",), ("identify",), ("reproduce",), ("params",), ("rcp",),
-            ("rcp", "run"), ("rcp", "plant"), ("rcp", "controller")]
+            ("rcp", "run"), ("rcp", "plant"), ("rcp", "controller"), ("design",)]
 PRESSURIZE = inspect.signature(identify_pressurize)
 PLANT_KHZ = 1e-3 / PlantParams().solver.plant_dt_s
 RCP = ("rcp run", "rcp plant", "rcp controller")
@@ -51,6 +54,11 @@ HELP_NUMBERS: dict[tuple[str, str], list[float]] = {
     ("identify", "--nb"): [PRESSURIZE.parameters["nb"].default],
     ("identify", "--seed"): [BenchSettings().seed],
     ("rcp", "plant"): [PLANT_KHZ],
+    ("design", "--np"): [NP_MIN, NP_MAX],
+    ("design", "--nu"): [NU_MIN, NU_MAX, *MOTOR_GRID["Nu"]],
+    ("design", "--noise"): [NOISE_MPA],
+    ("design", "--seed"): [0],
+    ("design", "--top"): [TOP],
     **{(c, "--seed"): [0] for c in RCP},
     **{(c, "--duration"): [RCP_PLANT_RUN_S / 3600.0] for c in RCP},     # "plant: 1 h"
 }

@@ -55,7 +55,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
                     help=f"fix the motor channel's prediction horizon ({NP_MIN}..{NP_MAX})")
     ds.add_argument("--nu", type=nu_arg, metavar="N",
                     help=f"fix the motor channel's control horizon ({NU_MIN}..{NU_MAX}; the "
-                         "search covers 1 and 2)")
+                         f"search covers {' and '.join(f'{n:g}' for n in MOTOR_GRID['Nu'])})")
     ds.add_argument("--gamma", type=nonneg_float, metavar="G",
                     help="fix the motor channel's control weight")
     ds.add_argument("--noise", type=nonneg_float, default=NOISE_MPA, metavar="MPA",
