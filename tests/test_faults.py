@@ -226,19 +226,20 @@ def test_fallback_pressure_trace_is_the_lagged_master_cylinder() -> None:
         fallback_pressure_mpa(t, np.zeros(3))
 
 
-def test_a_motor_stall_mid_apply_leaves_the_driver_short_until_the_fallback() -> None:
+def test_a_motor_stall_mid_apply_goes_to_the_fallback_at_once() -> None:
     """The below-fallback check (issue 14: no fault leaves the driver with less than the
-    fallback): a stalled motor at 0.9 s of the fast apply is detected and the unit goes
-    safe, holding the pressure for 0.1 s while the driver's foot would raise it on the
-    master cylinder; the check measures that shortfall, and none without the fault's
-    effect (a drift too slow to matter in 0.6 s)."""
+    fallback): a stalled motor at 0.9 s of the fast apply is detected while the driver
+    still presses for more, so the supervisor asks for the fallback at once instead of
+    holding 0.1 s (which left the driver 0.97 MPa short for 78 ms); the driver is then
+    never short by more than the check's tolerance. A fault the supervisor does not see
+    (a supply sag) shows the check can fail: the pump slows, the driver is short."""
     from ehb.faults.matrix import BELOW_FALLBACK_TOL_MPA, QUICK_AFTER_S, case_row
     from ehb.sim.maneuvers import make_maneuver
 
     m = make_maneuver("pedal-fast-apply", 0.9 + QUICK_AFTER_S)
     nominal = run_case(None, m).result
     stall = case_row(run_case(Fault("motor-stall", 0.9), m), nominal)
-    assert stall["detected"] and stall["below_fallback_mpa"] > 0.5
-    assert 0.0 < stall["below_fallback_s"] <= 0.12 + 1e-9     # until the fallback opens
-    drift = case_row(run_case(Fault("sensor-drift", 0.9), m), nominal)
-    assert drift["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA
+    assert stall["detected"] and stall["fallback_time_s"] <= 0.02 + 1e-9
+    assert stall["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA
+    sag = case_row(run_case(Fault("supply-sag", 0.9), m), nominal)
+    assert not sag["detected"] and sag["below_fallback_mpa"] > 0.5

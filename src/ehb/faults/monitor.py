@@ -9,7 +9,11 @@ off, valve 6 closed: the check valves and the closed valve hold the pressure,
 docs/model.md §3, §6); ``fallback_after_s`` later the supervisor asks for the
 hydraulic fallback (``on_fallback``), since a unit that has seen a fault does
 not go back to by-wire braking before power-up (as the bench's
-``ehb.rcp.safety.UnitSafety`` latches).
+``ehb.rcp.safety.UnitSafety`` latches). It asks at once, before that, when the
+driver asks for more than the safe state holds: the reference (from the pedal
+sensor, not the pressure sensor) rising more than ``FALLBACK_NOW_RISE_MPA``
+above its value at the detection. Only the foot on the master cylinder can
+raise the pressure then; waiting would leave the driver below the fallback.
 
 The detectors and their thresholds (:class:`MonitorSettings`, derived from
 the parameters and the identification, never tuned on the faults):
@@ -75,6 +79,13 @@ STUCK_FALSE_ALARM = 1e-6
 WINDOW = 3
 #: the release check: the pressure must fall by at least this fraction of eq 18's fall
 RELEASE_FRACTION = 0.25
+
+
+#: during the safe hold, a rise of the reference above its value at the detection by
+#: more than this (MPa) asks for the fallback at once: the driver wants more than the
+#: hold gives. The reference comes from the pedal sensor (eq 22 of its filtered
+#: travel): 0.1 MPa is well above the wobble its 0.1 mm steps give a held pedal.
+FALLBACK_NOW_RISE_MPA = 0.1
 
 
 @dataclass(frozen=True)
@@ -221,6 +232,7 @@ class Supervisor:
         self._same = 0
         self.detection: tuple[float, str] | None = None
         self.fallback_t_s: float | None = None
+        self._ref_at_detection = 0.0
 
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
              pedal: PedalInput | None = None) -> PwmCommand:
@@ -229,11 +241,15 @@ class Supervisor:
             found = self._check(pressure_mpa)
             if found is not None:
                 self.detection = (t_s, found)
+                self._ref_at_detection = pressure_ref_mpa
                 if self.on_safe is not None:
                     self.on_safe()
         if self.detection is not None:
-            if (self.fallback_t_s is None
-                    and t_s >= self.detection[0] + self.settings.fallback_after_s - 1e-9):
+            driver_wants_more = (pressure_ref_mpa
+                                 > self._ref_at_detection + FALLBACK_NOW_RISE_MPA)
+            if self.fallback_t_s is None and (
+                    driver_wants_more
+                    or t_s >= self.detection[0] + self.settings.fallback_after_s - 1e-9):
                 self.fallback_t_s = t_s
                 if self.on_fallback is not None:
                     self.on_fallback()
