@@ -10,6 +10,7 @@ compiled loop against the readable plant stepped by ``ehb.sim.simulate``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import replace
@@ -33,7 +34,7 @@ from ehb.design import (
     perturb,
     write_design,
 )
-from ehb.design.search import DESIGN_MANEUVERS, run_cost, valve_candidates
+from ehb.design.search import DESIGN_MANEUVERS, PREDICTION_GRID, run_cost, valve_candidates
 from ehb.design.surrogate import SurrogateArrays, full_input_t90, run_surrogate
 from ehb.ident.modelfile import sha256_of, write_models
 from ehb.params import PlantParams
@@ -291,20 +292,24 @@ def test_a_predicting_design_travels_in_the_controller_file(models, model_toml: 
     out = tmp_path / "cp.toml"
     assert main(["design", str(model_toml), "--out", str(out), "--predict", "--json"]) == 0
     got = json.loads(capsys.readouterr().out)
-    assert got["prediction"] == {"window": 5, "lead_s": 0.06, "max_rate_mpa_s": 60.0,
-                                 "horizon_s": 0.15}
+    res = design(models, prediction=PredictionSettings())
+    chosen = res.chosen_prediction
+    assert chosen is not None and got["prediction"] == dataclasses.asdict(chosen)
+    # the horizon and lead were searched on the stated grid, with every candidate ranked
+    assert chosen.horizon_s in PREDICTION_GRID["horizon_s"]
+    assert chosen.lead_s in PREDICTION_GRID["lead_s"]
+    assert res.best.cost == min(c.cost for c in res.ranked)
     d = load_design(out)
-    assert d.prediction == PredictionSettings()
+    assert d.prediction == chosen
     assert "[prediction]" in out.read_text()
     assert main(["simulate", "--models", str(model_toml), "--design", str(out), "--maneuver",
                  "sine", "--json"]) == 0
     sim = json.loads(capsys.readouterr().out)
-    res = design(models, prediction=PredictionSettings())
     assert res.controller().name == "gpc-dz+pred"
     sine = make_maneuver("sine")
     mine = compute_metrics(simulate(sine, res.controller(), PlantParams()), sine).to_dict()
     assert {k: sim[k] for k in mine} == json.loads(json.dumps(mine))
-    text = out.read_text().replace("horizon_s = 0.15", "horizon_s = -1.0")
+    text = out.read_text().replace(f"horizon_s = {chosen.horizon_s!r}", "horizon_s = -1.0")
     (tmp_path / "bad.toml").write_text(text)
     with pytest.raises(DesignFileError, match=r"\[prediction\] horizon_s must lie in"):
         load_design(tmp_path / "bad.toml")

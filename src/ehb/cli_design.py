@@ -106,8 +106,8 @@ def design_json(result: DesignResult, model_path: str, sha: str, out: str | None
         "uncertainty": [p.name for p in result.uncertainty],
         "maneuvers": [m.name for m in result.maneuvers],
         "noise_mpa": result.noise_mpa,
-        "prediction": (None if result.prediction is None
-                       else dataclasses.asdict(result.prediction)),
+        "prediction": (None if result.chosen_prediction is None
+                       else dataclasses.asdict(result.chosen_prediction)),
         "cost_weights": {"t90_ratio": 1.0, "overshoot_pct": W_OVERSHOOT, "rms_mpa": W_RMS,
                          "motor_starts": W_STARTS, "valve_switches": W_SWITCHES,
                          "effort_s": W_EFFORT, "worst_share": W_WORST},
@@ -165,8 +165,10 @@ def cmd_design(args: argparse.Namespace) -> int:
     print("maneuvers: " + "; ".join(m.name for m in result.maneuvers))
     print_table(result, args.top)
     m, v = result.motor, result.valve
+    p = result.chosen_prediction
+    pred = "" if p is None else f"; prediction horizon {p.horizon_s:g} s, lead {p.lead_s:g} s"
     print(f"chosen: motor Np={m.Np} Nu={m.Nu} gamma={m.gamma:g} T pole={m.observer_pole:g}; "
-          f"valve Np={v.Np} Nu={v.Nu} gamma={v.gamma:g}; cost {result.best.cost:.4g}")
+          f"valve Np={v.Np} Nu={v.Nu} gamma={v.gamma:g}{pred}; cost {result.best.cost:.4g}")
     if written is not None:
         print(f"wrote {written}")
     return 0

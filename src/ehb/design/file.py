@@ -59,7 +59,8 @@ def design_of(result: DesignResult, model_file: str, model_sha256: str) -> Contr
     """The controller file's content for a design result."""
     now = datetime.now(UTC).replace(microsecond=0).isoformat().replace("+00:00", "Z")
     return ControllerDesign(result.motor, result.valve, model_file, model_sha256,
-                            result.best.cost, CONTROLLER, now, __version__, result.prediction)
+                            result.best.cost, CONTROLLER, now, __version__,
+                            result.chosen_prediction)
 
 
 def _channel_toml(name: str, s: GPCSettings, what: str) -> list[str]:

@@ -63,6 +63,9 @@ MOTOR_GRID: dict[str, tuple[float, ...]] = {
     "observer_pole": (0.0, 0.6, 0.8)}
 #: the searched valve settings: Np, gamma (Nu = 1, observer pole 0.8)
 VALVE_GRID: dict[str, tuple[float, ...]] = {"Np": (1, 2, 3, 5), "gamma": (0.001, 0.01, 0.1)}
+#: with ``--predict``: the searched ramp horizon and dead-zone lead (s)
+PREDICTION_GRID: dict[str, tuple[float, ...]] = {"horizon_s": (0.03, 0.06, 0.1, 0.15),
+                                                  "lead_s": (0.03, 0.06)}
 
 
 @dataclass(frozen=True)
@@ -178,12 +181,15 @@ class Candidate:
     per_model: tuple[float, ...]
     nominal: dict[str, float]
     worst: dict[str, float]
+    prediction: PredictionSettings | None = None
 
     def row(self) -> dict[str, object]:
         """The candidate as a flat table row (``ehb design``'s table and ``--json``)."""
-        m, v = self.motor, self.valve
+        m, v, p = self.motor, self.valve, self.prediction
         return {"motor_np": m.Np, "motor_nu": m.Nu, "motor_gamma": m.gamma,
                 "motor_observer_pole": m.observer_pole, "valve_np": v.Np, "valve_gamma": v.gamma,
+                "prediction_horizon_s": None if p is None else p.horizon_s,
+                "prediction_lead_s": None if p is None else p.lead_s,
                 "cost": self.cost, "cost_nominal": self.per_model[0],
                 "cost_worst": max(self.per_model),
                 **{f"nominal_{k}": x for k, x in self.nominal.items()},
@@ -220,10 +226,15 @@ class DesignResult:
     def valve(self) -> GPCSettings:
         return self.best.valve
 
+    @property
+    def chosen_prediction(self) -> PredictionSettings | None:
+        """The best candidate's prediction (``--predict``: the searched horizon and lead)."""
+        return self.best.prediction
+
     def controller(self) -> MotorValveController:
         """``gpc-dz`` on the models with the chosen settings (and the prediction, if any)."""
         return gpc_from_models(self.models, dead_zone=True, motor=self.motor, valve=self.valve,
-                               prediction=self.prediction)
+                               prediction=self.chosen_prediction)
 
 
 class _Evaluator:
@@ -247,9 +258,11 @@ class _Evaluator:
         self.noise = [rng.standard_normal(n) for _ in self.maneuvers]
         self.noise_mpa = noise_mpa
 
-    def score(self, motor: GPCSettings, valve: GPCSettings) -> Candidate:
+    def score(self, motor: GPCSettings, valve: GPCSettings,
+              prediction: PredictionSettings | None = None) -> Candidate:
+        pred = prediction if prediction is not None else self.prediction
         ctrl = gpc_from_models(self.models, dead_zone=True, motor=motor, valve=valve,
-                               prediction=self.prediction)
+                               prediction=pred)
         cc = pack_controller(ctrl)
         per_model: list[float] = []
         scores: list[list[RunScore]] = []
@@ -263,7 +276,7 @@ class _Evaluator:
         share = self.worst_share
         cost = (1.0 - share) * float(np.mean(per_model)) + share * max(per_model)
         return Candidate(motor, valve, cost, tuple(per_model), _summary(scores[:1]),
-                         _summary(scores))
+                         _summary(scores), pred)
 
 
 def _summary(scores: list[list[RunScore]]) -> dict[str, float]:
@@ -352,7 +365,9 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     if not motors:
         raise ValueError(f"no motor setting to search with {fixed}: Nu must not exceed Np")
     valves = valve_grid if valve_grid is not None else valve_candidates()
-    total = len(motors) + len(valves)
+    preds = ([replace(prediction, horizon_s=float(g["horizon_s"]), lead_s=float(g["lead_s"]))
+              for g in _grid(PREDICTION_GRID, {})] if prediction is not None else [])
+    total = len(motors) + len(valves) + len(preds)
     tried: dict[tuple[GPCSettings, GPCSettings], Candidate] = {}
     done = 0
     for ms in motors:
@@ -368,5 +383,13 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
         done += 1
         if progress is not None:
             progress(done, total)
-    ranked = tuple(sorted(tried.values(), key=lambda c: c.cost))
+    ranked_so_far = min(tried.values(), key=lambda c: c.cost)
+    others: list[Candidate] = []
+    for ps in preds:                     # then the prediction's horizon and lead
+        if ps != prediction:
+            others.append(ev.score(ranked_so_far.motor, ranked_so_far.valve, ps))
+        done += 1
+        if progress is not None:
+            progress(done, total)
+    ranked = tuple(sorted([*tried.values(), *others], key=lambda c: c.cost))
     return DesignResult(models, ranked, uncertainty, ev.maneuvers, noise_mpa, fixed, prediction)
