@@ -59,7 +59,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("reproduce", ("ehb.reproduce",)),
     ("cli helpers", ("ehb.cli_common",)),
     ("cli commands", ("ehb.cli_identify", "ehb.cli_rcp", "ehb.cli_faults",
-                      "ehb.cli_fmu", "ehb.cli_sweep", "ehb.cli_design")),
+                      "ehb.cli_fmu", "ehb.cli_sweep", "ehb.cli_design", "ehb.cli_simulate")),
     ("cli", ("ehb.cli",)),
 ]
 
