@@ -29,6 +29,21 @@ def jitable(fn: _F) -> _F:
     return register_jitable(fn)
 
 
+
+# Python's min/max keep the first argument unless the second is strictly
+# smaller/larger; these do the same in compiled code (it matters only for signed zeros).
+
+@jitable
+def pmax(a: float, b: float) -> float:
+    """Python's ``max(a, b)``."""
+    return b if b > a else a
+
+
+@jitable
+def pmin(a: float, b: float) -> float:
+    """Python's ``min(a, b)``."""
+    return b if b < a else a
+
 def njit_cached(fn: _F, depends: tuple[str, ...] = (), **options: Any) -> _F:
     """``numba.njit(cache=True, **options)(fn)``, its cache dropped when a dependency changed.
 

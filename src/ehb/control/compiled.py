@@ -13,7 +13,7 @@ that numba can compile it into a closed loop (``ehb.sim.compiled``):
 * :func:`gpc_step` is ``GPC.step`` on its closed-form path (``Nu <= 2``, no
   preview; ``control/gpc.py``): the T-filter of the past (``y_f = y/T``,
   ``Du_f = Du/T``), the hold start, the box QP of eq 37 in level coordinates
-  (:func:`box2` is ``qp.box2``), the predicted ramp reference's term;
+  (``qp.box2`` itself, compiled in), the predicted ramp reference's term;
 * :func:`reference_rate` is ``ReferenceRate.update`` (``control/prediction.py``):
   the median of the last differences of the reference, for ``--predict``.
 
@@ -45,9 +45,10 @@ import numpy as np
 
 from ehb.control.gpc import GPC
 from ehb.control.pid import PID, MotorPID, ValvePI
+from ehb.control.qp import box2
 from ehb.control.split import MotorValveController
 from ehb.control.supervisor import HOLD, MOTOR, VALVE
-from ehb.jit import jitable
+from ehb.jit import jitable, pmax, pmin
 from ehb.maps import InputMap
 
 #: whether the running interpreter's ``sum`` of floats is compensated (3.12+)
@@ -265,20 +266,6 @@ def pack_controller(controller: object) -> CompiledController:
 
 
 # -- the twins ------------------------------------------------------------------------
-# Python's min/max keep the first argument unless the second is strictly
-# smaller/larger; these do the same (it matters only for signed zeros).
-
-@jitable
-def pmax(a: float, b: float) -> float:
-    """Python's ``max(a, b)``."""
-    return b if b > a else a
-
-
-@jitable
-def pmin(a: float, b: float) -> float:
-    """Python's ``min(a, b)``."""
-    return b if b < a else a
-
 
 @jitable
 def _neumaier(f: float, c: float, x: float) -> tuple[float, float]:
@@ -377,42 +364,6 @@ def pid_step(cf: Any, cs: Any, setpoint: float, measurement: float) -> float:
     if not ((u > 1.0 and di > 0.0) or (u < 0.0 and di < 0.0)):
         cs[St.INTEGRAL] = pmin(pmax(cs[St.INTEGRAL] + di, -1.0), 1.0)
     return pmin(pmax(p_d + cs[St.INTEGRAL], 0.0), 1.0)
-
-
-@jitable
-def box2(h11: float, h12: float, h22: float, g1: float, g2: float) -> tuple[float, float]:
-    """``qp.box2``: ``min 1/2 v'Hv + g'v`` over ``0 <= v <= 1``, two variables, exact."""
-    det = h11 * h22 - h12 * h12
-    v1 = (h12 * g2 - h22 * g1) / det
-    v2 = (h12 * g1 - h11 * g2) / det
-    if 0.0 <= v1 <= 1.0 and 0.0 <= v2 <= 1.0:
-        return v1, v2
-    if v1 < 0.0 or v1 > 1.0:
-        a = 0.0 if v1 < 0.0 else 1.0
-        c = pmin(pmax(-(g2 + h12 * a) / h22, 0.0), 1.0)
-        grad = g1 + h11 * a + h12 * c
-        if (grad >= 0.0) if a == 0.0 else (grad <= 0.0):
-            return a, c
-    if v2 < 0.0 or v2 > 1.0:
-        c = 0.0 if v2 < 0.0 else 1.0
-        a = pmin(pmax(-(g1 + h12 * c) / h11, 0.0), 1.0)
-        grad = g2 + h22 * c + h12 * a
-        if (grad >= 0.0) if c == 0.0 else (grad <= 0.0):
-            return a, c
-    best_a, best_c = 0.0, 0.0
-    best_j = math.inf
-    for case in range(4):
-        val = 0.0 if case % 2 == 0 else 1.0
-        if case < 2:
-            a = val
-            c = pmin(pmax(-(g2 + h12 * val) / h22, 0.0), 1.0)
-        else:
-            c = val
-            a = pmin(pmax(-(g1 + h12 * val) / h11, 0.0), 1.0)
-        j = 0.5 * (h11 * a * a + 2.0 * h12 * a * c + h22 * c * c) + g1 * a + g2 * c
-        if j < best_j:
-            best_j, best_a, best_c = j, a, c
-    return best_a, best_c
 
 
 @jitable

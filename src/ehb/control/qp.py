@@ -13,9 +13,12 @@ to read; a test checks them against daqp on thousands of random problems.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from ehb.jit import jitable, pmax, pmin
 
 
 @dataclass(frozen=True)
@@ -107,13 +110,15 @@ def solve_box(Hv: np.ndarray, fv: np.ndarray) -> np.ndarray:
     return solve_active_set(QP(Hv, fv, A, b), x0=np.full(n, 0.5)).x
 
 
+@jitable
 def box2(h11: float, h12: float, h22: float, g1: float, g2: float) -> tuple[float, float]:
     """The two-variable box QP in scalars (the GPC's hot path, Nu = 2).
 
     The unconstrained minimiser if it lies in the box; otherwise the minimum is
     on the boundary: first the edges the unconstrained point crosses are tried
     with a KKT check, and failing that the best of the four edges' own
-    minimisers, which is exact.
+    minimisers, which is exact. Plain Python here; the compiled closed loop
+    compiles the same function in (``ehb.control.compiled``).
     """
     det = h11 * h22 - h12 * h12
     v1 = (h12 * g2 - h22 * g1) / det
@@ -125,24 +130,27 @@ def box2(h11: float, h12: float, h22: float, g1: float, g2: float) -> tuple[floa
     # optimum if the bound coordinate's gradient points out of the box.
     if v1 < 0.0 or v1 > 1.0:
         a = 0.0 if v1 < 0.0 else 1.0
-        c = min(max(-(g2 + h12 * a) / h22, 0.0), 1.0)
+        c = pmin(pmax(-(g2 + h12 * a) / h22, 0.0), 1.0)
         grad = g1 + h11 * a + h12 * c
         if (grad >= 0.0) if a == 0.0 else (grad <= 0.0):
             return a, c
     if v2 < 0.0 or v2 > 1.0:
         c = 0.0 if v2 < 0.0 else 1.0
-        a = min(max(-(g1 + h12 * c) / h11, 0.0), 1.0)
+        a = pmin(pmax(-(g1 + h12 * c) / h11, 0.0), 1.0)
         grad = g2 + h22 * c + h12 * a
         if (grad >= 0.0) if c == 0.0 else (grad <= 0.0):
             return a, c
-    best = (0.0, 0.0)
-    best_j = float("inf")
-    for fix, val in ((0, 0.0), (0, 1.0), (1, 0.0), (1, 1.0)):
-        if fix == 0:
-            a, c = val, min(max(-(g2 + h12 * val) / h22, 0.0), 1.0)
+    best_a, best_c = 0.0, 0.0
+    best_j = math.inf
+    for case in range(4):                 # a = 0, a = 1, c = 0, c = 1
+        val = 0.0 if case % 2 == 0 else 1.0
+        if case < 2:
+            a = val
+            c = pmin(pmax(-(g2 + h12 * val) / h22, 0.0), 1.0)
         else:
-            c, a = val, min(max(-(g1 + h12 * val) / h11, 0.0), 1.0)
+            c = val
+            a = pmin(pmax(-(g1 + h12 * val) / h11, 0.0), 1.0)
         j = 0.5 * (h11 * a * a + 2.0 * h12 * a * c + h22 * c * c) + g1 * a + g2 * c
         if j < best_j:
-            best_j, best = j, (a, c)
-    return best
+            best_j, best_a, best_c = j, a, c
+    return best_a, best_c

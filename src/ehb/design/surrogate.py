@@ -324,7 +324,8 @@ if HAVE_NUMBA and USE_NUMBA:
     _measure = numba.njit(cache=True)(_measure)
     _interp = numba.njit(cache=True)(_interp)
     # the controller's twins are compiled into the loop: its cache goes when they change
-    _loop_fn = njit_cached(_loop, depends=("ehb.control.compiled",), nogil=True)
+    _loop_fn = njit_cached(_loop, depends=("ehb.control.compiled", "ehb.control.qp", "ehb.jit"),
+                           nogil=True)
 else:  # pragma: no cover - without numba the same code runs as Python
     _loop_fn = _loop
 

@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from ehb.control.base import Controller, PedalInput, PwmCommand
-from ehb.control.compiled import CompiledController, pack_controller, pmax, pmin, split_step
+from ehb.control.compiled import CompiledController, pack_controller, split_step
+from ehb.jit import pmax, pmin
 from ehb.params import PlantParams
 from ehb.plant import Plant, PlantTrace
 from ehb.plant.embed import HAVE_NUMBA, STATE_Y, kernel, kernel_arrays
@@ -95,7 +96,8 @@ def _compile(fn: Any) -> Any:
     # without numba's reference counting (the loop allocates nothing): each array
     # handed to a twin cost an atomic count up and down, about 300 ns a control step;
     # the cache is dropped when a twin compiled into the loop changes
-    return njit_cached(fn, depends=("ehb.control.compiled", "ehb.plant.embed",
+    return njit_cached(fn, depends=("ehb.control.compiled", "ehb.control.qp", "ehb.jit",
+                                    "ehb.plant.embed",
                                     "ehb.plant.kernel"), nogil=True, _nrt=False)
 
 
