@@ -6,8 +6,9 @@ every ``import``/``from ... import`` counts, also inside functions and
 below, never one above. The layers, bottom first (derived from what each
 package needs):
 
-* ``base``: params, ticks, io, maps, and the shared types ``lti`` (ARXModel) and
-  ``rls`` (the least-squares estimators); none of them imports anything of ehb;
+* ``base``: params, ticks, io, maps, jit, tomlfile (ehb's own TOML files), and the
+  shared types ``lti`` (ARXModel) and ``rls`` (the least-squares estimators); none of
+  them imports anything of ehb;
 * ``plant``: the physical plant and its sensors;
 * ``control``: the controller contract and the laws (they know no plant);
 * ``pedal``: the pedal chain and brake assist (a controller wrapper);
@@ -39,7 +40,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: bottom first; a module belongs to the layer of its longest matching prefix
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("ehb", "ehb.params", "ehb.ticks", "ehb.io", "ehb.maps", "ehb.lti", "ehb.rls",
-              "ehb.jit")),
+              "ehb.jit", "ehb.tomlfile")),
     ("plant", ("ehb.plant",)),
     ("control", ("ehb.control",)),
     ("pedal", ("ehb.pedal",)),

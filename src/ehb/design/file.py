@@ -10,7 +10,6 @@ exactly and names the field of any error.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -19,11 +18,16 @@ from ehb import __version__
 from ehb.control.gpc import GPCSettings
 from ehb.control.prediction import PredictionSettings
 from ehb.design.search import DesignResult
-from ehb.ident.modelfile import ModelFileError, _f, _Reader, _s
+from ehb.ident.modelfile import ModelFileError
 from ehb.io import write_text
+from ehb.tomlfile import Reader, loads_toml, read_file_text
+from ehb.tomlfile import toml_float as _f
+from ehb.tomlfile import toml_str as _s
 
 FORMAT = "ehb-controller"
 FORMAT_VERSION = 1
+#: the command that writes a controller file (named in the errors)
+WRITER = "ehb design MODEL.toml --out FILE.toml"
 #: the controller a design file configures
 CONTROLLER = "gpc-dz"
 
@@ -114,7 +118,7 @@ def write_design(path: str | Path, d: ControllerDesign) -> Path:
     return write_text(Path(path), design_toml(d))
 
 
-def _channel(r: _Reader) -> GPCSettings:
+def _channel(r: Reader) -> GPCSettings:
     r.unknown(set(_CHANNEL_KEYS))
     hold = r.get("hold_start")
     if not isinstance(hold, bool):
@@ -140,19 +144,9 @@ def load_design(path: str | Path) -> ControllerDesign:
         field or settings the GPC refuses; the message names file and field.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DesignFileError(f"controller file {path} does not exist; write one with ehb "
-                              "design MODEL.toml --out FILE.toml") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DesignFileError(f"controller file {path} cannot be read: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignFileError(f"{path}: not valid TOML ({exc}); a truncated file? write it "
-                              "again with ehb design MODEL.toml --out FILE.toml") from None
-    top = _Reader(path, data, "", DesignFileError, "ehb design MODEL.toml --out FILE.toml")
+    text = read_file_text(path, "controller file", DesignFileError, WRITER)
+    data = loads_toml(text, path, DesignFileError, WRITER)
+    top = Reader(path, data, "", DesignFileError, WRITER)
     fmt = data.get("format")
     if fmt != FORMAT:
         hint = (" (that is a model file: it goes to --models)" if fmt == "ehb-models" else "")
@@ -181,7 +175,7 @@ def load_design(path: str | Path) -> ControllerDesign:
                             dr.string("ehb_version"), prediction)
 
 
-def _prediction(r: _Reader) -> PredictionSettings:
+def _prediction(r: Reader) -> PredictionSettings:
     r.unknown({"window", "lead_s", "max_rate_mpa_s", "horizon_s"})
     try:
         return PredictionSettings(window=r.integer("window", 1), lead_s=r.number("lead_s"),

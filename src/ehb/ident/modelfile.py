@@ -21,12 +21,9 @@ delay, ``d`` (``delay_samples``) the dead time beyond the one sample of
 from __future__ import annotations
 
 import hashlib
-import math
-import tomllib
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -36,16 +33,22 @@ from ehb.ident.identify import DEPRESSURIZE_TS_S, METHODS, PRESSURIZE_TS_S, Stag
 from ehb.io import write_text
 from ehb.lti import ARXModel
 from ehb.maps import InputMap
+from ehb.tomlfile import FileFormatError, Reader, loads_toml, read_file_text
+from ehb.tomlfile import toml_float as _f
+from ehb.tomlfile import toml_floats as _floats
+from ehb.tomlfile import toml_str as _s
 
 FORMAT = "ehb-models"
 FORMAT_VERSION = 1
+#: the command that writes a model file (named in the errors)
+WRITER = "ehb identify DATA --out FILE.toml"
 STAGES = ("pressurize", "depressurize")
 #: each stage's sample time: the interval of the GPC channel that uses it (docs/model.md §1)
 STAGE_TS_S = {"pressurize": PRESSURIZE_TS_S, "depressurize": DEPRESSURIZE_TS_S}
 MAP_NAMES = {"pressurize": "motor map", "depressurize": "valve map"}
 
 
-class ModelFileError(ValueError):
+class ModelFileError(FileFormatError):
     """A model file that cannot be used: names the file, the field and the fix."""
 
 
@@ -146,25 +149,6 @@ def provenance_of(path: str | Path | None, sample_rate_hz: float, *,
 
 # ---------------------------------------------------------------- writing
 
-def _f(x: float) -> str:
-    """A float as TOML that reads back to the same bits (``repr``)."""
-    x = float(x)
-    if not math.isfinite(x):
-        raise ValueError(f"cannot write the non-finite value {x!r} to a model file")
-    return repr(x)
-
-
-def _floats(xs: np.ndarray | list[float]) -> str:
-    return "[" + ", ".join(_f(x) for x in np.asarray(xs, dtype=float).tolist()) + "]"
-
-
-def _s(text: str) -> str:
-    """A TOML basic string."""
-    esc = text.replace("\\", "\\\\").replace('"', '\\"')
-    esc = "".join(c if c >= " " else f"\\u{ord(c):04x}" for c in esc)
-    return f'"{esc}"'
-
-
 _EQUATION = {
     "pressurize": ["# A(z^-1) y(k) = B(z^-1) u(k-1-d), u = f_m(motor_pwm)   (eq 17)",
                    "# y wheel pressure in MPa; docs/model.md §11"],
@@ -235,78 +219,11 @@ def model_file_from_results(results: list[StageResult], provenance: Provenance) 
 
 # ---------------------------------------------------------------- reading
 
-class _Reader:
-    """Typed access to one table, every error naming the file and field."""
-
-    def __init__(self, path: Path, table: dict[str, Any], where: str,
-                 error: type[ModelFileError] = ModelFileError,
-                 rewrite: str = "ehb identify DATA --out FILE.toml") -> None:
-        self.path, self.table, self.where = path, table, where
-        self.error, self.rewrite = error, rewrite       # the file kind's error, its writer
-
-    def fail(self, key: str, why: str) -> ModelFileError:
-        name = f"{self.where}.{key}" if self.where else key
-        return self.error(f"{self.path}: {name} {why}")
-
-    def get(self, key: str) -> Any:
-        if key not in self.table:
-            raise self.fail(key, f"is missing (a truncated file? write it again with "
-                                 f"{self.rewrite})")
-        return self.table[key]
-
-    def string(self, key: str) -> str:
-        v = self.get(key)
-        if not isinstance(v, str):
-            raise self.fail(key, f"must be a string, got {v!r}")
-        return v
-
-    def integer(self, key: str, lo: int = 0) -> int:
-        v = self.get(key)
-        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-            raise self.fail(key, f"must be a whole number >= {lo}, got {v!r}")
-        return v
-
-    def number(self, key: str) -> float:
-        v = self.get(key)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.fail(key, f"must be a finite number, got {v!r}")
-        return float(v)
-
-    def floats(self, key: str, min_len: int = 1) -> np.ndarray:
-        v = self.get(key)
-        if (not isinstance(v, list) or len(v) < min_len
-                or any(isinstance(x, bool) or not isinstance(x, (int, float))
-                       or not math.isfinite(x) for x in v)):
-            raise self.fail(key, f"must be a list of at least {min_len} finite numbers, "
-                                 f"got {v!r}")
-        return np.array([float(x) for x in v])
-
-    def ints(self, key: str) -> tuple[int, ...]:
-        v = self.get(key)
-        if not isinstance(v, list) or any(isinstance(x, bool) or not isinstance(x, int)
-                                          or x < 0 for x in v):
-            raise self.fail(key, f"must be a list of whole numbers >= 0, got {v!r}")
-        return tuple(v)
-
-    def sub(self, key: str) -> _Reader:
-        v = self.get(key)
-        if not isinstance(v, dict):
-            raise self.fail(key, "must be a table")
-        name = f"{self.where}.{key}" if self.where else key
-        return _Reader(self.path, v, name, self.error, self.rewrite)
-
-    def unknown(self, known: set[str]) -> None:
-        extra = sorted(set(self.table) - known)
-        if extra:
-            raise self.fail(extra[0], f"is not a model-file field; known here: "
-                                      f"{', '.join(sorted(known))}")
-
-
 _STAGE_KEYS = {"a", "b", "delay_samples", "ts_s", "fit_percent", "fit_data", "n_records",
                "fit_records", "method", "linear_input", "input_map"}
 
 
-def _read_stage(r: _Reader, stage: str) -> StageModel:
+def _read_stage(r: Reader, stage: str) -> StageModel:
     r.unknown(_STAGE_KEYS)
     a, b = r.floats("a", min_len=0), r.floats("b")
     d, ts = r.integer("delay_samples"), r.number("ts_s")
@@ -364,25 +281,14 @@ def load_models(path: str | Path) -> ModelFile:
         the file and the field.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ModelFileError(f"model file {path} does not exist; write one with ehb identify "
-                             "DATA --out FILE.toml") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelFileError(f"model file {path} cannot be read: {exc}") from None
-    return parse_models(text, path)
+    return parse_models(read_file_text(path, "model file", ModelFileError, WRITER), path)
 
 
 def parse_models(text: str, path: str | Path = "<model file>") -> ModelFile:
     """A model file's text (``models_toml``) read back; ``path`` names it in errors."""
     path = Path(path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(f"{path}: not valid TOML ({exc}); a truncated file? write it "
-                             "again with ehb identify DATA --out FILE.toml") from None
-    top = _Reader(path, data, "")
+    data = loads_toml(text, path, ModelFileError, WRITER)
+    top = Reader(path, data, "", ModelFileError, WRITER)
     fmt = data.get("format")
     if fmt != FORMAT:
         raise top.fail("format", f"is {fmt!r}, not {FORMAT!r}: not an ehb model file (a plant "
@@ -398,7 +304,7 @@ def parse_models(text: str, path: str | Path = "<model file>") -> ModelFile:
     for s in STAGES:
         if s in listed and s not in data:
             raise top.fail(s, "is listed in stages but the table is missing (a truncated "
-                              "file? write it again with ehb identify DATA --out FILE.toml)")
+                              f"file? write it again with {WRITER})")
         if s in data and s not in listed:
             raise top.fail("stages", f"does not list the [{s}] table the file holds")
     pr = top.sub("provenance")
