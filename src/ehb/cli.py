@@ -26,6 +26,7 @@ from pathlib import Path
 from ehb.cli_common import (
     RCP_PLANT_RUN_S,
     UsageError,
+    add_model_args,
     delay_arg,
     load_params,
     order_arg,
@@ -244,11 +245,7 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     rc.add_argument("--controller", choices=list(CONTROLLERS),
                     help=f"the controller (with --models: {DEFAULT_MODEL_CONTROLLER} unless "
                          "named)")
-    rc.add_argument("--models", metavar="FILE.toml",
-                    help="build the GPC on this model file (ehb identify DATA --out FILE.toml)")
-    rc.add_argument("--design", metavar="FILE.toml",
-                    help="with --models: the GPC pair's settings from this controller file "
-                         "(ehb design MODEL.toml --out FILE.toml)")
+    add_model_args(rc)
     rc.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     rr = rsub.add_parser("run", parents=[common],
@@ -259,12 +256,7 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                          "interpreter lock: more jitter)")
     rr.add_argument("--controller", default="gpc-dz", choices=list(CONTROLLERS),
                     help="(default: %(default)s)")
-    rr.add_argument("--models", metavar="FILE.toml",
-                    help="build the GPC on this model file (ehb identify DATA --out FILE.toml) "
-                         "instead of on the simulated plant")
-    rr.add_argument("--design", metavar="FILE.toml",
-                    help="with --models: the GPC pair's settings from this controller file "
-                         "(ehb design MODEL.toml --out FILE.toml)")
+    add_model_args(rr, models_more=" instead of on the simulated plant")
     rr.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     rr.add_argument("--brake-assist", action="store_true", help="wrap the controller in eq 24")

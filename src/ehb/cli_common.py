@@ -91,6 +91,18 @@ def gpc_settings_args(args: argparse.Namespace, design: ControllerDesign | None
     return motor, design.valve if design is not None else None
 
 
+def add_model_args(parser: argparse.ArgumentParser, models_more: str = "",
+                   design_more: str = "") -> None:
+    """``--models FILE.toml`` and ``--design FILE.toml`` (read by :func:`load_models_arg`,
+    :func:`load_design_arg`); ``*_more`` ends each help for the command at hand."""
+    parser.add_argument("--models", metavar="FILE.toml",
+                        help="build the GPC on this model file (ehb identify DATA --out "
+                             "FILE.toml)" + models_more)
+    parser.add_argument("--design", metavar="FILE.toml",
+                        help="with --models: the GPC pair's settings from this controller "
+                             "file (ehb design MODEL.toml --out FILE.toml)" + design_more)
+
+
 def simulate_maneuver(name: str | None, reference: str | None, duration_s: float | None,
                       target_mpa: float | None) -> Maneuver:
     """``--maneuver NAME`` or ``--reference FILE.csv`` (``step`` without either)."""

@@ -12,7 +12,7 @@ from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
-from ehb.cli_common import UsageError, load_params
+from ehb.cli_common import UsageError, add_model_args, load_params
 from ehb.sim.controllers import CONTROLLERS
 
 
@@ -64,12 +64,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
                       help="the controller (default: %(default)s)")
     ctrl.add_argument("--brake-assist", action="store_true",
                       help="add brake assist (eq 24); the FMU then reads pedal travel and speed")
-    ctrl.add_argument("--models", metavar="FILE.toml",
-                      help="build the GPC on this model file (ehb identify DATA --out FILE.toml); "
-                           "it travels inside the FMU")
-    ctrl.add_argument("--design", metavar="FILE.toml",
-                      help="with --models: the GPC pair's settings from this controller file "
-                           "(ehb design MODEL.toml --out FILE.toml)")
+    add_model_args(ctrl, models_more="; it travels inside the FMU")
     for p in (plant, ctrl):
         p.add_argument("--out", required=True, metavar="FILE.fmu", help="the FMU to write")
         p.add_argument("--params", metavar="FILE",

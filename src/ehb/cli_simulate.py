@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 from ehb.cli_common import (
     UsageError,
+    add_model_args,
     gpc_settings_args,
     load_design_arg,
     load_models_arg,
@@ -197,14 +198,9 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                           "pedal chain)")
     sim.add_argument("--controller", choices=list(CONTROLLERS),
                      help=f"controller (pid; with --models, {DEFAULT_MODEL_CONTROLLER})")
-    sim.add_argument("--models", metavar="FILE.toml",
-                     help="build the GPC on this model file (ehb identify DATA --out "
-                          "FILE.toml) instead of on the simulated plant; --params stays the "
-                          "plant simulated")
-    sim.add_argument("--design", metavar="FILE.toml",
-                     help="with --models: the GPC pair's settings from this controller file "
-                          "(ehb design MODEL.toml --out FILE.toml); --np/--nu/--gamma change "
-                          "its motor channel")
+    add_model_args(sim, models_more=" instead of on the simulated plant; --params stays the "
+                                    "plant simulated",
+                   design_more="; --np/--nu/--gamma change its motor channel")
     sim.add_argument("--dead-zone", action="store_true",
                      help="put the controller behind the eq-40 error dead zone (pid -> pid-dz)")
     sim.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
