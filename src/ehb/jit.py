@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from functools import cache
 from typing import Any, TypeVar
 
 _F = TypeVar("_F", bound=Callable[..., Any])
@@ -44,6 +45,21 @@ def pmin(a: float, b: float) -> float:
     """Python's ``min(a, b)``."""
     return b if b < a else a
 
+@cache
+def _sources_digest(modules: tuple[str, ...]) -> str:
+    """sha256 of the source files of ``modules`` (imported if need be), read once per set."""
+    import hashlib
+    import inspect
+    import sys
+    from pathlib import Path
+
+    digest = hashlib.sha256()
+    for name in modules:
+        mod = sys.modules.get(name) or __import__(name, fromlist=["_"])
+        digest.update(Path(inspect.getfile(mod)).read_bytes())
+    return digest.hexdigest()
+
+
 def njit_cached(fn: _F, depends: tuple[str, ...] = (), **options: Any) -> _F:
     """``numba.njit(cache=True, **options)(fn)``, its cache dropped when a dependency changed.
 
@@ -56,28 +72,23 @@ def njit_cached(fn: _F, depends: tuple[str, ...] = (), **options: Any) -> _F:
     ``__pycache__`` cannot be written numba keeps its cache elsewhere and an
     install replaces every file at once, so nothing is done there.
     """
-    import hashlib
     import inspect
-    import sys
     from pathlib import Path
 
     import numba
 
-    digest = hashlib.sha256()
-    for name in (fn.__module__, *depends):
-        mod = sys.modules.get(name) or __import__(name, fromlist=["_"])
-        digest.update(Path(inspect.getfile(mod)).read_bytes())
+    digest = _sources_digest((fn.__module__, *depends))
     src = Path(inspect.getfile(fn))
     cache = src.parent / "__pycache__"
     prefix = f"{src.stem}.{fn.__qualname__}"
     stamp = cache / f"{prefix}.deps"
     try:
-        if not stamp.is_file() or stamp.read_text() != digest.hexdigest():
+        if not stamp.is_file() or stamp.read_text() != digest:
             for old in cache.glob(f"{prefix}-*.nb[ic]"):
                 old.unlink(missing_ok=True)
             cache.mkdir(exist_ok=True)
             tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}.tmp")
-            tmp.write_text(digest.hexdigest())
+            tmp.write_text(digest)
             os.replace(tmp, stamp)
     except OSError:       # a read-only install: numba's own locator applies
         pass

@@ -62,10 +62,11 @@ class MotorValveController:
         self.valve_every = whole_multiple(valve.dt_s, motor.dt_s, "valve channel period")
         self.prediction = prediction
         self._rate = ReferenceRate(prediction, motor.dt_s) if prediction is not None else None
+        # the channels that take the reference's rate (the GPC), found once
+        self._rate_channels = tuple(ch for ch in (motor, valve) if hasattr(ch, "reference_rate"))
         if prediction is not None:
-            for ch in (motor, valve):
-                if hasattr(ch, "set_rate_horizon"):
-                    ch.set_rate_horizon(prediction.horizon_s)
+            for ch in self._rate_channels:
+                ch.set_rate_horizon(prediction.horizon_s)  # type: ignore[attr-defined]
         self.reset()
 
     def reset(self) -> None:
@@ -88,9 +89,8 @@ class MotorValveController:
             # channels predict it over their horizon from its rate
             rate = self._rate.update(pressure_ref_mpa)
             ref_dz = self._rate.lead(pressure_ref_mpa)
-            for ch in (self.motor, self.valve):
-                if hasattr(ch, "reference_rate"):
-                    ch.reference_rate = rate
+            for ch in self._rate_channels:
+                ch.reference_rate = rate
         mode = self.supervisor.mode(ref_dz, pressure_mpa, self.mode)
         sup = self.supervisor
         if mode != self.mode and mode != HOLD and sup.confirm > 1:

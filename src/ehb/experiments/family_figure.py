@@ -19,14 +19,10 @@ import os
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ehb.experiments.claims import Experiment  # noqa: E402
-from ehb.experiments.family import (  # noqa: E402
+from ehb.experiments.claims import Experiment
+from ehb.experiments.family import (
     CONTROLLERS,
     FAMILY,
     SPLIT,
@@ -35,10 +31,10 @@ from ehb.experiments.family import (  # noqa: E402
     cannot_follow_counts,
     run_family,
 )
-from ehb.experiments.family_table import format_table, format_targets, targets  # noqa: E402
-from ehb.io import write_text  # noqa: E402
-from ehb.params import PlantParams  # noqa: E402
-from ehb.plot import save  # noqa: E402
+from ehb.experiments.family_table import format_table, format_targets, targets
+from ehb.io import write_text
+from ehb.params import PlantParams
+from ehb.plot import plt, save
 
 #: evaluation variants the report runs (``bench/family.py`` runs 50)
 REPORT_VARIANTS = 6
