@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 from ehb.control.base import Controller
-from ehb.control.compiled import COMPENSATED_SUM, pack_controller, py_sum, py_sum_dot
+from ehb.control.compiled import pack_controller
+from ehb.control.twins import COMPENSATED_SUM, py_sum, py_sum_dot
 from ehb.params import PlantParams
 from ehb.pedal.profiles import PEDAL_MANEUVERS
 from ehb.results import SimResult

@@ -42,7 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from ehb.control.compiled import CompiledController, split_step
+from ehb.control.compiled import CompiledController
+from ehb.control.twins import split_step
 from ehb.jit import USE_NUMBA
 from ehb.lti import ARXModel
 from ehb.maps import InputMap
@@ -324,8 +325,8 @@ if HAVE_NUMBA and USE_NUMBA:
     _measure = numba.njit(cache=True)(_measure)
     _interp = numba.njit(cache=True)(_interp)
     # the controller's twins are compiled into the loop: its cache goes when they change
-    _loop_fn = njit_cached(_loop, depends=("ehb.control.compiled", "ehb.control.qp", "ehb.jit"),
-                           nogil=True)
+    _loop_fn = njit_cached(_loop, depends=("ehb.control.compiled", "ehb.control.twins",
+                                           "ehb.control.qp", "ehb.jit"), nogil=True)
 else:  # pragma: no cover - without numba the same code runs as Python
     _loop_fn = _loop
 

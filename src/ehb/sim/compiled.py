@@ -4,7 +4,7 @@
 (``pid``, ``pid-dz``, ``gpc``, ``gpc-dz``) as one compiled function: per
 controller tick the pressure sensor (the same pre-drawn noise sequence as
 ``PressureSensor``, quantisation, clipping, sample-and-hold), the controller's
-compiled twin (``ehb.control.compiled.split_step``) and the plant kernel
+compiled twin (``ehb.control.twins.split_step``) and the plant kernel
 advanced over the control period (through ``ehb.plant.embed``). The schedule
 is the Python loop's (``ehb.sim.loop``): the pedal chain does not depend on the
 plant, so it runs before the loop and hands its reference in.
@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from ehb.control.base import Controller, PedalInput, PwmCommand
-from ehb.control.compiled import CompiledController, pack_controller, split_step
+from ehb.control.compiled import CompiledController, pack_controller
+from ehb.control.twins import split_step
 from ehb.jit import pmax, pmin
 from ehb.params import PlantParams
 from ehb.plant import Plant, PlantTrace
@@ -96,7 +97,8 @@ def _compile(fn: Any) -> Any:
     # without numba's reference counting (the loop allocates nothing): each array
     # handed to a twin cost an atomic count up and down, about 300 ns a control step;
     # the cache is dropped when a twin compiled into the loop changes
-    return njit_cached(fn, depends=("ehb.control.compiled", "ehb.control.qp", "ehb.jit",
+    return njit_cached(fn, depends=("ehb.control.compiled", "ehb.control.twins",
+                                    "ehb.control.qp", "ehb.jit",
                                     "ehb.plant.embed",
                                     "ehb.plant.kernel"), nogil=True, _nrt=False)
 
