@@ -22,7 +22,8 @@ from ehb.design.search import (
     DesignResult,
     design,
 )
-from ehb.design.surrogate import UNCERTAINTY, ModelPlant, Perturbation, perturb
+from ehb.design.surrogate import ModelPlant
+from ehb.design.uncertainty import UNCERTAINTY, Perturbation, perturb
 
 __all__ = ["DESIGN_MANEUVERS", "MOTOR_GRID", "UNCERTAINTY", "VALVE_GRID", "Candidate",
            "ControllerDesign", "DesignFileError", "DesignResult", "ModelPlant", "Perturbation",

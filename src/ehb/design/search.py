@@ -39,13 +39,11 @@ from ehb.control.split import MotorValveController
 from ehb.design.surrogate import (
     NOISE_MPA,
     RESOLUTION_MPA,
-    UNCERTAINTY,
-    Perturbation,
     SurrogateArrays,
     full_input_t90,
-    perturb,
     run_surrogate,
 )
+from ehb.design.uncertainty import UNCERTAINTY, Perturbation, perturb
 from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC, PlantModels, gpc_from_models
 
 #: cost weights (module notes; docs/design.md)
