@@ -7,7 +7,8 @@
     ehb reproduce [--out DIR] [--quick] [--quiet] [--figure N ...]
     ehb params [--write FILE] [--family NAME --sample K --split eval|design]
     ehb identify DATA --stage pressurize|depressurize [--na N --nb N --delay auto|N]
-                 [--linear-input] [--map NAME=CHANNEL ...] [--method ls|rls] [--json]
+                 [--linear-input] [--no-output-map] [--map NAME=CHANNEL ...]
+                 [--method ls|rls] [--json]
     ehb identify DATA --out FILE.toml [--stage ...]   (both stages into a model file)
     ehb identify --bench [--out DIR|FILE.toml] [--json] [--params FILE] [--seed N]
     ehb rcp plant|controller --interface I --channel C ...; ehb rcp run ...
@@ -193,6 +194,10 @@ def _add_identify(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                      help="delay d in samples, or auto (default): least prediction error")
     idf.add_argument("--linear-input", action="store_true",
                      help="the PWM columns are already linearised inputs u (no map)")
+    idf.add_argument("--no-output-map", dest="output_map", action="store_false",
+                     help="fit the pressurising stage linear in the pressure, as the paper "
+                          "does (default: also try the Wiener output maps of docs/model.md "
+                          "§26 and keep one that fits better)")
     idf.add_argument("--map", action="append", metavar="NAME=CHANNEL",
                      help="which recorded channel is t, motor_pwm, valve_pwm or pressure")
     idf.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD,

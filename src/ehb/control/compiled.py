@@ -51,6 +51,8 @@ class Ch(IntEnum):
     NT = 21       # length of tt
     PT0 = 22      # GPC: the predicted ramp's gradient row per unit rate (GPC._pt)
     PT1 = 23
+    WA = 24       # GPC: the output map's a (0: none, z = y; ehb.maps.OutputMap)
+    WPSI = 25     # GPC: the output map's psi, MPa
 
 
 N_CH = len(Ch)
@@ -168,6 +170,9 @@ def _pack_gpc(g: GPC) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cf[Ch.KIND] = GPC_KIND
     cf[Ch.LOG] = 1.0 if g.output == "log" else 0.0
     cf[Ch.FLOOR] = s.floor_mpa
+    cf[Ch.WPSI] = 1.0
+    if g.output_map is not None:
+        cf[Ch.WA], cf[Ch.WPSI] = g.output_map.a, g.output_map.psi_mpa
     cf[Ch.GAIN] = g._gain
     cf[Ch.HOLD] = 1.0 if s.hold_start else 0.0
     cf[Ch.NU] = s.Nu

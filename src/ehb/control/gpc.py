@@ -24,6 +24,11 @@ constraints are a box; ``step`` solves that box form in closed form for
 Delay handling (docs/model.md §14): the controller uses the model's delay and
 predicts from ``N1 = d + 1``, the first sample the present input can move.
 
+Output map (docs/model.md §26): with an ``ehb.maps.OutputMap`` ``g`` the
+pressurising model is in ``z = g(y)``; the channel takes the measurement and
+the reference through ``g`` (and a reference's rate through ``g'``), so the
+law works where the model is linear. Without it ``z = y``.
+
 Noise (the motor PWM must not chatter on sensor noise): the observer polynomial
 ``T = (1 - observer_pole z^-1)^observer_order`` filters the past in the
 predictor (``y_f = y/T``, ``Du_f = Du/T``), so noise moves the input less; the
@@ -41,6 +46,7 @@ import numpy as np
 
 from ehb.control.qp import QP, box2, solve_active_set, solve_box
 from ehb.lti import ARXModel
+from ehb.maps import OutputMap
 
 #: the horizons' limits, checked by ``GPCSettings`` and by the CLI's ``--np``/``--nu``
 NP_MIN, NP_MAX = 1, 200
@@ -215,6 +221,8 @@ class GPC:
     preview : callable, optional
         ``preview(t_array) -> reference`` for ``settings.preview``; ``step`` gets
         the time ``t_s`` of the current sample to look it up.
+    output_map : OutputMap, optional
+        For ``output="linear"``: the model is in ``z = g(y)`` (module notes).
 
     Examples
     --------
@@ -226,11 +234,17 @@ class GPC:
 
     def __init__(self, model: ARXModel, settings: GPCSettings | None = None,
                  output: str = "linear",
-                 preview: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+                 preview: Callable[[np.ndarray], np.ndarray] | None = None,
+                 output_map: OutputMap | None = None) -> None:
         if output not in ("linear", "log"):
             raise ValueError(f"output must be 'linear' or 'log', got {output!r}")
+        if output_map is not None and output != "linear":
+            raise ValueError("an output map applies to the linear (pressurising) channel; "
+                             "the log channel's map is ln y")
         self.settings = settings if settings is not None else GPCSettings()
         self.output = output
+        #: the Wiener output map (None: the model is in the pressure itself)
+        self.output_map = None if output_map is None or output_map.identity else output_map
         self.dt_s = model.ts_s
         self._preview = preview
         if self.settings.preview and preview is None:
@@ -297,6 +311,8 @@ class GPC:
     def _transform(self, pressure_mpa: float) -> float:
         if self.output == "log":
             return math.log(max(pressure_mpa, self.settings.floor_mpa))
+        if self.output_map is not None:
+            return self.output_map.scalar(pressure_mpa)
         return pressure_mpa
 
     def _observe(self, pressure_mpa: float) -> None:
@@ -320,6 +336,8 @@ class GPC:
         """The reference's rate in the channel's output (for ``log``: d ln r/dt = rate/r)."""
         if self.output == "log":
             return self.reference_rate / max(pressure_ref_mpa, self.settings.floor_mpa)
+        if self.output_map is not None:                 # dz/dt = g'(r) dr/dt
+            return self.reference_rate * self.output_map.slope_scalar(pressure_ref_mpa)
         return self.reference_rate
 
     def _reference(self, pressure_ref_mpa: float) -> np.ndarray | float:
@@ -335,6 +353,8 @@ class GPC:
         r = np.asarray(self._preview(t), dtype=float)
         if self.output == "log":
             return np.log(np.maximum(r, s.floor_mpa))
+        if self.output_map is not None:
+            return self.output_map(r)
         return r
 
     def free_response(self) -> np.ndarray:

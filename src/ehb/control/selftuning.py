@@ -29,6 +29,7 @@ import numpy as np
 
 from ehb.control.gpc import GPC, GPCSettings
 from ehb.lti import ARXModel
+from ehb.maps import OutputMap
 from ehb.rls import FFRLS
 
 
@@ -60,7 +61,8 @@ class SelfTuningGPC(GPC):
     """A GPC channel whose model FFRLS keeps up to date (linear output only)."""
 
     def __init__(self, model: ARXModel, settings: GPCSettings | None = None,
-                 tuning: SelfTuningSettings | None = None) -> None:
+                 tuning: SelfTuningSettings | None = None,
+                 output_map: OutputMap | None = None) -> None:
         self.stored = model
         self.tuning = tuning if tuning is not None else SelfTuningSettings()
         self.estimator = FFRLS(model.theta, lambda_f=self.tuning.lambda_f, P0=self.tuning.P0)
@@ -69,7 +71,7 @@ class SelfTuningGPC(GPC):
         self.skipped = 0
         self._rejections_in_row = 0
         self._since_recompute = 0
-        super().__init__(model, settings, output="linear")
+        super().__init__(model, settings, output="linear", output_map=output_map)
 
     def reset(self) -> None:
         """Forget the signal history (not what has been learnt)."""
@@ -94,13 +96,15 @@ class SelfTuningGPC(GPC):
         ratio = cand.static_gain() / m.static_gain()
         return bool(lo <= ratio <= hi)
 
-    def _learn(self, y: float) -> None:
+    def _learn(self, pressure_mpa: float) -> None:
+        """One FFRLS update on the model's output ``z = g(y)`` (``y`` without a map)."""
+        y = self._transform(pressure_mpa)
         m = self.stored
         na, nb, d = m.na, m.nb, m.delay_samples
         hy, hu = self._hist_y, self._hist_u
         if len(hy) < na or len(hu) < nb + d + 1:
             return
-        if y < self.tuning.min_pressure_mpa:
+        if pressure_mpa < self.tuning.min_pressure_mpa:
             return
         # phi(k) = [-y(k-1) .. -y(k-na), u(k-1-d) .. u(k-nb-d)]
         phi = np.array([-hy[-1 - i] for i in range(na)]
@@ -135,7 +139,7 @@ class SelfTuningGPC(GPC):
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> float:
         self._learn(pressure_mpa)
         u = super().step(t_s, pressure_ref_mpa, pressure_mpa)
-        self._hist_y.append(pressure_mpa)
+        self._hist_y.append(self._transform(pressure_mpa))
         self._hist_u.append(u)
         keep = self.stored.nb + self.stored.delay_samples + 2
         if len(self._hist_u) > keep:

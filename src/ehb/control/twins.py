@@ -38,6 +38,7 @@ from ehb.control.compiled import GPC_KIND, MAX_WINDOW, R_DIFFS0, Ch, Sp, St
 from ehb.control.qp import box2
 from ehb.control.supervisor import HOLD, MOTOR, VALVE
 from ehb.jit import jitable, pmax, pmin
+from ehb.maps import output_slope, output_z
 
 #: whether the running interpreter's ``sum`` of floats is compensated (3.12+)
 COMPENSATED_SUM = sys.version_info >= (3, 12)
@@ -146,6 +147,8 @@ def pid_step(cf: Any, cs: Any, setpoint: float, measurement: float) -> float:
 def _transform(cf: Any, p: float) -> float:
     if cf[Ch.LOG] != 0.0:
         return math.log(pmax(p, cf[Ch.FLOOR]))
+    if cf[Ch.WA] != 0.0:                  # the output map z = g(y) (GPC.output_map)
+        return output_z(cf[Ch.WA], cf[Ch.WPSI], p)
     return p
 
 
@@ -185,6 +188,8 @@ def gpc_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: float,
         rate = cs[St.RATE]
         if cf[Ch.LOG] != 0.0:
             rate = rate / pmax(pressure_ref_mpa, cf[Ch.FLOOR])
+        elif cf[Ch.WA] != 0.0:            # dz/dt = g'(r) dr/dt
+            rate = rate * output_slope(cf[Ch.WA], cf[Ch.WPSI], pressure_ref_mpa)
     if rate != 0.0:
         fv0 -= rate * cf[Ch.PT0]
     if cf[Ch.NU] == 1.0:

@@ -13,7 +13,9 @@ model's sample time ``Ts`` (10 ms), the way the hardware works (docs/design.md):
   stopped the check valves hold the pressure (the model identified on steps
   from rest would otherwise let it fall). So a stopped motor holds, and a
   restarted one raises the pressure only once its input exceeds the holding
-  input ``y/K``, as on the unit.
+  input ``y/K``, as on the unit. With the stage's output map ``g``
+  (``PlantModels.motor_output_map``, docs/model.md §26) the ARX model runs on
+  ``z = g(y)`` and the pressure is ``g^-1`` of its output.
 * **valve** (the depressurising stage, eq 18 on ``ln y`` and
   ``u = f_v(v_v)``): every valve sample (``Ts_v``, 20 ms, a whole number of
   pump samples) ``ln y`` moves by the model's increment
@@ -45,6 +47,7 @@ import numpy as np
 from ehb.control.compiled import CompiledController
 from ehb.control.twins import split_step
 from ehb.jit import USE_NUMBA
+from ehb.maps import output_y, output_z
 from ehb.plant.contract import PlantReading
 from ehb.plant.embed import HAVE_NUMBA
 from ehb.sim.controllers import PlantModels
@@ -90,8 +93,10 @@ class ModelPlant:
 
     def reset(self, pressure_mpa: float = 0.0) -> None:
         m = self.models
+        g = m.motor_output_map
+        self._wa, self._wpsi = (0.0, 1.0) if g is None else (g.a, g.psi_mpa)
         self.y = float(pressure_mpa)
-        self._yh = [self.y] * m.motor_model.na
+        self._yh = [output_z(self._wa, self._wpsi, self.y)] * m.motor_model.na
         self._uh = [0.0] * (m.motor_model.delay_samples + m.motor_model.nb)
         self._xh = [math.log(max(self.y, LOG_FLOOR_MPA))] * m.valve_model.na
         self._vh = [0.0] * (m.valve_model.delay_samples + m.valve_model.nb)
@@ -112,11 +117,12 @@ class ModelPlant:
             self._vh = [float(m.valve_map(valve_pwm))] + self._vh[:-1]
         ma, mb, dm = m.motor_model.a, m.motor_model.b, m.motor_model.delay_samples
         self._uh = [float(m.motor_map(motor_pwm))] + self._uh[:-1]
-        self._yh[0] = self.y
-        y = -sum(float(ma[i]) * self._yh[i] for i in range(len(ma)))
-        y += sum(float(mb[j]) * self._uh[dm + j] for j in range(len(mb)))
-        y = max(y, self.y, 0.0)
-        self._yh = [y] + self._yh[:-1]
+        wa, wpsi = self._wa, self._wpsi
+        self._yh[0] = output_z(wa, wpsi, self.y)        # the model's output z = g(y)
+        z = -sum(float(ma[i]) * self._yh[i] for i in range(len(ma)))
+        z += sum(float(mb[j]) * self._uh[dm + j] for j in range(len(mb)))
+        y = max(output_y(wa, wpsi, z), self.y, 0.0)
+        self._yh = [output_z(wa, wpsi, y)] + self._yh[:-1]
         self.y = y
         self._k += 1
         return PlantReading(_measure(y, self.noise_mpa * float(self._rng.standard_normal()),
@@ -143,8 +149,8 @@ def _interp(xs: Any, ys: Any, x: float) -> float:  # pragma: no cover - jit
     return (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (x - xs[j]) + ys[j]
 
 
-def _loop(ma: Any, mb: Any, dm: int, va: Any, vb: Any, dvv: int, ve: int,
-          mv: Any, mu: Any, vv: Any, vu: Any, y0: float, ref: Any, w: Any,
+def _loop(ma: Any, mb: Any, dm: int, wa: float, wpsi: float, va: Any, vb: Any, dvv: int,
+          ve: int, mv: Any, mu: Any, vv: Any, vu: Any, y0: float, ref: Any, w: Any,
           noise: float, resolution: float,
           sf: Any, ss: Any, mcf: Any, mcs: Any, mh: Any, mm: Any, mtt: Any,
           vcf: Any, vcs: Any, vh: Any, vm: Any, vtt: Any,
@@ -159,7 +165,7 @@ def _loop(ma: Any, mb: Any, dm: int, va: Any, vb: Any, dvv: int, ve: int,
     uvh = np.zeros(dvv + nvb)
     y = y0
     for i in range(na):
-        yh[i] = y0
+        yh[i] = output_z(wa, wpsi, y0)
     for i in range(nva):
         xh[i] = math.log(max(y0, LOG_FLOOR_MPA))
     meas = y0
@@ -194,16 +200,16 @@ def _loop(ma: Any, mb: Any, dm: int, va: Any, vb: Any, dvv: int, ve: int,
         for i in range(uh.shape[0] - 1, 0, -1):
             uh[i] = uh[i - 1]
         uh[0] = _interp(mv, mu, vmot)
-        yh[0] = y
-        yn = 0.0
+        yh[0] = output_z(wa, wpsi, y)          # the model's output z = g(y)
+        zn = 0.0
         for i in range(na):
-            yn -= ma[i] * yh[i]
+            zn -= ma[i] * yh[i]
         for j in range(nb):
-            yn += mb[j] * uh[dm + j]
-        yn = max(yn, y, 0.0)
+            zn += mb[j] * uh[dm + j]
+        yn = max(output_y(wa, wpsi, zn), y, 0.0)
         for i in range(na - 1, 0, -1):
             yh[i] = yh[i - 1]
-        yh[0] = yn
+        yh[0] = output_z(wa, wpsi, yn)
         y = yn
         meas = _measure(y, noise * w[k], resolution)
 
@@ -217,7 +223,7 @@ if HAVE_NUMBA and USE_NUMBA:
     _measure = numba.njit(cache=True)(_measure)
     _interp = numba.njit(cache=True)(_interp)
     # the controller's twins are compiled into the loop: its cache goes when they change
-    _loop_fn = njit_cached(_loop, depends=("ehb.control.compiled", "ehb.control.twins",
+    _loop_fn = njit_cached(_loop, depends=("ehb.control.compiled", "ehb.control.twins", "ehb.maps",
                                            "ehb.control.qp", "ehb.jit"), nogil=True)
 else:  # pragma: no cover - without numba the same code runs as Python
     _loop_fn = _loop
@@ -230,6 +236,8 @@ class SurrogateArrays:
     ma: np.ndarray
     mb: np.ndarray
     dm: int
+    wa: float          # the output map's a (0: none) and psi (MPa)
+    wpsi: float
     va: np.ndarray
     vb: np.ndarray
     dv: int
@@ -244,7 +252,9 @@ class SurrogateArrays:
     def of(cls, models: PlantModels) -> SurrogateArrays:
         f = np.ascontiguousarray
         mm, vm = models.motor_model, models.valve_model
-        return cls(f(mm.a, dtype=float), f(mm.b, dtype=float), mm.delay_samples,
+        g = models.motor_output_map
+        wa, wpsi = (0.0, 1.0) if g is None else (float(g.a), float(g.psi_mpa))
+        return cls(f(mm.a, dtype=float), f(mm.b, dtype=float), mm.delay_samples, wa, wpsi,
                    f(vm.a, dtype=float), f(vm.b, dtype=float), vm.delay_samples,
                    valve_every(models),
                    f(models.motor_map.v, dtype=float), f(models.motor_map.u, dtype=float),
@@ -279,7 +289,8 @@ def run_surrogate(cc: CompiledController, plant: SurrogateArrays, ref: np.ndarra
     um = np.empty(n)
     uv = np.empty(n)
     p = plant
-    _loop_fn(p.ma, p.mb, p.dm, p.va, p.vb, p.dv, p.ve, p.mv, p.mu, p.vv, p.vu, float(y0),
+    _loop_fn(p.ma, p.mb, p.dm, p.wa, p.wpsi, p.va, p.vb, p.dv, p.ve, p.mv, p.mu, p.vv, p.vu,
+             float(y0),
              np.ascontiguousarray(ref, dtype=float), w, float(noise_mpa), float(resolution_mpa),
              cc.sf, ss, cc.motor_cf, mcs, mh, cc.motor_m, cc.motor_tt,
              cc.valve_cf, vcs, vh, cc.valve_m, cc.valve_tt,
@@ -300,14 +311,15 @@ def full_input_t90(plant: SurrogateArrays, target_mpa: float, horizon_s: float =
     uh = np.zeros(plant.dm + plant.mb.size)
     yh = np.zeros(plant.ma.size)
     y = 0.0
+    wa, wpsi = plant.wa, plant.wpsi
     for k in range(n):
         uh = np.roll(uh, 1)
         uh[0] = u1
-        yh[0] = y
-        yn = -float(plant.ma @ yh) + float(plant.mb @ uh[plant.dm:])
-        y = max(yn, y, 0.0)
+        yh[0] = output_z(wa, wpsi, y)
+        zn = -float(plant.ma @ yh) + float(plant.mb @ uh[plant.dm:])
+        y = max(output_y(wa, wpsi, zn), y, 0.0)
         yh = np.roll(yh, 1)
-        yh[0] = y
+        yh[0] = output_z(wa, wpsi, y)
         if y >= 0.9 * target_mpa:
             return (k + 1) * ts_s
     return math.inf

@@ -122,4 +122,4 @@ def perturb(models: PlantModels, p: Perturbation) -> PlantModels:
     vm = models.valve_model
     vm = replace(vm, b=vm.b * p.gain, delay_samples=max(0, vm.delay_samples + p.delay))
     return PlantModels(mm, _shift_map(models.motor_map, p.map_shift), vm,
-                       _shift_map(models.valve_map, p.map_shift))
+                       _shift_map(models.valve_map, p.map_shift), models.motor_output_map)

@@ -74,7 +74,8 @@ def monitor_models(params: PlantParams, seed: int = 0) -> tuple[PlantModels, flo
     from ehb.ident.identify import identify_depressurize, identify_pressurize
 
     ds = run_bench(params, BenchSettings(seed=seed))
-    press = identify_pressurize(ds)
+    # the residual is eq 17 in the pressure itself: the monitor's thresholds are in MPa
+    press = identify_pressurize(ds, output_map=False)
     models = PlantModels.from_stages(press, identify_depressurize(ds))
     m = press.model
     k0 = max(m.na, m.delay_samples + m.b.size)

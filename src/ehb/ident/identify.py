@@ -11,6 +11,13 @@ candidates (Figure 7); the cross-correlation of the input and output increments
 is returned too. The fit is MATLAB ``compare``'s, on free-run simulation of
 records held out from estimation (every third record) when there are three or
 more, else on the estimation records (and said so).
+
+Output map (Hammerstein-Wiener, docs/model.md §26): the pressurising stage is
+also fitted on ``z = g(y)`` for each ``(a, psi)`` of ``OUTPUT_MAP_GRID``
+(``ehb.maps.OutputMap``); the model is the one in ``z`` with the best fit of the
+*pressure* (free run in ``z``, mapped back by ``g^-1``) when that fit beats the
+linear stage's by at least ``OUTPUT_MAP_MIN_GAIN`` percentage points, else the
+linear stage (``output_map=None``).
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from ehb.ident.arx import ARXModel, fit_percent
 from ehb.ident.data import DataError, Dataset
 from ehb.ident.estimators import RLS, StackedRecords, batch_ls
 from ehb.ident.hammerstein import estimate_motor_map, estimate_valve_map
-from ehb.maps import InputMap
+from ehb.maps import InputMap, OutputMap
 
 PRESSURIZE_TS_S = 0.01
 DEPRESSURIZE_TS_S = 0.02
@@ -33,6 +40,14 @@ PRESSURIZE_NA, PRESSURIZE_NB = 2, 2
 #: the estimators: batch least squares (the default) and RLS (eqs 15-16)
 METHODS = ("ls", "rls")
 DEFAULT_METHOD = "ls"
+#: the output maps tried: ``a`` (low-pressure compliance, a multiple of the
+#: high-pressure one) x ``psi`` (MPa, where it fades), docs/model.md §26
+OUTPUT_MAP_A = (0.5, 1.0, 2.0, 4.0)
+OUTPUT_MAP_PSI_MPA = (0.5, 1.0, 2.0)
+OUTPUT_MAP_GRID = tuple((a, psi) for a in OUTPUT_MAP_A for psi in OUTPUT_MAP_PSI_MPA)
+#: a map is taken only when it raises the validation fit by this much (points):
+#: less is within what a different noise record changes
+OUTPUT_MAP_MIN_GAIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -49,6 +64,26 @@ class StageResult:
     records: list[tuple[np.ndarray, np.ndarray]] = field(repr=False)
     validation: list[int] = field(repr=False)
     method: str = "ls"
+    #: the pressurising stage's output map ``z = g(y)`` (None: linear, ``z = y``)
+    output_map: OutputMap | None = None
+    #: the linear stage's fit (%) when an output map was taken, for comparison
+    fit_percent_linear: float | None = None
+
+    def simulate(self, u: np.ndarray, y0: float = 0.0) -> np.ndarray:
+        """The model's free-run pressure for input ``u`` (from rest at ``y0`` for the
+        release stage; through the output map for the pressurising one)."""
+        if self.stage != "pressurize":
+            return simulate_log_model(self.model, u, y0)
+        z = self.model.simulate(u)
+        return z if self.output_map is None else self.output_map.inverse(z)
+
+    def predict(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The pressurising model's one-step prediction of the pressure from measured
+        pressures ``y`` (``ARXModel.predict``, in ``z`` and back with an output map)."""
+        g = self.output_map
+        if g is None:
+            return self.model.predict(u, y)
+        return g.inverse(self.model.predict(u, g(y)))
 
     def to_dict(self) -> dict[str, Any]:
         m = self.model
@@ -70,6 +105,11 @@ class StageResult:
             out["static_gain"] = m.static_gain()
         if self.input_map is not None:
             out["input_map"] = {"v": self.input_map.v.tolist(), "u": self.input_map.u.tolist()}
+        if self.stage == "pressurize":
+            g = self.output_map
+            out["output_map"] = (None if g is None else
+                                 {"a": g.a, "psi_mpa": g.psi_mpa,
+                                  "fit_percent_linear": self.fit_percent_linear})
         return out
 
 
@@ -158,13 +198,40 @@ def _estimate(Phi: np.ndarray, Y: np.ndarray, method: str) -> np.ndarray:
     raise ValueError(f"unknown estimation method {method!r}; use 'ls' or 'rls'")
 
 
+def _fit_pressurize(est: list[tuple[np.ndarray, np.ndarray]],
+                    val: list[tuple[np.ndarray, np.ndarray]], na: int, nb: int,
+                    delays: list[int], method: str, g: OutputMap | None
+                    ) -> tuple[ARXModel, dict[int, float], float]:
+    """The ARX model on ``z = g(y)`` (``y`` for ``g = None``), its one-step RMS error
+    per delay (in ``z``) and the fit (%) of the pressure on ``val``."""
+    if g is not None:
+        est = [(u, g(y)) for u, y in est]
+    errors: dict[int, float] = {}
+    thetas: dict[int, np.ndarray] = {}
+    stacked = StackedRecords(est)       # joined once; each delay's rows by indexing
+    for d in delays:
+        Phi, Y = stacked.regressors(na, nb, d)
+        th = _estimate(Phi, Y, method)
+        thetas[d] = th
+        errors[d] = float(np.sqrt(np.mean((Y - Phi @ th) ** 2)))
+    d_best = min(errors, key=lambda k: errors[k])
+    model = ARXModel.from_theta(thetas[d_best], na, d_best, PRESSURIZE_TS_S)
+    y_val = np.concatenate([y for _, y in val])
+    z_sim = np.concatenate([model.simulate(u) for u, _ in val])
+    y_sim = z_sim if g is None else g.inverse(z_sim)
+    return model, errors, fit_percent(y_val, y_sim)
+
+
 def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURIZE_NB,
                         delay: int | None = None, linear_input: bool = False,
-                        max_delay: int = 12, method: str = DEFAULT_METHOD) -> StageResult:
+                        max_delay: int = 12, method: str = DEFAULT_METHOD,
+                        output_map: bool = True) -> StageResult:
     """The pressurising Hammerstein-ARX model at 10 ms (eq 17).
 
     ``delay=None`` searches 0..``max_delay``; ``method`` is ``"ls"`` (batch) or
-    ``"rls"`` (eqs 15-16 with lambda_f = 1, P(0) = 10^6 I).
+    ``"rls"`` (eqs 15-16 with lambda_f = 1, P(0) = 10^6 I). ``output_map``
+    searches the output maps of ``OUTPUT_MAP_GRID`` (module notes); ``False``
+    fits the linear stage only, as the paper does.
     """
     ds = ds.resample(PRESSURIZE_TS_S)
     fmap: InputMap | None = None
@@ -182,21 +249,25 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
     recs = [(u_all[a:b], ds.pressure[a:b]) for a, b in spans]
     est_i, val_i, fit_data = _split(len(recs))
     est = [recs[i] for i in est_i]
+    val = [recs[i] for i in val_i]
     delays = [delay] if delay is not None else list(range(max_delay + 1))
-    errors: dict[int, float] = {}
-    thetas: dict[int, np.ndarray] = {}
-    stacked = StackedRecords(est)       # joined once; each delay's rows by indexing
-    for d in delays:
-        Phi, Y = stacked.regressors(na, nb, d)
-        th = _estimate(Phi, Y, method)
-        thetas[d] = th
-        errors[d] = float(np.sqrt(np.mean((Y - Phi @ th) ** 2)))
-    d_best = min(errors, key=lambda k: errors[k])
-    model = ARXModel.from_theta(thetas[d_best], na, d_best, PRESSURIZE_TS_S)
-    y_val = np.concatenate([recs[i][1] for i in val_i])
-    y_sim = np.concatenate([model.simulate(recs[i][0]) for i in val_i])
-    return StageResult("pressurize", model, fit_percent(y_val, y_sim), fit_data, errors,
-                       xcorr(est, max_delay + 5), fmap, recs, val_i, method)
+    model, errors, fit = _fit_pressurize(est, val, na, nb, delays, method, None)
+    chosen: OutputMap | None = None
+    fit_linear: float | None = None
+    if output_map:
+        best: tuple[float, OutputMap | None, ARXModel, dict[int, float]] = (fit, None, model,
+                                                                             errors)
+        for a, psi in OUTPUT_MAP_GRID:
+            g = OutputMap(a, psi)
+            m_g, e_g, f_g = _fit_pressurize(est, val, na, nb, delays, method, g)
+            if f_g > best[0]:
+                best = (f_g, g, m_g, e_g)
+        if best[1] is not None and best[0] >= fit + OUTPUT_MAP_MIN_GAIN:
+            fit_linear = fit
+            fit, chosen, model, errors = best
+    return StageResult("pressurize", model, fit, fit_data, errors,
+                       xcorr(est, max_delay + 5), fmap, recs, val_i, method, chosen,
+                       fit_linear)
 
 
 def simulate_log_model(model: ARXModel, u: np.ndarray, y0: float) -> np.ndarray:

@@ -6,6 +6,9 @@ A model file holds one or both identified stages (docs/model.md §11-12):
   motor map ``u = f_m(v)`` (eq 9) in ``[pressurize.input_map]``;
 * ``[depressurize]``: ``(1 - z^-1) ln y(k) = b uv(k-1-d)`` at 20 ms (eq 18), its
   valve map ``uv = f_v(v)`` in ``[depressurize.input_map]``;
+* ``[pressurize.output_map]`` (when identification took one, docs/model.md §26):
+  the Wiener map ``z = g(y) = y + a psi (1 - exp(-y/psi))``; eq 17 is then in
+  ``z``. Without the table the stage is linear in ``y``, as in the paper;
 
 each with its fit, the records it was estimated and judged on and the
 estimator, and one ``[provenance]`` table: the record's file name, its sha256,
@@ -32,7 +35,7 @@ from ehb.ident.data import Dataset
 from ehb.ident.identify import DEPRESSURIZE_TS_S, METHODS, PRESSURIZE_TS_S, StageResult
 from ehb.io import write_text
 from ehb.lti import ARXModel
-from ehb.maps import InputMap
+from ehb.maps import InputMap, OutputMap
 from ehb.tomlfile import FileFormatError, Reader, loads_toml, read_file_text
 from ehb.tomlfile import toml_float as _f
 from ehb.tomlfile import toml_floats as _floats
@@ -85,6 +88,10 @@ class StageModel:
         Indices (0-based, in time order) of the records the fit is on.
     method : str
         The estimator: ``"ls"`` or ``"rls"``.
+    output_map : OutputMap or None
+        The pressurising stage's output map (``None``: linear in the pressure).
+    fit_percent_linear : float or None
+        With an output map: the fit of the linear stage it beat, in %.
     """
 
     stage: str
@@ -95,11 +102,14 @@ class StageModel:
     n_records: int
     fit_records: tuple[int, ...]
     method: str
+    output_map: OutputMap | None = None
+    fit_percent_linear: float | None = None
 
     @classmethod
     def from_result(cls, res: StageResult) -> StageModel:
         return cls(res.stage, res.model, res.input_map, res.fit_percent, res.fit_data,
-                   len(res.records), tuple(int(i) for i in res.validation), res.method)
+                   len(res.records), tuple(int(i) for i in res.validation), res.method,
+                   res.output_map, res.fit_percent_linear)
 
 
 @dataclass(frozen=True)
@@ -180,6 +190,16 @@ def _stage_toml(sm: StageModel) -> list[str]:
                   f"# the {what} map u = f(v) (eq 9): piecewise linear through (v[i], u[i])",
                   f"v = {_floats(sm.input_map.v)}  # PWM duty",
                   f"u = {_floats(sm.input_map.u)}  # linearised input"]
+    g = sm.output_map
+    if g is not None:
+        lines += ["", f"[{sm.stage}.output_map]",
+                  "# the Wiener output map z = g(y) = y + a psi (1 - exp(-y/psi)): A, B above",
+                  "# are in z; docs/model.md §26",
+                  f"a = {_f(g.a)}  # low-pressure compliance, a multiple of the high-pressure one",
+                  f"psi_mpa = {_f(g.psi_mpa)}  # the pressure over which it fades, MPa"]
+        if sm.fit_percent_linear is not None:
+            lines.append(f"fit_percent_linear = {_f(sm.fit_percent_linear)}  # the fit "
+                         "without the map, %")
     return lines
 
 
@@ -220,7 +240,7 @@ def model_file_from_results(results: list[StageResult], provenance: Provenance) 
 # ---------------------------------------------------------------- reading
 
 _STAGE_KEYS = {"a", "b", "delay_samples", "ts_s", "fit_percent", "fit_data", "n_records",
-               "fit_records", "method", "linear_input", "input_map"}
+               "fit_records", "method", "linear_input", "input_map", "output_map"}
 
 
 def _read_stage(r: Reader, stage: str) -> StageModel:
@@ -266,8 +286,21 @@ def _read_stage(r: Reader, stage: str) -> StageModel:
         model = ARXModel(a, b, d, ts)
     except ValueError as exc:
         raise r.fail("a", f"and b are not a valid model: {exc}") from None
+    omap, fit_linear = None, None
+    if "output_map" in r.table:
+        if stage != "pressurize":
+            raise r.fail("output_map", "belongs to the pressurising stage only (the release "
+                                       "model of eq 18 works on ln y)")
+        orr = r.sub("output_map")
+        orr.unknown({"a", "psi_mpa", "fit_percent_linear"})
+        try:
+            omap = OutputMap(orr.number("a"), orr.number("psi_mpa"))
+        except ValueError as exc:
+            raise orr.fail("a", f"and psi_mpa are not a valid output map: {exc}") from None
+        if "fit_percent_linear" in orr.table:
+            fit_linear = orr.number("fit_percent_linear")
     return StageModel(stage, model, fmap, r.number("fit_percent"), fit_data, n, fit_records,
-                      method)
+                      method, omap, fit_linear)
 
 
 def load_models(path: str | Path) -> ModelFile:

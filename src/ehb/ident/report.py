@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ehb.ident.identify import StageResult, simulate_log_model
+from ehb.ident.identify import StageResult
 
 
 def describe(res: StageResult) -> str:
@@ -22,6 +22,11 @@ def describe(res: StageResult) -> str:
         lines.append(f"  B(z^-1) = {b}    (input u(k-1-d))")
         lines.append(f"  poles {', '.join(f'{p:.4f}' for p in m.poles())}, "
                      f"static gain {m.static_gain():.2f} MPa per unit u")
+        g = res.output_map
+        if g is not None:
+            lines.append(f"  in z = g(y) = y + a psi (1 - exp(-y/psi)), a = {g.a:g}, "
+                         f"psi = {g.psi_mpa:g} MPa (output map; fit without it "
+                         f"{res.fit_percent_linear:.1f} %)")
     else:
         lines.append(f"  (1 - z^-1) ln y(k) = {m.b[0]:+.5f} uv(k-1-d)")
     return "\n".join(lines)
@@ -36,8 +41,7 @@ def plot_fit(res: StageResult, path: str | Path) -> Path:
     ts = res.model.ts_s
     for j, i in enumerate(res.validation):
         u, y = res.records[i]
-        ysim = (res.model.simulate(u) if res.stage == "pressurize"
-                else simulate_log_model(res.model, u, y[0]))
+        ysim = res.simulate(u, y[0])
         t = t0 + np.arange(y.size) * ts
         ax.plot(t, y, color="0.5", lw=1.0, label="measured" if j == 0 else None)
         ax.plot(t, ysim, "r--", lw=1.2, label="identified model" if j == 0 else None)

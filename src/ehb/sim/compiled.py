@@ -97,7 +97,7 @@ def _compile(fn: Any) -> Any:
     # without numba's reference counting (the loop allocates nothing): each array
     # handed to a twin cost an atomic count up and down, about 300 ns a control step;
     # the cache is dropped when a twin compiled into the loop changes
-    return njit_cached(fn, depends=("ehb.control.compiled", "ehb.control.twins",
+    return njit_cached(fn, depends=("ehb.control.compiled", "ehb.control.twins", "ehb.maps",
                                     "ehb.control.qp", "ehb.jit",
                                     "ehb.plant.embed",
                                     "ehb.plant.kernel"), nogil=True, _nrt=False)

@@ -31,7 +31,7 @@ from ehb.control.selftuning import SelfTuningGPC
 from ehb.control.split import MotorValveController
 from ehb.control.supervisor import NO_DEAD_ZONE, ErrorDeadZone
 from ehb.lti import ARXModel
-from ehb.maps import InputMap
+from ehb.maps import InputMap, OutputMap
 from ehb.params import PlantParams
 from ehb.plant.nominal import motor_map, valve_map
 
@@ -73,12 +73,18 @@ DEAD_ZONE = ErrorDeadZone(latch_motor=True, floor_mpa=0.05, confirm=2)
 
 @dataclass(frozen=True)
 class PlantModels:
-    """What identification gives the controllers: both models and both maps."""
+    """What identification gives the controllers: both models and both maps.
+
+    ``motor_output_map`` is the pressurising stage's Wiener output map
+    (``ehb.maps.OutputMap``, docs/model.md §26): ``motor_model`` is then in
+    ``z = g(y)``; ``None`` for the paper's stage, linear in the pressure.
+    """
 
     motor_model: ARXModel
     motor_map: InputMap
     valve_model: ARXModel
     valve_map: InputMap
+    motor_output_map: OutputMap | None = None
 
     @classmethod
     def from_stages(cls, pressurize: StageResult, depressurize: StageResult) -> PlantModels:
@@ -87,7 +93,7 @@ class PlantModels:
         if pressurize.input_map is None or depressurize.input_map is None:
             raise ValueError("the GPC needs both input maps: identify without linear_input")
         return cls(pressurize.model, pressurize.input_map, depressurize.model,
-                   depressurize.input_map)
+                   depressurize.input_map, pressurize.output_map)
 
 
 @lru_cache(maxsize=8)
@@ -158,9 +164,11 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     if self_tuning:
         if ms.preview:
             raise ValueError("the self-tuning GPC has no reference preview")
-        motor_ch: GPC = SelfTuningGPC(models.motor_model, ms)
+        motor_ch: GPC = SelfTuningGPC(models.motor_model, ms,
+                                      output_map=models.motor_output_map)
     else:
-        motor_ch = GPC(models.motor_model, ms, preview=preview)
+        motor_ch = GPC(models.motor_model, ms, preview=preview,
+                       output_map=models.motor_output_map)
     valve_ch = GPC(models.valve_model, vs, output="log", preview=preview)
     name = ("st" if self_tuning else "") + "gpc" + ("-dz" if dead_zone else "")
     if prediction is not None:

@@ -48,7 +48,8 @@ def plant_models(mf: ModelFile, path: str | Path = "model file") -> PlantModels:
                              "--linear-input); the GPC needs the map: identify without it")
         found[stage] = (sm.model, sm.input_map)
     (pm, pmap), (dm, dmap) = found["pressurize"], found["depressurize"]
-    return PlantModels(pm, pmap, dm, dmap)
+    press = mf.stages["pressurize"]
+    return PlantModels(pm, pmap, dm, dmap, press.output_map)
 
 
 def load_plant_models(path: str | Path) -> PlantModels:
