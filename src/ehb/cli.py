@@ -195,9 +195,10 @@ def _add_identify(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     idf.add_argument("--linear-input", action="store_true",
                      help="the PWM columns are already linearised inputs u (no map)")
     idf.add_argument("--no-output-map", dest="output_map", action="store_false",
-                     help="fit the pressurising stage linear in the pressure, as the paper "
-                          "does (default: also try the Wiener output maps of docs/model.md "
-                          "§26 and keep one that fits better)")
+                     help="fit the pressurising stage linear in the pressure only, as the "
+                          "paper does; without this flag identification also tries Wiener "
+                          "output maps and keeps one that fits better (docs/model.md, the "
+                          "output map)")
     idf.add_argument("--map", action="append", metavar="NAME=CHANNEL",
                      help="which recorded channel is t, motor_pwm, valve_pwm or pressure")
     idf.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD,
