@@ -77,14 +77,6 @@ class StageResult:
         z = self.model.simulate(u)
         return z if self.output_map is None else self.output_map.inverse(z)
 
-    def predict(self, u: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """The pressurising model's one-step prediction of the pressure from measured
-        pressures ``y`` (``ARXModel.predict``, in ``z`` and back with an output map)."""
-        g = self.output_map
-        if g is None:
-            return self.model.predict(u, y)
-        return g.inverse(self.model.predict(u, g(y)))
-
     def to_dict(self) -> dict[str, Any]:
         m = self.model
         out: dict[str, Any] = {
