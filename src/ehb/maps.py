@@ -173,6 +173,12 @@ def output_y(a: float, psi: float, z: float) -> float:
     return y
 
 
+def output_params(g: OutputMap | None) -> tuple[float, float]:
+    """``(a, psi_mpa)`` of ``g`` as the compiled twins take them; ``(0.0, 1.0)``, the
+    identity, for ``None``."""
+    return (0.0, 1.0) if g is None else (float(g.a), float(g.psi_mpa))
+
+
 @dataclass(frozen=True)
 class OutputMap:
     """The pressurising stage's static output map ``z = g(y)`` (Hammerstein-Wiener).

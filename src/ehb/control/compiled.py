@@ -21,7 +21,7 @@ from ehb.control.gpc import GPC
 from ehb.control.pid import PID, MotorPID, ValvePI
 from ehb.control.split import MotorValveController
 from ehb.control.supervisor import HOLD
-from ehb.maps import InputMap
+from ehb.maps import InputMap, output_params
 
 
 class Ch(IntEnum):
@@ -170,9 +170,7 @@ def _pack_gpc(g: GPC) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     cf[Ch.KIND] = GPC_KIND
     cf[Ch.LOG] = 1.0 if g.output == "log" else 0.0
     cf[Ch.FLOOR] = s.floor_mpa
-    cf[Ch.WPSI] = 1.0
-    if g.output_map is not None:
-        cf[Ch.WA], cf[Ch.WPSI] = g.output_map.a, g.output_map.psi_mpa
+    cf[Ch.WA], cf[Ch.WPSI] = output_params(g.output_map)
     cf[Ch.GAIN] = g._gain
     cf[Ch.HOLD] = 1.0 if s.hold_start else 0.0
     cf[Ch.NU] = s.Nu

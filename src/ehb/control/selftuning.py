@@ -96,9 +96,9 @@ class SelfTuningGPC(GPC):
         ratio = cand.static_gain() / m.static_gain()
         return bool(lo <= ratio <= hi)
 
-    def _learn(self, pressure_mpa: float) -> None:
-        """One FFRLS update on the model's output ``z = g(y)`` (``y`` without a map)."""
-        y = self._transform(pressure_mpa)
+    def _learn(self, pressure_mpa: float, y: float) -> None:
+        """One FFRLS update on the model's output ``y`` (``z = g(pressure)`` with an
+        output map, else the pressure)."""
         m = self.stored
         na, nb, d = m.na, m.nb, m.delay_samples
         hy, hu = self._hist_y, self._hist_u
@@ -137,9 +137,10 @@ class SelfTuningGPC(GPC):
             self.set_model(ARXModel.from_theta(self.estimator.theta, m.na, d, m.ts_s))
 
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> float:
-        self._learn(pressure_mpa)
+        y = self._transform(pressure_mpa)
+        self._learn(pressure_mpa, y)
         u = super().step(t_s, pressure_ref_mpa, pressure_mpa)
-        self._hist_y.append(self._transform(pressure_mpa))
+        self._hist_y.append(y)
         self._hist_u.append(u)
         keep = self.stored.nb + self.stored.delay_samples + 2
         if len(self._hist_u) > keep:

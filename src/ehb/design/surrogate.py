@@ -47,7 +47,7 @@ import numpy as np
 from ehb.control.compiled import CompiledController
 from ehb.control.twins import split_step
 from ehb.jit import USE_NUMBA
-from ehb.maps import output_y, output_z
+from ehb.maps import output_params, output_y, output_z
 from ehb.plant.contract import PlantReading
 from ehb.plant.embed import HAVE_NUMBA
 from ehb.sim.controllers import PlantModels
@@ -93,8 +93,7 @@ class ModelPlant:
 
     def reset(self, pressure_mpa: float = 0.0) -> None:
         m = self.models
-        g = m.motor_output_map
-        self._wa, self._wpsi = (0.0, 1.0) if g is None else (g.a, g.psi_mpa)
+        self._wa, self._wpsi = output_params(m.motor_output_map)
         self.y = float(pressure_mpa)
         self._yh = [output_z(self._wa, self._wpsi, self.y)] * m.motor_model.na
         self._uh = [0.0] * (m.motor_model.delay_samples + m.motor_model.nb)
@@ -113,12 +112,14 @@ class ModelPlant:
                 dx += sum(float(vb[j]) * self._vh[dv + j] for j in range(len(vb)))
                 if dx < 0.0:
                     self.y *= math.exp(dx)
+                    # the pump stage's past output follows: z = g(y) of the pressure now
+                    self._yh[0] = output_z(self._wa, self._wpsi, self.y)
             self._xh = [math.log(max(self.y, LOG_FLOOR_MPA))] + self._xh[:-1]
             self._vh = [float(m.valve_map(valve_pwm))] + self._vh[:-1]
         ma, mb, dm = m.motor_model.a, m.motor_model.b, m.motor_model.delay_samples
         self._uh = [float(m.motor_map(motor_pwm))] + self._uh[:-1]
         wa, wpsi = self._wa, self._wpsi
-        self._yh[0] = output_z(wa, wpsi, self.y)        # the model's output z = g(y)
+        # the ARX model runs on z = g(y); _yh holds g of the past pressures
         z = -sum(float(ma[i]) * self._yh[i] for i in range(len(ma)))
         z += sum(float(mb[j]) * self._uh[dm + j] for j in range(len(mb)))
         y = max(output_y(wa, wpsi, z), self.y, 0.0)
@@ -191,6 +192,7 @@ def _loop(ma: Any, mb: Any, dm: int, wa: float, wpsi: float, va: Any, vb: Any, d
                     dx += vb[j] * uvh[dvv + j]
                 if dx < 0.0:
                     y *= math.exp(dx)
+                    yh[0] = output_z(wa, wpsi, y)      # z = g(y) of the pressure now
             for i in range(nva - 1, 0, -1):
                 xh[i] = xh[i - 1]
             xh[0] = math.log(max(y, LOG_FLOOR_MPA))
@@ -200,8 +202,7 @@ def _loop(ma: Any, mb: Any, dm: int, wa: float, wpsi: float, va: Any, vb: Any, d
         for i in range(uh.shape[0] - 1, 0, -1):
             uh[i] = uh[i - 1]
         uh[0] = _interp(mv, mu, vmot)
-        yh[0] = output_z(wa, wpsi, y)          # the model's output z = g(y)
-        zn = 0.0
+        zn = 0.0                               # the model's output z = g(y)
         for i in range(na):
             zn -= ma[i] * yh[i]
         for j in range(nb):
@@ -252,8 +253,7 @@ class SurrogateArrays:
     def of(cls, models: PlantModels) -> SurrogateArrays:
         f = np.ascontiguousarray
         mm, vm = models.motor_model, models.valve_model
-        g = models.motor_output_map
-        wa, wpsi = (0.0, 1.0) if g is None else (float(g.a), float(g.psi_mpa))
+        wa, wpsi = output_params(models.motor_output_map)
         return cls(f(mm.a, dtype=float), f(mm.b, dtype=float), mm.delay_samples, wa, wpsi,
                    f(vm.a, dtype=float), f(vm.b, dtype=float), vm.delay_samples,
                    valve_every(models),
@@ -315,7 +315,6 @@ def full_input_t90(plant: SurrogateArrays, target_mpa: float, horizon_s: float =
     for k in range(n):
         uh = np.roll(uh, 1)
         uh[0] = u1
-        yh[0] = output_z(wa, wpsi, y)
         zn = -float(plant.ma @ yh) + float(plant.mb @ uh[plant.dm:])
         y = max(output_y(wa, wpsi, zn), y, 0.0)
         yh = np.roll(yh, 1)
