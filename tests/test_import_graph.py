@@ -8,7 +8,7 @@ package needs):
 
 * ``base``: params, ticks, io, maps, jit, tomlfile (ehb's own TOML files), and the
   shared types ``lti`` (ARXModel) and ``rls`` (the least-squares estimators); none of
-  them imports anything of ehb;
+  them imports anything of ehb but ``jit`` (``maps`` compiles its output map with it);
 * ``plant``: the physical plant and its sensors;
 * ``control``: the controller contract and the laws (they know no plant);
 * ``pedal``: the pedal chain and brake assist (a controller wrapper);
