@@ -232,7 +232,7 @@ def test_a_motor_stall_mid_apply_goes_to_the_fallback_at_once() -> None:
     still presses for more, so the supervisor asks for the fallback at once instead of
     holding 0.1 s (which left the driver 0.97 MPa short for 78 ms); the driver is then
     never short by more than the check's tolerance. A fault the supervisor does not see
-    (a supply sag) shows the check can fail: the pump slows, the driver is short."""
+    in time (valve 6 stuck open while the pump outpaces it) shows the check can fail."""
     from ehb.faults.matrix import BELOW_FALLBACK_TOL_MPA, QUICK_AFTER_S, case_row
     from ehb.sim.maneuvers import make_maneuver
 
@@ -241,5 +241,39 @@ def test_a_motor_stall_mid_apply_goes_to_the_fallback_at_once() -> None:
     stall = case_row(run_case(Fault("motor-stall", 0.9), m), nominal)
     assert stall["detected"] and stall["fallback_time_s"] <= 0.02 + 1e-9
     assert stall["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA
-    sag = case_row(run_case(Fault("supply-sag", 0.9), m), nominal)
-    assert not sag["detected"] and sag["below_fallback_mpa"] > 0.5
+    leak = case_row(run_case(Fault("valve-stuck-open", 0.9), m), nominal)
+    assert not leak["detected"] and leak["below_fallback_mpa"] > 0.2
+
+
+def test_the_unit_reports_its_supply_and_a_fault_changes_it_from_its_tick() -> None:
+    """The supply voltage in the reading: the parameter set's 12 V while healthy; a sag to
+    8 V from its tick on (``Plant.retune``); 0 V through a brown-out, then back."""
+    sag = FaultyPlant(SensedPlant(seed=0), [Fault("supply-sag", 0.1, 8.0)])
+    sag.reset(1.0)
+    v = np.array([sag.step(0.5, 0.0).supply_v for _ in range(200)])
+    assert np.all(v[:100] == PlantParams().motor.supply_voltage_v) and np.all(v[100:] == 8.0)
+    out = FaultyPlant(SensedPlant(seed=0), [Fault("brown-out", 0.1, 0.05)])
+    out.reset(1.0)
+    v = np.array([out.step(0.5, 0.0).supply_v for _ in range(200)])
+    assert np.all(v[100:150] == 0.0) and v[99] == 12.0 and np.all(v[151:] == 12.0)
+
+
+@pytest.mark.parametrize("kind", ["supply-sag", "brown-out"])
+def test_supply_faults_are_found_by_the_supply_check_at_the_first_sample(kind: str) -> None:
+    """Below 0.8 of the identified supply (9.6 V; ``UNDERVOLTAGE_FRACTION``) the supervisor
+    goes safe at the first control sample after the fault (0 ms from observable), where
+    the pressure residuals never saw the sag (docs/faults.md, before the supply check)."""
+    from ehb.faults.monitor import UNDERVOLTAGE_FRACTION
+
+    assert UNDERVOLTAGE_FRACTION * PlantParams().motor.supply_voltage_v == pytest.approx(9.6)
+    run = run_case(Fault(kind, 0.305), make_maneuver("step", 0.9))
+    assert run.detector == "supply"
+    assert run.t_observable_s == pytest.approx(0.31)
+    assert run.t_detect_s == pytest.approx(0.31) and run.t_safe_s == pytest.approx(0.31)
+
+
+def test_a_mild_sag_above_the_undervoltage_floor_is_not_a_supply_fault() -> None:
+    """10 V is 0.83 of 12 V, above the 0.8 floor: the supply check stays quiet (the motor
+    is then within the gain band the controllers are built for)."""
+    run = run_case(Fault("supply-sag", 0.305, 10.0), make_maneuver("step", 0.9))
+    assert run.detector != "supply"

@@ -88,7 +88,8 @@ def test_as_reading() -> None:
 
 def _run(plant: SensedPlant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rows = [plant.step(um, uv) for um, uv, n in PROFILE for _ in range(n)]
-    meas, true, cur = (np.array(c) for c in zip(*rows, strict=True))
+    meas, true, cur, supply = (np.array(c) for c in zip(*rows, strict=True))
+    assert np.all(supply == plant.params.motor.supply_voltage_v)   # the supply it runs on
     return meas, true, cur
 
 

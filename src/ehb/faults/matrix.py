@@ -30,13 +30,14 @@ leaves the driver with less than the fallback.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
+from ehb.control.base import Controller
 from ehb.faults.fallback import fallback_pressure_mpa, force_for_reference_n
 from ehb.faults.monitor import WINDOW, MonitorSettings, Supervisor
 from ehb.faults.plant import FaultyPlant
@@ -95,6 +96,20 @@ def driver_force(maneuver: Maneuver) -> Callable[[float], float]:
     return lambda t: float(force_for_reference_n(maneuver.reference(np.array([t]))[0], pfs))
 
 
+def bench_unit_faults(faults: Sequence[Fault], maneuver: Maneuver | None, params: PlantParams,
+                      seed: int, control_dt_s: float) -> tuple[FaultyPlant, float | None]:
+    """The bench unit's side of ``faults``: the library plant with them (the driver's
+    force for the fallback from ``maneuver``; none without one), and when the controller
+    is lost (s, or None). ``controller-loss`` is played by the unit
+    (``commands_lost_from_s``: its own watchdog then acts), not by the plant."""
+    lost = [f.t_s for f in faults if f.kind == "controller-loss"]
+    plant = FaultyPlant(SensedPlant(params, seed),
+                        [f for f in faults if f.kind != "controller-loss"],
+                        pedal_force_n=None if maneuver is None else driver_force(maneuver),
+                        control_period_ticks=round(control_dt_s / params.solver.plant_dt_s))
+    return plant, (min(lost) if lost else None)
+
+
 @dataclass(frozen=True)
 class CaseRun:
     """One run of the matrix: the record and what the plant and supervisor saw."""
@@ -109,20 +124,30 @@ class CaseRun:
     driver_force_n: Callable[[float], float] = lambda t: 0.0
 
 
+def supervised(controller: Controller | None, params: PlantParams | None = None) -> Supervisor:
+    """``controller`` (default: ``gpc-dz`` on the identified models) behind the supervisor,
+    its thresholds derived from ``params`` and the models identified on its virtual bench
+    (``monitor_models``). The unit's reports and requests are attached by the caller
+    (``Supervisor.attach_unit``; the bench's controller node does it itself)."""
+    p = params if params is not None else PlantParams()
+    models, rms, rms_w = monitor_models(p)
+    settings = MonitorSettings.derive(p, models.motor_model, models.valve_model, rms, rms_w)
+    inner = controller if controller is not None else gpc_from_models(models, dead_zone=True)
+    return Supervisor(inner, models.motor_model, models.motor_map, models.valve_map, settings)
+
+
 def run_case(fault: Fault | None, maneuver: Maneuver, params: PlantParams | None = None,
              seed: int = 0) -> CaseRun:
     """Run one fault (or none) through ``maneuver`` with ``gpc-dz`` behind the supervisor."""
     p = params if params is not None else PlantParams()
-    models, rms, rms_w = monitor_models(p)
-    settings = MonitorSettings.derive(p, models.motor_model, models.valve_model, rms, rms_w)
-    controller = gpc_from_models(models, dead_zone=True)
+    sup = supervised(None, p)
     plant = FaultyPlant(SensedPlant(p, seed), [fault] if fault is not None else [],
                         twin=SensedPlant(p, seed), pedal_force_n=driver_force(maneuver),
-                        control_period_ticks=round(controller.dt_s / p.solver.plant_dt_s),
-                        fallback_after_s=settings.fallback_after_s)
-    sup = Supervisor(controller, models.motor_model, models.motor_map, models.valve_map, settings,
-                     current_source=lambda: plant.last_reading.motor_current_a,
-                     on_safe=plant.request_safe, on_fallback=plant.request_fallback)
+                        control_period_ticks=round(sup.dt_s / p.solver.plant_dt_s),
+                        fallback_after_s=sup.settings.fallback_after_s)
+    sup.attach_unit(current_source=lambda: plant.last_reading.motor_current_a,
+                    supply_source=lambda: plant.last_reading.supply_v,
+                    on_safe=plant.request_safe, on_fallback=plant.request_fallback)
     result = simulate(maneuver, sup, p, seed=seed, plant=plant)
     dt, ctrl = plant.dt_s, plant.n_ctrl
     t_obs = None

@@ -2,7 +2,8 @@
 
 :class:`Supervisor` meets the controller contract (``ehb.control.base``) and
 wraps any controller. Every control period it checks the measured pressure
-``y(k)`` (and the motor current, where the unit reports it) against what it
+``y(k)`` (and the motor current and the supply voltage, where the unit reports
+them) against what it
 knows: the sensor's data, the motor's data and the models identified on the
 plant. The first detector that fires puts the unit in its safe state (motor
 off, valve 6 closed: the check valves and the closed valve hold the pressure,
@@ -18,6 +19,12 @@ raise the pressure then; waiting would leave the driver below the fallback.
 The detectors and their thresholds (:class:`MonitorSettings`, derived from
 the parameters and the identification, never tuned on the faults):
 
+* **supply**: the actuators' supply voltage, as the unit measures it, below
+  ``UNDERVOLTAGE_FRACTION`` (0.8) of the supply the models were identified at.
+  The motor's stall torque and no-load speed scale with the supply, and so does
+  the pump's flow per unit of duty: below that the plant's gain is under 0.8 of
+  eq 17's, the floor of the band within which the self-tuning GPC accepts a
+  gain (``ehb.control.selftuning``);
 * **range**: ``y`` not finite, below zero or at or above the sensor's full
   scale (a healthy sensor clips to ``[0, full scale]``; the controllers never
   ask for pressures near full scale);
@@ -75,6 +82,9 @@ from ehb.params import PlantParams
 
 #: per-sample false-alarm probability the stuck detector is sized for
 STUCK_FALSE_ALARM = 1e-6
+#: the supply detector: below this fraction of the supply the models were identified at
+#: (9.6 V on a 12 V unit), the motor no longer is the one eq 17 describes
+UNDERVOLTAGE_FRACTION = 0.8
 #: control periods in the window residual and the release check (the 30 ms target)
 WINDOW = 3
 #: the release check: the pressure must fall by at least this fraction of eq 18's fall
@@ -112,6 +122,7 @@ class MonitorSettings:
     load_current_per_mpa_a: float
     breakaway_current_a: float
     n_spin: int
+    undervoltage_v: float = 0.0
     fallback_after_s: float = 0.1
 
     def __post_init__(self) -> None:
@@ -176,6 +187,7 @@ class MonitorSettings:
                    breakaway_current_a=max(m.breakaway_torque_nm, m.coulomb_friction_nm)
                    / m.emf_constant_vs,
                    n_spin=max(2, math.ceil(tau_m * math.log(2.0) / motor_model.ts_s)),
+                   undervoltage_v=UNDERVOLTAGE_FRACTION * m.supply_voltage_v,
                    fallback_after_s=fallback_after_s)
 
 
@@ -193,6 +205,9 @@ class Supervisor:
     settings : MonitorSettings
     current_source : callable, optional
         Returns the motor current (A) the unit reported last; ``None``: no current check.
+    supply_source : callable, optional
+        Returns the supply voltage (V) the unit reported last; ``None`` (or a ``nan``
+        reading): no supply check.
     on_safe, on_fallback : callable, optional
         Called once when the safe state, then the fallback, is asked for.
 
@@ -207,6 +222,7 @@ class Supervisor:
     def __init__(self, controller: Controller, motor_model: ARXModel, motor_map: InputMap,
                  valve_map: InputMap, settings: MonitorSettings, *,
                  current_source: Callable[[], float] | None = None,
+                 supply_source: Callable[[], float] | None = None,
                  on_safe: Callable[[], None] | None = None,
                  on_fallback: Callable[[], None] | None = None) -> None:
         self.controller = controller
@@ -215,11 +231,24 @@ class Supervisor:
         self.valve_map = valve_map
         self.settings = settings
         self.current_source = current_source
+        self.supply_source = supply_source
         self.on_safe = on_safe
         self.on_fallback = on_fallback
         self.name = f"{controller.name}+monitor"
         self.dt_s = controller.dt_s
         self.reset()
+
+    def attach_unit(self, *, current_source: Callable[[], float] | None = None,
+                    supply_source: Callable[[], float] | None = None,
+                    on_safe: Callable[[], None] | None = None,
+                    on_fallback: Callable[[], None] | None = None) -> None:
+        """Take the unit's reports and requests from the bench's controller node
+        (``ehb.rcp.nodes.ControllerNode``): what the unit reports last, and how to ask
+        it for the safe state and the fallback."""
+        self.current_source = current_source
+        self.supply_source = supply_source
+        self.on_safe = on_safe
+        self.on_fallback = on_fallback
 
     def reset(self) -> None:
         """Forget all state, as at power-up (and the detections)."""
@@ -265,6 +294,9 @@ class Supervisor:
     # -- the detectors -------------------------------------------------------
     def _check(self, y: float) -> str | None:
         s = self.settings
+        if self.supply_source is not None and self.supply_source() < s.undervoltage_v:
+            self._r.append(math.nan)
+            return "supply"
         if not math.isfinite(y) or y < 0.0 or y >= s.full_scale_mpa:
             self._r.append(math.nan)
             return "range"

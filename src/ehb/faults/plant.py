@@ -21,8 +21,9 @@ The wrapper also plays the unit's own part:
 With a ``twin`` (the same plant, healthy, stepped with the same commands; same
 sensor seed) it records when the fault becomes observable: the first tick at
 which what the unit reports differs from the healthy unit's report by more than
-``3 sigma`` of the sensor noise (or a reading is not finite), or the motor
-current by more than 5 % of the stall current; for ``controller-loss``, the
+``3 sigma`` of the sensor noise (or a reading is not finite), the motor
+current by more than 5 % of the stall current, or the supply voltage by more
+than 5 % of its nominal value; for ``controller-loss``, the
 first control period that brings no command. ``safe_tick`` is the first tick
 after the safe state was asked for at which both actuators are commanded off
 (the valve's armature then closes within its stroke time, docs/model.md §7).
@@ -124,7 +125,9 @@ class FaultyPlant:
         self._last_current = 0.0
         self._p_fb = math.nan
         self._stuck: float | None = None
-        self.last_reading = PlantReading(float(pressure_mpa), float(pressure_mpa), 0.0)
+        self.params = self._healthy
+        self.last_reading = PlantReading(float(pressure_mpa), float(pressure_mpa), 0.0,
+                                         self._healthy.motor.supply_voltage_v)
         self.observable_tick: int | None = None
         self.unit_safe_tick: int | None = None       # the watchdog's safe state
         self.fallback_tick: int | None = None
@@ -151,15 +154,18 @@ class FaultyPlant:
             self.safe_tick = self.k
         r = as_reading(self.inner.step(m, v))
         y_meas, y_true, current = r.pressure_mpa, r.pressure_true_mpa, r.motor_current_a
+        supply = r.supply_v
+        if any(f.kind == "brown-out" and t < f.t_s + f.value for f in active):
+            supply = 0.0                               # the actuators' supply is lost
         if self.fallback_tick is not None:
             y_meas, y_true = self._fallback(t, y_meas, y_true)
             current = 0.0
         y_meas = self._reading(t, active, y_meas)
         self.k += 1
-        self._observe(t, motor_pwm, valve_pwm, y_meas, current)
+        self._observe(t, motor_pwm, valve_pwm, y_meas, current, supply)
         self._last_out = y_meas
         self._last_current = current
-        self.last_reading = PlantReading(y_meas, y_true, current)
+        self.last_reading = PlantReading(y_meas, y_true, current, supply)
         return self.last_reading
 
     # -- the parts ----------------------------------------------------------
@@ -265,7 +271,8 @@ class FaultyPlant:
             self._stuck = self._last_out           # the reading freezes where it was
         return self._stuck
 
-    def _observe(self, t: float, m_cmd: float, v_cmd: float, y: float, current: float) -> None:
+    def _observe(self, t: float, m_cmd: float, v_cmd: float, y: float, current: float,
+                 supply: float = math.nan) -> None:
         if self.observable_tick is not None or not any(t >= f.t_s for f in self.faults):
             if self.twin is not None and self.observable_tick is None:
                 self.twin.step(m_cmd, v_cmd)
@@ -281,9 +288,12 @@ class FaultyPlant:
         sigma = max(self._healthy.sensor.pressure_noise_mpa,
                     self._healthy.sensor.pressure_resolution_mpa)
         i_stall = self._current_limit_a()
+        v_nom = self._healthy.motor.supply_voltage_v
         seen = (not math.isfinite(y) or abs(y - ref.pressure_mpa) > 3.0 * sigma
                 or (math.isfinite(current) and math.isfinite(ref.motor_current_a)
-                    and abs(current - ref.motor_current_a) > 0.05 * i_stall))
+                    and abs(current - ref.motor_current_a) > 0.05 * i_stall)
+                or (math.isfinite(supply) and math.isfinite(ref.supply_v)
+                    and abs(supply - ref.supply_v) > 0.05 * v_nom))
         if seen:
             self.observable_tick = self.k
 

@@ -22,8 +22,8 @@ What a plant returns, from ``step``, for the end of that tick:
 * the *measured* wheel pressure in MPa as a ``float`` (what its sensor reads:
   noise, quantisation, offset, sample-and-hold are the plant's own business), or
 * a :class:`PlantReading` when it knows more: the measured pressure, the true
-  pressure (MPa) and the motor current (A, the tick's mean); either may be
-  ``nan`` when unknown.
+  pressure (MPa), the motor current (A, the tick's mean) and the supply voltage
+  of the actuators (V, as the unit measures it); any may be ``nan`` when unknown.
 
 The reading is what a controller sees: ehb adds no sensor model to a user's
 plant. Nothing else is asked: no parameters, no state, no other methods.
@@ -47,7 +47,7 @@ A plant written from scratch, a first-order lag from motor PWM to pressure:
 >>> isinstance(Lag(), PlantLike)
 True
 >>> as_reading(3.0)
-PlantReading(pressure_mpa=3.0, pressure_true_mpa=nan, motor_current_a=nan)
+PlantReading(pressure_mpa=3.0, pressure_true_mpa=nan, motor_current_a=nan, supply_v=nan)
 """
 
 from __future__ import annotations
@@ -66,13 +66,15 @@ from ehb.plant.trace import PlantTrace
 class PlantReading(NamedTuple):
     """One tick's reading: measured pressure (MPa), and what else the plant knows.
 
-    ``pressure_true_mpa`` (MPa) and ``motor_current_a`` (A, tick mean) are
-    ``nan`` when the plant does not know them.
+    ``pressure_true_mpa`` (MPa), ``motor_current_a`` (A, tick mean) and
+    ``supply_v`` (the actuators' supply voltage, V) are ``nan`` when the plant
+    does not know them.
     """
 
     pressure_mpa: float
     pressure_true_mpa: float = math.nan
     motor_current_a: float = math.nan
+    supply_v: float = math.nan
 
 
 @runtime_checkable
@@ -121,6 +123,8 @@ class SensedPlant:
     >>> r = plant.step(0.0, 0.0)
     >>> round(r.pressure_true_mpa, 3), abs(r.pressure_mpa - 2.0) < 0.1, r.motor_current_a
     (2.0, True, 0.0)
+    >>> r.supply_v
+    12.0
     """
 
     def __init__(self, params: PlantParams | None = None, seed: int = 0,
@@ -141,9 +145,10 @@ class SensedPlant:
         self.sensor.sample(self.plant.pressure_mpa, 0)   # the held sample of tick 0
 
     def step(self, motor_pwm: float, valve_pwm: float) -> PlantReading:
-        """One tick: the sensor's reading, the true pressure and the motor current."""
+        """One tick: the sensor's reading, the true pressure, the motor current, the supply."""
         self.plant.advance_into(motor_pwm, valve_pwm, 1, self._tick, 0)
         self.k += 1
         y = self.plant.pressure_mpa
         current = float(self._tick.motor_current_a[0])
-        return PlantReading(self.sensor.sample(y, self.k), y, current)
+        return PlantReading(self.sensor.sample(y, self.k), y, current,
+                            self.plant.params.motor.supply_voltage_v)

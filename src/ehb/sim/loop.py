@@ -149,7 +149,7 @@ def _simulate_plant_like(maneuver: Maneuver, controller: Controller, plant: Plan
         cmds.append(cmd)                                               # controller -> PWM
         for j in range(k + 1, min(k + n_ctrl, n) + 1):                 # PWM -> plant -> reading
             r = as_reading(plant.step(cmd.motor_pwm, cmd.valve_pwm))
-            measured[j], true[j], current[j] = r
+            measured[j], true[j], current[j] = r[:3]
     if n > 0 and np.all(np.isnan(current[1:])):
         current[0] = math.nan                                          # reports no current
     nan = np.full(n + 1, math.nan)
