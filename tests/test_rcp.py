@@ -46,7 +46,7 @@ def test_crc8_check_value() -> None:
 
 def test_dbc_round_trip_and_e2e() -> None:
     db = database()
-    assert {m.name for m in db.messages} == {"CtrlCmd", "UnitStatus"}
+    assert {m.name for m in db.messages} == {"CtrlCmd", "UnitStatus", "UnitSupply"}
     tx = E2EProtector("CtrlCmd")
     f1 = tx.frame(MotorPwm=0.4321, ValvePwm=0.1, Mode=0)
     sig = decode(CTRL_ID, bytes(f1.data))
@@ -173,15 +173,17 @@ def test_bench_matches_simulation(params: PlantParams) -> None:
     assert rms < 0.05
     s = bench.summary()
     assert s["frames_bad"] == 0 and s["safe_state_entries"] == 0
-    assert bench.unit.frames_sent == 1500 and bench.controller.frames_sent == 150
+    # a status frame every unit tick, a supply frame every control period (ehb_bench.dbc)
+    assert bench.unit.frames_sent == 1500 + 150 and bench.controller.frames_sent == 150
 
 
 def test_real_time_run_keeps_every_tick(params: PlantParams) -> None:
     # in real time (two paced threads) the unit runs every one of its 500 ticks, late
-    # or not, and sends one status frame each; no frame on the bus fails its check
+    # or not, and sends one status frame each (and a supply frame every control period);
+    # no frame on the bus fails its check
     m = make_maneuver("step", duration_s=0.5)
     bench = run_in_process(m, make_controller("pid", params), params)
-    assert bench.unit.frames_sent == 500 and bench.unit.pacing is not None
+    assert bench.unit.frames_sent == 500 + 50 and bench.unit.pacing is not None
     assert bench.unit.pacing.ticks == 500
     assert bench.result.t.size == 500 and np.allclose(np.diff(bench.result.t), 1e-3)
     assert bench.unit.frames_bad == 0 and bench.controller.frames_bad == 0
@@ -229,7 +231,7 @@ def test_two_processes_on_the_local_bus(params: PlantParams) -> None:
 
     m = make_maneuver("step", duration_s=1.0)
     bench = run_in_processes(m, make_controller("pid", params), params)
-    assert bench.unit.frames_sent == 1000 and bench.unit.pacing.ticks == 1000
+    assert bench.unit.frames_sent == 1000 + 100 and bench.unit.pacing.ticks == 1000
     assert bench.controller.frames_sent == 100
     assert bench.unit.frames_bad == 0 and bench.controller.frames_bad == 0
     late = max(bench.unit.pacing.max_us, bench.controller.pacing.max_us)

@@ -235,6 +235,20 @@ def _rcp_parents() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     return common, bus_args
 
 
+def _add_bench_fault_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fault", action="append", metavar="KIND@T_S[:ARG]",
+                   help="inject a fault into the unit at T_S seconds of its run (repeatable; "
+                        "kinds as ehb simulate --fault, docs/faults.md; controller-loss: no "
+                        "command reaches the unit from then on)")
+
+
+def _add_supervise_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--supervise", action="store_true",
+                   help="run the controller behind the fault supervisor of ehb faults: on a "
+                        "detection it asks the unit for its safe state, then for the "
+                        "hydraulic fallback (docs/faults.md)")
+
+
 def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     rcp = sub.add_parser("rcp", help="the real-time bench over CAN",
                          description="Controller and simulated hydraulic unit as separate "
@@ -246,6 +260,7 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                               f"({1e-3 / PLANT_DT_S:g} kHz)")
     rp.add_argument("--maneuver", choices=MAN_CHOICES,
                     help="for pedal maneuvers: the driver whose pedal angle the unit sends")
+    _add_bench_fault_arg(rp)
     rc = rsub.add_parser("controller", parents=[common, bus_args],
                          help="a controller of the library closing the loop over the bus")
     rc.add_argument("--controller", choices=list(CONTROLLERS),
@@ -254,18 +269,25 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_model_args(rc)
     rc.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
+    _add_supervise_arg(rc)
     rr = rsub.add_parser("run", parents=[common],
                          help="both parts on this machine: two processes on the machine-local "
                               "bus ehb_local (--threads: two threads on a virtual bus)")
-    rr.add_argument("--threads", action="store_true",
-                    help="run both parts as threads of one process (they share one "
-                         "interpreter lock: more jitter)")
+    how = rr.add_mutually_exclusive_group()
+    how.add_argument("--threads", action="store_true",
+                     help="run both parts as threads of one process (they share one "
+                          "interpreter lock: more jitter)")
+    how.add_argument("--lockstep", action="store_true",
+                     help="tick both parts in a fixed order without a clock: the same run "
+                          "every time, whatever the load (faults then act by tick)")
     rr.add_argument("--controller", default="gpc-dz", choices=list(CONTROLLERS),
                     help="(default: %(default)s)")
     add_model_args(rr, models_more=" instead of on the simulated plant")
     rr.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     rr.add_argument("--brake-assist", action="store_true", help="wrap the controller in eq 24")
+    _add_bench_fault_arg(rr)
+    _add_supervise_arg(rr)
     rr.add_argument("--controller-log", metavar="FILE.mf4", help="log the controller to MDF4")
     rr.add_argument("--json", action="store_true",
                     help="print the metrics (as ehb simulate) and the bench's counters")

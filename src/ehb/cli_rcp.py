@@ -27,6 +27,9 @@ from ehb.sim.maneuvers import Maneuver, make_maneuver
 from ehb.sim.metrics import compute_metrics
 from ehb.sim.model_file import DEFAULT_MODEL_CONTROLLER, controller_from_models
 
+#: the control period a stand-alone unit counts its command timeout in (``UnitNode``'s)
+UNIT_CONTROL_PERIOD_S = 0.01
+
 
 def _rcp_maneuver(args: argparse.Namespace) -> Maneuver:
     try:
@@ -48,6 +51,50 @@ def _controller(args: argparse.Namespace, params: PlantParams) -> Controller:
                                       prediction=design.prediction if design else None)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+
+
+def _unit_faults(args: argparse.Namespace, maneuver: Maneuver | None, params: PlantParams,
+                 duration_s: float, control_dt_s: float) -> tuple[Any, float | None]:
+    """``--fault SPEC ...``: the unit's plant with those faults, and when the controller is
+    lost (``ehb.faults.matrix.bench_unit_faults``); ``(None, None)`` without faults."""
+    if not getattr(args, "fault", None):
+        return None, None
+    from ehb.faults import parse_fault
+    from ehb.faults.matrix import bench_unit_faults
+
+    try:
+        faults = [parse_fault(spec) for spec in args.fault]
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    for f in faults:
+        if f.t_s >= duration_s:
+            raise UsageError(f"--fault {f.spec}: starts at or after the end of the run "
+                             f"({duration_s:g} s); give a time inside it")
+    return bench_unit_faults(faults, maneuver, params, args.seed, control_dt_s)
+
+
+def _supervise(args: argparse.Namespace, ctl: Controller, params: PlantParams) -> Controller:
+    """``--supervise``: the controller behind the fault supervisor (``ehb faults``'s)."""
+    if not getattr(args, "supervise", False):
+        return ctl
+    from ehb.faults.matrix import supervised
+
+    return supervised(ctl, params)
+
+
+def fault_summary(unit: Any, ctrl: Any) -> dict[str, Any]:
+    """The bench's fault keys, from the logged events: the controller side's detection
+    (its tick's time and detector), and the unit ticks of its safe state and fallback."""
+    asked = ctrl.first("safe state requested") if ctrl is not None else None
+    detection = None
+    if asked is not None:
+        detector = asked.text.partition(": ")[2] or None
+        detection = {"t_s": round(asked.t_s, 9), "detector": detector}
+    safe = unit.first("safe state:") if unit is not None else None
+    fallback = unit.first("hydraulic fallback") if unit is not None else None
+    return {"detection": detection,
+            "unit_safe_tick": None if safe is None else safe.tick,
+            "unit_fallback_tick": None if fallback is None else fallback.tick}
 
 
 def _bus(args: argparse.Namespace) -> Any:
@@ -75,7 +122,7 @@ def cmd_rcp(args: argparse.Namespace) -> int:
 def _cmd_rcp(args: argparse.Namespace) -> int:
     from ehb.rcp.nodes import ControllerNode, UnitNode, summary
     from ehb.rcp.pacing import NoGC
-    from ehb.rcp.run import run_in_process, run_in_processes
+    from ehb.rcp.run import run_in_process, run_in_processes, run_lockstep
 
     params = load_params(args.params)
     if args.role == "run":
@@ -83,11 +130,17 @@ def _cmd_rcp(args: argparse.Namespace) -> int:
         ctl = _controller(args, params)
         if args.brake_assist:
             ctl = BrakeAssist(ctl)
-        run = run_in_process if args.threads else run_in_processes
-        bench = run(maneuver, ctl, params, seed=args.seed, unit_log=args.log,
-                    controller_log=args.controller_log)
+        ctl = _supervise(args, ctl, params)
+        plant, lost = _unit_faults(args, maneuver, params, maneuver.duration_s, ctl.dt_s)
+        run = (run_lockstep if args.lockstep else run_in_process if args.threads
+               else run_in_processes)
+        bench = run(maneuver, ctl, params, plant=plant, seed=args.seed, unit_log=args.log,
+                    controller_log=args.controller_log, commands_lost_from_s=lost)
         metrics: dict[str, object] = compute_metrics(bench.result, maneuver).to_dict()
         metrics.update(bench.summary())
+        if args.fault or args.supervise:
+            metrics["faults"] = list(args.fault or [])
+            metrics.update(fault_summary(bench.unit, bench.controller))
         if args.json:
             print(json.dumps(jsonable(metrics)))
         else:
@@ -99,11 +152,13 @@ def _cmd_rcp(args: argparse.Namespace) -> int:
             duration = args.duration if args.duration is not None else RCP_PLANT_RUN_S
             pedal = None
             p0 = 0.0
+            m = None
             if args.maneuver is not None:
                 m = _rcp_maneuver(args)
                 pedal, p0 = m.pedal, m.initial_pressure_mpa
-            unit = UnitNode(bus, params, pedal=pedal, initial_pressure_mpa=p0, seed=args.seed,
-                            log=args.log)
+            plant, lost = _unit_faults(args, m, params, duration, UNIT_CONTROL_PERIOD_S)
+            unit = UnitNode(bus, params, plant=plant, pedal=pedal, initial_pressure_mpa=p0,
+                            seed=args.seed, log=args.log, commands_lost_from_s=lost)
             with NoGC():
                 rep = unit.run(duration)
             ctrl_rep = None
@@ -112,7 +167,7 @@ def _cmd_rcp(args: argparse.Namespace) -> int:
                 raise UsageError("ehb rcp controller needs --controller NAME (or --models "
                                  "FILE.toml)")
             maneuver = _rcp_maneuver(args)
-            ctl = _controller(args, params)
+            ctl = _supervise(args, _controller(args, params), params)
             node = ControllerNode(bus, ctl, maneuver, params, log=args.log)
             with NoGC():
                 ctrl_rep = node.run(maneuver.duration_s)
@@ -130,6 +185,7 @@ def _cmd_rcp(args: argparse.Namespace) -> int:
     if part is not None:
         out["frames_received"] = part.frames_received
         out["events"] = [f"{e.t_s:.3f} s: {e.text}" for e in part.events[:50]]
+        out.update(fault_summary(rep, ctrl_rep))
         if rep is not None and rep.rows:
             out["final_pressure_mpa"] = rep.rows[-1][0]
             out["max_pressure_mpa"] = float(np.nanmax([row[0] for row in rep.rows]))

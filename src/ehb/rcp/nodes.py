@@ -4,7 +4,13 @@
 meets ``ehb.plant.PlantLike``: ``dt_s``, ``reset(pressure_mpa)``,
 ``step(motor_pwm, valve_pwm) -> measured pressure``) at its tick (1 kHz),
 applies the PWM frames it receives, and sends a status frame every tick with
-the wheel-pressure reading, the pedal angle and the current.
+the wheel-pressure reading, the pedal angle and the current (and, once per
+control period, the supply voltage, where the plant reports it). A plant with
+faults (``ehb.faults.FaultyPlant``) is such a plant: its faults act by its tick
+count, which is the unit's tick; the unit asks it for the hydraulic fallback
+(``request_fallback``, where it has one) when its safety logic latches it, so the
+wheels then follow the driver's foot. ``commands_lost_from_s`` plays the loss
+of the controller: from then on no command frame reaches the unit.
 
 ``ControllerNode`` runs any controller of the library (the contract of
 ``ehb.control.base``), unchanged, at its own period: it reads the latest
@@ -27,6 +33,12 @@ Safety (both checked by tests):
 * the controller holds a safe output (both PWM 0) until the first valid status
   frame, and when none arrived for ``timeout_periods`` of its periods (counted
   as a safe-state entry).
+
+A controller that watches the unit (one with an ``attach_unit`` method, as
+``ehb.faults.Supervisor``) is handed the unit's last reported motor current and
+supply voltage and two requests: the safe state (``Mode`` 1 in every command
+frame from then on) and the hydraulic fallback (``Mode`` 2); the unit's safety
+logic acts on them as on its own timeout.
 """
 
 from __future__ import annotations
@@ -48,8 +60,13 @@ from ehb.rcp.mdflog import MdfLog
 from ehb.rcp.pacing import Pacer, PacingStats
 from ehb.rcp.protocol import (
     CTRL_ID,
+    MODE_FALLBACK,
+    MODE_NORMAL,
+    MODE_SAFE,
+    NO_READING_MPA,
     OK,
     STATUS_ID,
+    SUPPLY_ID,
     E2EChecker,
     E2EProtector,
     decode,
@@ -91,7 +108,7 @@ class NodeReport:
 
 UNIT_CHANNELS = {"pressure": "MPa", "pressure_measured": "MPa", "motor_pwm": "-",
                  "valve_pwm": "-", "motor_current": "A", "status": "-",
-                 "pedal_angle": "deg"}
+                 "pedal_angle": "deg", "supply_voltage": "V"}
 CONTROLLER_CHANNELS = {"pressure_ref": "MPa", "pressure_received": "MPa",
                        "motor_pwm_cmd": "-", "valve_pwm_cmd": "-", "safe_hold": "-"}
 
@@ -136,13 +153,15 @@ class UnitNode(_Node):
 
     ``plant`` (default: the library's plant with its seeded pressure sensor)
     is stepped once per tick; its reading is what the status frame carries.
+    From ``commands_lost_from_s`` (s) on, no command frame reaches the unit
+    (the controller is lost; they are drained and dropped).
     """
 
     def __init__(self, bus: can.BusABC, params: PlantParams | None = None,
                  plant: PlantLike | None = None, pedal: PedalProfile | None = None,
                  initial_pressure_mpa: float = 0.0, control_period_s: float = 0.01,
                  timeout_periods: int = 3, fallback_s: float = 0.5, seed: int = 0,
-                 log: str | None = None) -> None:
+                 log: str | None = None, commands_lost_from_s: float | None = None) -> None:
         self.bus = bus
         self.params = params if params is not None else PlantParams()
         self.plant: PlantLike = plant if plant is not None else SensedPlant(self.params, seed)
@@ -150,6 +169,10 @@ class UnitNode(_Node):
         self.timeout_ticks = whole_multiple(timeout_periods * control_period_s, self.dt_s,
                                             "command timeout vs unit tick")
         self.fallback_ticks = round(fallback_s / self.dt_s)
+        self.supply_every = whole_multiple(control_period_s, self.dt_s,
+                                           "control period vs unit tick")
+        self.lost_from_tick = (None if commands_lost_from_s is None
+                               else math.ceil(round(commands_lost_from_s / self.dt_s, 9)))
         self.pedal = pedal
         self.p0 = initial_pressure_mpa
         self.pedal_sensor = pedal_angle_sensor(self.params.sensor, self.dt_s, seed)
@@ -157,7 +180,7 @@ class UnitNode(_Node):
         self.report = NodeReport()
         # load the compiled kernel now, not inside the first paced tick
         self.plant.reset(self.p0)
-        self.plant.step(0.0, 0.0)
+        self._supply0 = as_reading(self.plant.step(0.0, 0.0)).supply_v   # at rest: the supply
         self.reset()
 
     def reset(self) -> None:
@@ -165,8 +188,9 @@ class UnitNode(_Node):
         self.plant.reset(self.p0)
         self.safety = UnitSafety(self.timeout_ticks, max(1, self.fallback_ticks))
         self._status_tx = E2EProtector("UnitStatus")
+        self._supply_tx = E2EProtector("UnitSupply")
         self._checker = E2EChecker(CTRL_ID)
-        self._reading = PlantReading(self.p0, self.p0, 0.0)
+        self._reading = PlantReading(self.p0, self.p0, 0.0, self._supply0)
         self._um = self._uv = 0.0
         self._angle = 0.0
         self.report = NodeReport()
@@ -176,8 +200,11 @@ class UnitNode(_Node):
         rep = self.report
         t = k * self.dt_s
         # 1. commands from the bus, each checked (E2E) before it may act
+        lost = self.lost_from_tick is not None and k >= self.lost_from_tick
+        if lost and k == self.lost_from_tick:
+            rep.events.append(Event(k, t, "controller lost: no command reaches the unit"))
         while (msg := self.bus.recv(timeout=0.0)) is not None:
-            if msg.arbitration_id != CTRL_ID:
+            if msg.arbitration_id != CTRL_ID or lost:
                 continue
             data = bytes(msg.data)
             rep.frames_received += 1
@@ -185,7 +212,8 @@ class UnitNode(_Node):
             sig = decode(CTRL_ID, data) if verdict == OK else None
             if verdict != OK:
                 rep.frames_bad += 1
-            applies = self.safety.frame(k, verdict, sig is not None and sig["Mode"] == 1)
+            mode = int(sig["Mode"]) if sig is not None else MODE_NORMAL
+            applies = self.safety.frame(k, verdict, mode == MODE_SAFE, mode == MODE_FALLBACK)
             if applies and sig is not None:
                 self._um = min(max(float(sig["MotorPwm"]), 0.0), 1.0)
                 self._uv = min(max(float(sig["ValvePwm"]), 0.0), 1.0)
@@ -193,6 +221,11 @@ class UnitNode(_Node):
             rep.events.append(Event(k, t, text))
         rep.safe_state_entries = self.safety.safe_entries
         rep.fallback = self.safety.fallback
+        if self.safety.fallback:
+            # the de-energised valves 2 and 4: the driver's foot brakes (docs/model.md §22)
+            request = getattr(self.plant, "request_fallback", None)
+            if request is not None:
+                request()
         am, av = (self._um, self._uv) if self.safety.actuate else (0.0, 0.0)
         # 2. the status frame: the latest reading, the pedal angle sensor
         r = self._reading
@@ -201,11 +234,15 @@ class UnitNode(_Node):
             self._angle = self.pedal_sensor.sample(travel * self.pedal_sensor.deg_per_mm, k)
         status = self.safety.status
         current = 0.0 if math.isnan(r.motor_current_a) else r.motor_current_a
-        self.bus.send(self._status_tx.frame(Status=status, WheelPressure=r.pressure_mpa,
+        reading = r.pressure_mpa if math.isfinite(r.pressure_mpa) else NO_READING_MPA
+        self.bus.send(self._status_tx.frame(Status=status, WheelPressure=reading,
                                             PedalAngle=self._angle, MotorCurrent=current))
         rep.frames_sent += 1
+        if k % self.supply_every == 0 and math.isfinite(r.supply_v):
+            self.bus.send(self._supply_tx.frame(SupplyVoltage=r.supply_v))
+            rep.frames_sent += 1
         row = (r.pressure_true_mpa, r.pressure_mpa, am, av, r.motor_current_a, float(status),
-               self._angle)
+               self._angle, r.supply_v)
         rep.t.append(t)
         rep.rows.append(row)
         if self.log is not None:
@@ -229,6 +266,10 @@ class ControllerNode(_Node):
         self.log = MdfLog(log, CONTROLLER_CHANNELS, "ehb bench: controller") if log else None
         # the pedal chain of ehb simulate, stepped on each status frame's angle
         self.pedal_chain = PedalChain(self.params.sensor, self.dt_s)
+        attach = getattr(controller, "attach_unit", None)
+        if callable(attach):             # a supervisor: the unit's reports, and two requests
+            attach(current_source=lambda: self.current_a, supply_source=lambda: self.supply_v,
+                   on_safe=self.request_safe, on_fallback=self.request_fallback)
         self.reset()
 
     def reset(self) -> None:
@@ -237,11 +278,29 @@ class ControllerNode(_Node):
         self.pedal_chain.reset()
         self._tx = E2EProtector("CtrlCmd")
         self._checker = E2EChecker(STATUS_ID)
+        self._supply_checker = E2EChecker(SUPPLY_ID)
         self._y: float | None = None
+        self._k = 0
+        self.current_a = math.nan        # the unit's last reported motor current (A)
+        self.supply_v = math.nan         # and supply voltage (V)
+        self.mode = MODE_NORMAL
         self._angle = 0.0
         self._last_valid = -10 ** 9
         self._holding = False
         self.report = NodeReport()
+
+    def request_safe(self) -> None:
+        """Ask the unit for its safe state in every command frame from now on."""
+        self.mode = max(self.mode, MODE_SAFE)
+        found = getattr(self.controller, "detection", None)     # a supervisor's (t, detector)
+        why = f": {found[1]}" if isinstance(found, tuple) and len(found) == 2 else ""
+        self.report.events.append(Event(self._k, self._k * self.dt_s,
+                                        "safe state requested" + why))
+
+    def request_fallback(self) -> None:
+        """Ask the unit for the hydraulic fallback in every command frame from now on."""
+        self.mode = MODE_FALLBACK
+        self.report.events.append(Event(self._k, self._k * self.dt_s, "fallback requested"))
 
     def _reference(self, t: float) -> tuple[float, PedalInput | None]:
         m = self.maneuver
@@ -254,8 +313,17 @@ class ControllerNode(_Node):
         """Control period ``k``: the latest valid status in, one PWM frame out."""
         rep = self.report
         t = k * self.dt_s
+        self._k = k
         latest: bytes | None = None
         while (msg := self.bus.recv(timeout=0.0)) is not None:
+            if msg.arbitration_id == SUPPLY_ID:
+                data = bytes(msg.data)
+                rep.frames_received += 1
+                if self._supply_checker.check(data) == OK:
+                    self.supply_v = float(decode(SUPPLY_ID, data)["SupplyVoltage"])
+                else:
+                    rep.frames_bad += 1
+                continue
             if msg.arbitration_id != STATUS_ID:
                 continue
             data = bytes(msg.data)
@@ -266,7 +334,9 @@ class ControllerNode(_Node):
                 rep.frames_bad += 1
         if latest is not None:
             sig = decode(STATUS_ID, latest)
-            self._y = float(sig["WheelPressure"])
+            y = float(sig["WheelPressure"])
+            self._y = math.nan if y >= NO_READING_MPA else y       # the unit has no reading
+            self.current_a = float(sig["MotorCurrent"])
             self._angle = float(sig["PedalAngle"])
             self._last_valid = k
         stale = self._y is None or k - self._last_valid > self.timeout_periods
@@ -285,7 +355,7 @@ class ControllerNode(_Node):
             y = self._y if self._y is not None else 0.0
             cmd = self.controller.step(t, r, y, pedal)
             um, uv = cmd.motor_pwm, cmd.valve_pwm
-        self.bus.send(self._tx.frame(MotorPwm=um, ValvePwm=uv, Mode=0))
+        self.bus.send(self._tx.frame(MotorPwm=um, ValvePwm=uv, Mode=self.mode))
         rep.frames_sent += 1
         row = (r, math.nan if self._y is None else self._y, um, uv, float(self._holding))
         rep.t.append(t)

@@ -1,9 +1,12 @@
 """The bench's CAN messages: DBC through cantools, AUTOSAR-E2E-style protection.
 
-``ehb_bench.dbc`` (shipped with the package) describes two messages:
-``CtrlCmd`` (0x100, controller -> unit: motor and valve PWM, mode) and
-``UnitStatus`` (0x200, unit -> controller: wheel pressure, pedal angle, motor
-current, status). Both carry an alive counter (4 bits, +1 per frame) and a
+``ehb_bench.dbc`` (shipped with the package) describes three messages:
+``CtrlCmd`` (0x100, controller -> unit: motor and valve PWM, mode: by-wire, or
+a request for the safe state or the hydraulic fallback), ``UnitStatus``
+(0x200, unit -> controller, every unit tick: wheel pressure, pedal angle,
+motor current, status) and ``UnitSupply`` (0x201, unit -> controller, once per
+control period: the actuators' supply voltage). All carry an alive counter
+(4 bits, +1 per frame) and a
 CRC-8 SAE J1850 over the data ID and payload bytes 1-7, as AUTOSAR's E2E
 profile 1 does (polynomial 0x1D, initial value and final XOR 0xFF; the
 AUTOSAR CRC library's check value for "123456789" is 0x4B).
@@ -24,6 +27,12 @@ import cantools
 
 CTRL_ID = 0x100
 STATUS_ID = 0x200
+SUPPLY_ID = 0x201
+
+#: ``CtrlCmd.Mode``: by-wire, ask for the safe state, ask for the hydraulic fallback
+MODE_NORMAL, MODE_SAFE, MODE_FALLBACK = 0, 1, 2
+#: ``UnitStatus.WheelPressure``'s top raw value: the unit has no valid reading
+NO_READING_MPA = 65.535
 
 OK, WRONG_CRC, REPEATED, WRONG_SEQUENCE = "ok", "wrong_crc", "repeated", "wrong_sequence"
 

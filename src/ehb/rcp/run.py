@@ -16,7 +16,9 @@ machine's load; the order is the bench's best case (a command acts at the
 unit's next tick).
 
 Third-party models: pass ``plant=`` (any ``ehb.plant.PlantLike``) to put
-your plant on the unit's side against the library's controllers, or run
+your plant on the unit's side against the library's controllers (a plant with
+faults, ``ehb.faults.FaultyPlant``, is one; ``commands_lost_from_s`` cuts the
+controller off the unit from that time), or run
 ``ControllerNode`` with your own controller (the contract of
 ``ehb.control.base``) against ``ehb rcp plant`` on any python-can interface.
 """
@@ -89,10 +91,12 @@ def _virtual_buses(n: int, prefix: str = "ehb") -> list[can.BusABC]:
 
 def _nodes(buses: list[can.BusABC], maneuver: Maneuver, controller: Controller,
            params: PlantParams, plant: PlantLike | None, seed: int, unit_log: str | None,
-           controller_log: str | None) -> tuple[UnitNode, ControllerNode]:
+           controller_log: str | None,
+           commands_lost_from_s: float | None = None) -> tuple[UnitNode, ControllerNode]:
     unit = UnitNode(buses[0], params, plant=plant, pedal=maneuver.pedal,
                     initial_pressure_mpa=maneuver.initial_pressure_mpa,
-                    control_period_s=controller.dt_s, seed=seed, log=unit_log)
+                    control_period_s=controller.dt_s, seed=seed, log=unit_log,
+                    commands_lost_from_s=commands_lost_from_s)
     ctrl = ControllerNode(buses[1], controller, maneuver, params, log=controller_log)
     return unit, ctrl
 
@@ -107,14 +111,15 @@ def _bench_run(unit: UnitNode, ctrl: ControllerNode, maneuver: Maneuver,
 def run_in_process(maneuver: Maneuver, controller: Controller,
                    params: PlantParams | None = None, plant: PlantLike | None = None,
                    seed: int = 0, unit_log: str | None = None,
-                   controller_log: str | None = None) -> BenchRun:
+                   controller_log: str | None = None,
+                   commands_lost_from_s: float | None = None) -> BenchRun:
     """Both parts on a fresh ``virtual`` bus in threads, in real time, for
     ``maneuver.duration_s``."""
     params = params if params is not None else PlantParams()
     buses = _virtual_buses(2)
     try:
         unit, ctrl = _nodes(buses, maneuver, controller, params, plant, seed, unit_log,
-                            controller_log)
+                            controller_log, commands_lost_from_s)
         pu, pc = Pacer(unit.dt_s), Pacer(ctrl.dt_s)
         stop = threading.Event()
         threads = [threading.Thread(target=unit.run, args=(maneuver.duration_s, stop, pu),
@@ -160,7 +165,8 @@ def _node_process(make_node: Callable[[can.BusABC], UnitNode | ControllerNode], 
 def run_in_processes(maneuver: Maneuver, controller: Controller,
                      params: PlantParams | None = None, plant: PlantLike | None = None,
                      seed: int = 0, unit_log: str | None = None,
-                     controller_log: str | None = None, lead_s: float = 0.2) -> BenchRun:
+                     controller_log: str | None = None, lead_s: float = 0.2,
+                     commands_lost_from_s: float | None = None) -> BenchRun:
     """The unit and the controller as two processes on an ``ehb_local`` bus, in real
     time, for ``maneuver.duration_s`` (Linux: the processes are forked, so the
     controller and plant objects need not be picklable; the reports come back)."""
@@ -172,7 +178,8 @@ def run_in_processes(maneuver: Maneuver, controller: Controller,
     ctx = mp.get_context("fork")
     unit_args = dict(params=params, plant=plant, pedal=maneuver.pedal,
                      initial_pressure_mpa=maneuver.initial_pressure_mpa,
-                     control_period_s=controller.dt_s, seed=seed, log=unit_log)
+                     control_period_s=controller.dt_s, seed=seed, log=unit_log,
+                     commands_lost_from_s=commands_lost_from_s)
 
     def make_unit(bus: can.BusABC) -> UnitNode:
         return UnitNode(bus, **unit_args)  # type: ignore[arg-type]
@@ -225,7 +232,8 @@ def run_lockstep(maneuver: Maneuver, controller: Controller,
                  seed: int = 0, *, unit_ticks: int | None = None,
                  controller_ticks: int | None = None, before_tick: TickHook | None = None,
                  wrap_controller_bus: Callable[[can.BusABC], Any] | None = None,
-                 unit_log: str | None = None, controller_log: str | None = None) -> BenchRun:
+                 unit_log: str | None = None, controller_log: str | None = None,
+                 commands_lost_from_s: float | None = None) -> BenchRun:
     """Both parts on a fresh ``virtual`` bus, ticked in a fixed order without a clock.
 
     Parameters
@@ -245,7 +253,7 @@ def run_lockstep(maneuver: Maneuver, controller: Controller,
     buses = _virtual_buses(3)
     try:
         unit, ctrl = _nodes(buses, maneuver, controller, params, plant, seed, unit_log,
-                            controller_log)
+                            controller_log, commands_lost_from_s)
         if wrap_controller_bus is not None:
             ctrl.bus = wrap_controller_bus(buses[1])
         every = whole_multiple(ctrl.dt_s, unit.dt_s, "controller period vs unit tick")

@@ -14,9 +14,10 @@ States and transitions (``ehb_bench.dbc``: ``Status`` 0 ok, 1 safe, 2 fallback):
   (``Mode`` 1), or when no valid command arrived for ``timeout_ticks`` ticks
   (3 control periods); a bad frame makes its own tick safe even when good
   frames follow it in the same tick; left after two valid frames in a row;
-* **fallback**: a fault that lasts ``fallback_ticks`` (0.5 s) latches the
-  hydraulic fallback until power-up (docs/model.md §22: the de-energised valves
-  connect the master cylinder to the wheels).
+* **fallback**: a fault that lasts ``fallback_ticks`` (0.5 s), or a valid
+  frame asking for it (``Mode`` 2, the controller side's supervisor), latches
+  the hydraulic fallback until power-up (docs/model.md §22: the de-energised
+  valves connect the master cylinder to the wheels).
 
 Every entry into the safe state is counted; ``tick`` returns the event texts
 the node logs.
@@ -51,6 +52,7 @@ class UnitSafety:
     good_in_row: int = 2
     fault_since: int | None = None
     bad_tick: int = -1
+    fallback_asked: bool = False
     pending: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -58,8 +60,11 @@ class UnitSafety:
             raise ValueError(f"timeout_ticks ({self.timeout_ticks}) and fallback_ticks "
                              f"({self.fallback_ticks}) must be >= 1 unit tick")
 
-    def frame(self, k: int, verdict: str, safe_request: bool = False) -> bool:
-        """Take a command frame's E2E verdict at tick ``k``; True when it may be applied."""
+    def frame(self, k: int, verdict: str, safe_request: bool = False,
+              fallback_request: bool = False) -> bool:
+        """Take a command frame's E2E verdict at tick ``k``; True when it may be applied.
+
+        ``fallback_request`` (a valid frame's ``Mode`` 2) also asks for the safe state."""
         if verdict != OK:
             self.good_in_row = 0
             self.bad_tick = k
@@ -69,7 +74,11 @@ class UnitSafety:
         if not self.armed:
             self.armed = True
             self.pending.append("first command: armed")
-        self.good_in_row = 0 if safe_request else self.good_in_row + 1
+        asks = safe_request or fallback_request
+        self.good_in_row = 0 if asks else self.good_in_row + 1
+        if fallback_request and not self.fallback_asked:
+            self.fallback_asked = True
+            self.pending.append("fallback requested by the controller")
         return True
 
     def tick(self, k: int) -> list[str]:
@@ -87,7 +96,10 @@ class UnitSafety:
             self.safe = False
             self.fault_since = None
             events.append("safe state left")
-        if (self.safe and not self.fallback and self.fault_since is not None
+        if self.safe and not self.fallback and self.fallback_asked:
+            self.fallback = True
+            events.append("hydraulic fallback: requested")
+        elif (self.safe and not self.fallback and self.fault_since is not None
                 and k - self.fault_since >= self.fallback_ticks):
             self.fallback = True
             events.append("hydraulic fallback: the fault persists")
