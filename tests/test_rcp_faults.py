@@ -121,3 +121,25 @@ def test_rcp_run_fault_flag_in_lockstep_reports_the_ticks(capsys) -> None:
     assert out["detection"]["t_s"] == pytest.approx(0.31)
     assert out["unit_safe_tick"] == 311 and out["unit_fallback_tick"] == 411
     assert out["fallback"] is True
+
+
+def test_unit_safety_latches_the_fallback_when_a_valid_frame_asks_for_it() -> None:
+    # the state machine alone, tick by tick: armed at 0, a Mode 2 frame at tick 5 makes
+    # tick 5 safe and latches the fallback in it; later good frames do not undo it
+    from ehb.rcp.protocol import OK
+    from ehb.rcp.safety import UnitSafety
+
+    s = UnitSafety(timeout_ticks=30, fallback_ticks=500)
+    for k in range(5):
+        assert s.frame(k, OK)
+        s.tick(k)
+    assert s.status == STATUS_OK
+    assert s.frame(5, OK, fallback_request=True)
+    events = s.tick(5)
+    assert "fallback requested by the controller" in events
+    assert any(e.startswith("safe state") for e in events)
+    assert "hydraulic fallback: requested" in events and s.status == STATUS_FALLBACK
+    for k in range(6, 20):
+        s.frame(k, OK)
+        s.tick(k)
+    assert s.status == STATUS_FALLBACK and not s.actuate and s.safe_entries == 1
