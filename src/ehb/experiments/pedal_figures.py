@@ -27,7 +27,7 @@ from ehb.pedal.reference import GaussianMap
 from ehb.results import SimResult
 from ehb.sim.controllers import make_controller
 from ehb.sim.loop import simulate
-from ehb.sim.maneuvers import make_maneuver
+from ehb.sim.maneuvers import Maneuver, make_maneuver
 from ehb.sim.metrics import compute_metrics
 
 
@@ -246,8 +246,15 @@ def _first_above(t: np.ndarray, a: np.ndarray, b: np.ndarray, after: float) -> f
 
 
 def _ba_runs(params: PlantParams, name: str, quick: bool) -> dict[str, Any]:
-    """One fast apply without and with brake assist, the VBB beside it, and the crossings."""
-    m = make_maneuver(name, duration_s=1.6 if quick else None)
+    """``ba_runs`` on the pedal maneuver ``name`` (``quick``: the first 1.6 s)."""
+    return ba_runs(params, make_maneuver(name, duration_s=1.6 if quick else None))
+
+
+def ba_runs(params: PlantParams, m: Maneuver) -> dict[str, Any]:
+    """One pedal maneuver with ``gpc-dz`` without and with brake assist (eq 24), the VBB
+    on the same pedal beside it, and Figure 16's times: ``values`` holds when BA fires
+    (``ba_trigger_s``), passes the no-BA EHB (``ba_over_no_ba_s``) and the VBB
+    (``ba_over_vbb_s``), each None when it does not happen."""
     no_ba = simulate(m, make_controller("gpc-dz", params), params)
     with_ba = simulate(m, BrakeAssist(make_controller("gpc-dz", params)), params)
     assert no_ba.pedal is not None

@@ -177,11 +177,17 @@ MANEUVERS: dict[str, Callable[..., Maneuver]] = {
 def pedal_maneuver(name: str, duration_s: float | None = None) -> Maneuver:
     """A driver-pedal maneuver (Figures 12, 16, 24-27) by name."""
     profile, default_s, text = PEDAL_MANEUVERS[name]
-    dur = duration_s if duration_s is not None else default_s
-    t = np.arange(0.0, dur + 1e-9, 0.01)
+    return profile_maneuver(profile, duration_s if duration_s is not None else default_s,
+                            name, text)
+
+
+def profile_maneuver(profile: PedalProfile, duration_s: float, name: str = "pedal",
+                     description: str = "a driver's pedal") -> Maneuver:
+    """A maneuver driven by any pedal ``profile``; the reference is eq 22 of its travel."""
+    t = np.arange(0.0, duration_s + 1e-9, 0.01)
     ideal = GaussianMap()(profile.travel(t))
-    return Maneuver(name, t, ideal, dur, text, initial_pressure_mpa=float(ideal[0]),
-                    pedal=profile)
+    return Maneuver(name, t, ideal, duration_s, description,
+                    initial_pressure_mpa=float(ideal[0]), pedal=profile)
 
 
 def make_maneuver(name: str, duration_s: float | None = None,
