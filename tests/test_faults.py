@@ -173,8 +173,9 @@ def test_quick_matrix_subset_meets_the_targets_where_it_should() -> None:
                        maneuvers=("step",))
     assert out["false_alarms"] == 0
     by_kind = {c["kind"]: c for c in out["cases"]}
-    # a shorted winding draws more than the stall current of its duty
-    assert by_kind["motor-short"]["detector"] == "current"
+    # a shorted winding draws more than the stall current of its duty, and more than
+    # eq 1 says for the healthy winding
+    assert by_kind["motor-short"]["detector"] in ("current", "current-model")
     assert by_kind["motor-short"]["detection_time_s"] <= 0.03
     assert by_kind["motor-short"]["safe_time_s"] == 0.0
     # a closed valve in a pure apply is never seen: not observable, and said why
@@ -277,3 +278,61 @@ def test_a_mild_sag_above_the_undervoltage_floor_is_not_a_supply_fault() -> None
     is then within the gain band the controllers are built for)."""
     run = run_case(Fault("supply-sag", 0.305, 10.0), make_maneuver("step", 0.9))
     assert run.detector != "supply"
+
+
+def test_current_model_speed_is_the_exact_discrete_solution_of_eq_1() -> None:
+    """The current model (eq 1 at no load, semi-implicit Euler at the 1 ms tick):
+    w_k = w_ss (1 - (1 + dt/tau)^-k) exactly, with w_ss = (Cemf V/Rm - Tc)/(kf + Cemf^2/Rm)
+    and tau = Jm/(kf + Cemf^2/Rm) (docs/model.md §2); the current is (V - Cemf w)/Rm."""
+    from ehb.faults.monitor import MotorData
+
+    p = PlantParams()
+    md = MotorData.of(p, 0.01)
+    m = p.motor
+    v = 0.8 * m.supply_voltage_v
+    damping = m.viscous_friction_nms + m.emf_constant_vs ** 2 / m.resistance_ohm
+    w_ss = (m.emf_constant_vs * v / m.resistance_ohm - m.coulomb_friction_nm) / damping
+    tau = m.inertia_kgm2 / damping
+    w = 0.0
+    for j in range(1, 31):
+        w, current = md.advance(w, 0.8, 0.0)
+        k = 10 * j
+        expect = w_ss * (1.0 - (1.0 + p.solver.plant_dt_s / tau) ** -k)
+        assert w == pytest.approx(expect, rel=1e-9)
+        assert current == pytest.approx((v - m.emf_constant_vs * w) / m.resistance_ohm, rel=1e-9)
+    # a rotor at rest below breakaway stays there and draws its stall current
+    w, current = md.advance(0.0, 0.2, 0.0)
+    assert w == 0.0 and current == pytest.approx(0.2 * m.supply_voltage_v / m.resistance_ohm)
+
+
+def test_an_open_motor_circuit_in_track_is_found_by_the_current_model_at_once() -> None:
+    """Motor open at 2.65 s of ``track`` (pressure rising): eq 1 predicts tens of amperes,
+    the unit reports none; found at the first control sample (before the current model:
+    60 ms, by the bounds check that waits for a steady duty)."""
+    run = run_case(Fault("motor-open", 2.65), make_maneuver("track", 3.2))
+    assert run.detector == "current-model"
+    assert run.t_detect_s == pytest.approx(run.t_observable_s)
+
+
+@pytest.mark.parametrize(("r_scale", "emf_scale"), [(1.15, 1.1), (0.85, 1.1), (1.15, 0.9)])
+def test_the_current_model_tolerates_the_winding_data_it_states(r_scale: float,
+                                                                emf_scale: float) -> None:
+    """The current model's bound (0.25 of the stall current) is stated to cover a
+    resistance off by 15 % and a back-EMF constant off by 10 %: the supervisor, built on
+    the data sheet, runs a plant whose motor differs so, and the current model stays
+    quiet through a step."""
+    from dataclasses import replace
+
+    from ehb.faults.matrix import driver_force, supervised
+    from ehb.sim.loop import simulate
+
+    nominal = PlantParams()
+    p = replace(nominal, motor=replace(nominal.motor,
+                                       resistance_ohm=nominal.motor.resistance_ohm * r_scale,
+                                       emf_constant_vs=nominal.motor.emf_constant_vs * emf_scale))
+    m = make_maneuver("step")
+    sup = supervised(None, nominal)
+    plant = FaultyPlant(SensedPlant(p, 0), [], pedal_force_n=driver_force(m))
+    sup.attach_unit(current_source=lambda: plant.last_reading.motor_current_a)
+    simulate(m, sup, p, seed=0, plant=plant)
+    assert sup.detection is None or sup.detection[1] != "current-model"

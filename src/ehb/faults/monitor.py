@@ -36,7 +36,8 @@ the parameters and the identification, never tuned on the faults):
   is the least count with ``p1^(n-1) < 1e-6``);
 * **residual** (eq 17): ``r = y(k) - yhat(k)``, the one-step prediction of the
   pressurising model from the measured past and the applied, linearised motor
-  inputs, while valve 6 has been closed for ``valve_quiet`` periods and the
+  inputs, while valve 6 has been closed for ``valve_quiet + na`` periods (its
+  delay, and the ``na`` past readings of eq 17 free of its last pulse) and the
   only where the motor input the model remembers has not fallen (the model was
   identified on rising inputs; behind the check valves the pressure does not
   follow a falling one, and the model's memory extrapolates the motor's
@@ -60,7 +61,19 @@ the parameters and the identification, never tuned on the faults):
   ``vm Vs/Rm``, plus 10 %; and a rotor held ``n_spin = ceil(tau_m ln 2 / T)``
   periods at a duty whose stall torque is at least 1.25 times breakaway plus
   pump load must have brought its current below 0.95 of the stall current (a healthy
-  one is at most at 0.9 by then; a seized rotor stays at 1).
+  one is at most at 0.9 by then; a seized rotor stays at 1);
+* **current model** (eq 1, docs/model.md §2): the motor's own equations, stepped
+  at the plant tick with the applied duty and the measured pressure as the pump
+  load (``MotorData``), predict the rotor speed and so the current
+  ``(vm Vs - Cemf w)/Rm``; the reported current may not differ from it by more
+  than ``CURRENT_MODEL_FRACTION`` (0.25) of the full-duty stall current
+  ``Vs/Rm``: a resistance off by 15 % (a hot winding) and a back-EMF constant
+  off by 10 % move the current by at most about 0.2 of it at any duty. Not
+  judged while the model's rotor turns slower than 0.1 of the no-load speed
+  and the duty of this or the last period lies within 25 % of what breaks the
+  rotor loose against the pump load (whether a rotor at rest starts, or one
+  slowing down sticks, then hangs on the friction data), nor before the model
+  has run ``n_spin`` periods.
 
 Symbols: ``y`` measured pressure (MPa), ``um`` linearised motor input, ``vm``
 motor duty, ``sigma`` sensor noise (MPa), ``Vs``, ``Rm``, ``Cemf``, ``Tc``
@@ -85,6 +98,12 @@ STUCK_FALSE_ALARM = 1e-6
 #: the supply detector: below this fraction of the supply the models were identified at
 #: (9.6 V on a 12 V unit), the motor no longer is the one eq 17 describes
 UNDERVOLTAGE_FRACTION = 0.8
+#: the current-model detector: the largest difference from eq 1's current, as a fraction
+#: of the full-duty stall current (module notes)
+CURRENT_MODEL_FRACTION = 0.25
+#: ... not judged near breakaway while the model's rotor turns slower than this fraction
+#: of the no-load speed Vs/Cemf (at rest, or about to stick)
+SLOW_ROTOR_FRACTION = 0.1
 #: control periods in the window residual and the release check (the 30 ms target)
 WINDOW = 3
 #: the release check: the pressure must fall by at least this fraction of eq 18's fall
@@ -96,6 +115,65 @@ RELEASE_FRACTION = 0.25
 #: hold gives. The reference comes from the pedal sensor (eq 22 of its filtered
 #: travel): 0.1 MPa is well above the wobble its 0.1 mm steps give a held pedal.
 FALLBACK_NOW_RISE_MPA = 0.1
+
+
+@dataclass(frozen=True)
+class MotorData:
+    """The motor and pump data the current model steps (docs/model.md §2-3)."""
+
+    resistance_ohm: float
+    emf_constant_vs: float
+    inertia_kgm2: float
+    viscous_friction_nms: float
+    coulomb_friction_nm: float
+    breakaway_torque_nm: float
+    supply_voltage_v: float
+    load_nm_per_mpa: float
+    drive_quadrants: int
+    tick_s: float
+    ticks_per_period: int
+
+    @classmethod
+    def of(cls, params: PlantParams, period_s: float) -> MotorData:
+        m = params.motor
+        tick = params.solver.plant_dt_s
+        return cls(m.resistance_ohm, m.emf_constant_vs, m.inertia_kgm2,
+                   m.viscous_friction_nms, m.coulomb_friction_nm, m.breakaway_torque_nm,
+                   m.supply_voltage_v,
+                   params.pump.displacement_m3_per_rad * 1e6 / params.pump.mech_efficiency,
+                   int(m.drive_quadrants), tick, max(1, round(period_s / tick)))
+
+    def advance(self, w: float, duty: float, pressure_mpa: float) -> tuple[float, float]:
+        """The rotor speed (rad/s) after one control period at ``duty`` against the pump
+        load of ``pressure_mpa``, and the current (A) of its last tick (semi-implicit
+        Euler at the plant tick, as ``ehb.plant.kernel``)."""
+        R, ce, J = self.resistance_ohm, self.emf_constant_vs, self.inertia_kgm2
+        v = duty * self.supply_voltage_v
+        load = self.load_nm_per_mpa * max(pressure_mpa, 0.0)
+        dt = self.tick_s
+        current = 0.0
+        for _ in range(self.ticks_per_period):
+            if w <= 0.0:
+                w = 0.0
+                if ce * v / R <= self.breakaway_torque_nm + load:
+                    current = v / R                    # held at rest by static friction
+                    continue
+            drive = ce * v / R
+            damping = self.viscous_friction_nms + ce * ce / R
+            if self.drive_quadrants == 1 and ce * w >= v:
+                drive, damping = 0.0, self.viscous_friction_nms      # coasting: no current
+            w = (w + dt / J * (drive - self.coulomb_friction_nm - load)) / (1.0 + dt / J * damping)
+            w = max(w, 0.0)
+            current = (v - ce * w) / R
+            if self.drive_quadrants == 1:
+                current = max(current, 0.0)
+        return w, current
+
+    def near_breakaway(self, duty: float, pressure_mpa: float) -> bool:
+        """Whether ``duty``'s stall torque lies within 25 % of breakaway plus pump load."""
+        need = self.breakaway_torque_nm + self.load_nm_per_mpa * max(pressure_mpa, 0.0)
+        stall = self.emf_constant_vs * duty * self.supply_voltage_v / self.resistance_ohm
+        return 0.75 * need < stall < 1.25 * need
 
 
 @dataclass(frozen=True)
@@ -123,6 +201,7 @@ class MonitorSettings:
     breakaway_current_a: float
     n_spin: int
     undervoltage_v: float = 0.0
+    motor: MotorData | None = None
     fallback_after_s: float = 0.1
 
     def __post_init__(self) -> None:
@@ -188,6 +267,7 @@ class MonitorSettings:
                    / m.emf_constant_vs,
                    n_spin=max(2, math.ceil(tau_m * math.log(2.0) / motor_model.ts_s)),
                    undervoltage_v=UNDERVOLTAGE_FRACTION * m.supply_voltage_v,
+                   motor=MotorData.of(params, motor_model.ts_s),
                    fallback_after_s=fallback_after_s)
 
 
@@ -259,6 +339,7 @@ class Supervisor:
         self._vm: list[float] = []
         self._r: list[float] = []          # one-step residuals (nan: not computed)
         self._same = 0
+        self._w = 0.0                      # the current model's rotor speed (rad/s)
         self.detection: tuple[float, str] | None = None
         self.fallback_t_s: float | None = None
         self._ref_at_detection = 0.0
@@ -326,7 +407,8 @@ class Supervisor:
         if self._hold_moves(y):
             return "hold"
         if self.current_source is not None:
-            return self._current_bad(self.current_source())
+            current = self.current_source()
+            return self._current_bad(current) or self._current_model_bad(current)
         return None
 
     def _residual(self, y: float) -> float:
@@ -334,7 +416,10 @@ class Supervisor:
         m = self.model
         d, na, b = m.delay_samples, m.na, m.b
         need = max(na, d + b.size)
-        if len(self._y) < need or any(v > 0.0 for v in self._uv[-self.settings.valve_quiet:]):
+        # valve 6 quiet until its last pulse has acted (its delay) and has left the na
+        # past readings the model regresses on: their fall is not the motor's doing
+        quiet = self.settings.valve_quiet + na
+        if len(self._y) < need or any(v > 0.0 for v in self._uv[-quiet:]):
             return math.nan
         # eq 17 was identified on rising inputs; behind the check valves the pressure
         # does not follow a falling one (docs/model.md §3), and the model's memory
@@ -390,6 +475,22 @@ class Supervisor:
         if change < -bound:
             return True                              # the pump cannot lower the pressure
         return change > bound and not any(u > 0.0 for u in self._um[-quiet:])
+
+    def _current_model_bad(self, current_a: float) -> str | None:
+        """Eq 1's current over the period just ended against the reported one."""
+        md = self.settings.motor
+        if md is None or not self._vm:
+            return None
+        y = self._y[-1]
+        self._w, predicted = md.advance(self._w, self._vm[-1], y)
+        # at rest or nearly, near breakaway: whether the rotor starts (or sticks) hangs
+        # on the friction data; a turning rotor is past that question
+        slow = self._w < SLOW_ROTOR_FRACTION * md.supply_voltage_v / md.emf_constant_vs
+        if (len(self._vm) < self.settings.n_spin + 1 or not math.isfinite(current_a)
+                or (slow and any(md.near_breakaway(v, y) for v in self._vm[-2:]))):
+            return None
+        limit = CURRENT_MODEL_FRACTION * md.supply_voltage_v / md.resistance_ohm
+        return "current-model" if abs(current_a - predicted) > limit else None
 
     def _current_bad(self, current_a: float) -> str | None:
         s = self.settings
