@@ -7,9 +7,12 @@
   and as two threads on a virtual bus, idle and with one core kept busy by
   another process: each part's pacing lateness (p50, p99, max) and missed
   deadlines, the frames, and the RMS difference of the pressure trace to
-  ``ehb simulate`` of the same maneuver in this run.
+  ``ehb simulate`` of the same maneuver in this run;
+* ``--realtime yes|both``: the two processes also in the real-time class
+  (``ehb.rcp.pacing.make_realtime``: SCHED_FIFO 80, a core each, memory locked).
 
-Usage: ``python bench/rcp_latency.py [--frames N] [--seconds S] [--kind K] [--loaded L]``
+Usage: ``python bench/rcp_latency.py [--frames N] [--seconds S] [--kind K] [--loaded L]
+[--realtime R]``
 """
 
 from __future__ import annotations
@@ -67,14 +70,17 @@ def _load(seconds: float) -> subprocess.Popen[bytes]:
     return subprocess.Popen([sys.executable, "-c", code])
 
 
-def bench_run(kind: str, seconds: float, loaded: bool) -> None:
+def bench_run(kind: str, seconds: float, loaded: bool, realtime: bool = False) -> None:
     params = PlantParams()
     m = make_maneuver("track", duration_s=seconds)
-    run = run_in_processes if kind == "processes" else run_in_process
     hog = _load(seconds + 30.0) if loaded else None
     try:
         t0 = time.perf_counter()
-        bench = run(m, make_controller("gpc-dz", params), params)
+        if kind == "processes":
+            bench = run_in_processes(m, make_controller("gpc-dz", params), params,
+                                     realtime=realtime)
+        else:
+            bench = run_in_process(m, make_controller("gpc-dz", params), params)
         wall = time.perf_counter() - t0
     finally:
         if hog is not None:
@@ -85,6 +91,8 @@ def bench_run(kind: str, seconds: float, loaded: bool) -> None:
     rms = float(np.sqrt(np.mean((sim.pressure[:n] - bench.result.pressure[:n]) ** 2)))
     print(f"{seconds:g} s bench run (track, gpc-dz), two {kind}, "
           f"{'one core loaded' if loaded else 'idle'}, {wall:.1f} s wall:")
+    if bench.unit.realtime is not None:
+        print(f"  real-time: unit {bench.unit.realtime}; controller {bench.controller.realtime}")
     for name, rep in (("unit at 1 kHz", bench.unit), ("controller at 100 Hz", bench.controller)):
         p = rep.pacing
         if p is None:
@@ -103,15 +111,20 @@ def main() -> None:
     ap.add_argument("--kind", choices=["processes", "threads", "both"], default="both")
     ap.add_argument("--loaded", choices=["no", "yes", "both"], default="both",
                     help="also run with one core kept busy by another process")
+    ap.add_argument("--realtime", choices=["no", "yes", "both"], default="no",
+                    help="two processes: also (or only) in the real-time class (SCHED_FIFO, "
+                         "a core each, memory locked; needs root or CAP_SYS_NICE)")
     args = ap.parse_args()
     rt = round_trip(args.frames)
     print(f"virtual-bus round trip, {rt.size} frames: median {np.median(rt):.1f} us, "
           f"p99 {np.percentile(rt, 99):.1f} us, max {rt.max():.1f} us")
     kinds = ["processes", "threads"] if args.kind == "both" else [args.kind]
     loads = [False, True] if args.loaded == "both" else [args.loaded == "yes"]
+    rts = [False, True] if args.realtime == "both" else [args.realtime == "yes"]
     for loaded in loads:
         for kind in kinds:
-            bench_run(kind, args.seconds, loaded)
+            for rt in rts if kind == "processes" else [False]:
+                bench_run(kind, args.seconds, loaded, rt)
 
 
 if __name__ == "__main__":

@@ -143,3 +143,30 @@ def test_unit_safety_latches_the_fallback_when_a_valid_frame_asks_for_it() -> No
         s.frame(k, OK)
         s.tick(k)
     assert s.status == STATUS_FALLBACK and not s.actuate and s.safe_entries == 1
+
+
+def _realtime_child(conn) -> None:
+    import os
+
+    from ehb.rcp.pacing import RT_PRIORITY, make_realtime
+
+    text = make_realtime(cpu=0)
+    conn.send((text, os.sched_getscheduler(0) == os.SCHED_FIFO,
+               os.sched_getparam(0).sched_priority == RT_PRIORITY, os.sched_getaffinity(0)))
+    conn.close()
+
+
+def test_make_realtime_reports_what_the_system_did() -> None:
+    # in a forked child (never this test process): the one-line report says SCHED_FIFO
+    # exactly when the scheduler is SCHED_FIFO at RT_PRIORITY, and the CPU when pinned
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    here, there = ctx.Pipe()
+    proc = ctx.Process(target=_realtime_child, args=(there,))
+    proc.start()
+    text, fifo, prio, cpus = here.recv()
+    proc.join(timeout=30)
+    assert ("SCHED_FIFO 80" in text) == (fifo and prio)
+    assert ("SCHED_FIFO refused" in text) == (not fifo)
+    assert ("CPU 0," in text) == (cpus == {0})

@@ -227,6 +227,10 @@ def _rcp_parents() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                         help="length of the run (default: the maneuver's; plant: "
                              f"{RCP_PLANT_RUN_S / 3600:g} h)")
     common.add_argument("--log", metavar="FILE.mf4", help="log this part to ASAM MDF4")
+    common.add_argument("--realtime", action="store_true",
+                        help="run each part in the real-time class: SCHED_FIFO, a core of its "
+                             "own (run), memory locked; needs root or CAP_SYS_NICE, and says "
+                             "what the system refused")
     bus_args = argparse.ArgumentParser(add_help=False)
     bus_args.add_argument("--interface", required=True,
                           help="python-can interface: socketcan, pcan, vector, kvaser, virtual, "

@@ -132,10 +132,18 @@ def _cmd_rcp(args: argparse.Namespace) -> int:
             ctl = BrakeAssist(ctl)
         ctl = _supervise(args, ctl, params)
         plant, lost = _unit_faults(args, maneuver, params, maneuver.duration_s, ctl.dt_s)
-        run = (run_lockstep if args.lockstep else run_in_process if args.threads
-               else run_in_processes)
-        bench = run(maneuver, ctl, params, plant=plant, seed=args.seed, unit_log=args.log,
-                    controller_log=args.controller_log, commands_lost_from_s=lost)
+        if args.realtime and (args.lockstep or args.threads):
+            raise UsageError("--realtime runs the two parts as real-time processes; leave out "
+                             "--lockstep and --threads")
+        if args.realtime:
+            bench = run_in_processes(maneuver, ctl, params, plant=plant, seed=args.seed,
+                                     unit_log=args.log, controller_log=args.controller_log,
+                                     commands_lost_from_s=lost, realtime=True)
+        else:
+            run = (run_lockstep if args.lockstep else run_in_process if args.threads
+                   else run_in_processes)
+            bench = run(maneuver, ctl, params, plant=plant, seed=args.seed, unit_log=args.log,
+                        controller_log=args.controller_log, commands_lost_from_s=lost)
         metrics: dict[str, object] = compute_metrics(bench.result, maneuver).to_dict()
         metrics.update(bench.summary())
         if args.fault or args.supervise:
@@ -146,6 +154,9 @@ def _cmd_rcp(args: argparse.Namespace) -> int:
         else:
             print_metrics(maneuver.name, f"{bench.result.controller} on the bench", metrics)
         return 0
+    from ehb.rcp.pacing import make_realtime
+
+    rt = make_realtime() if args.realtime else None
     bus = _bus(args)
     try:
         if args.role == "plant":
@@ -177,6 +188,8 @@ def _cmd_rcp(args: argparse.Namespace) -> int:
     from ehb.rcp.nodes import NodeReport
 
     out = summary(rep or NodeReport(), ctrl_rep or NodeReport())
+    if rt is not None:
+        out["realtime"] = rt
     if rep is not None and rep.pacing is not None:
         out.update(rep.pacing.to_dict())
     if ctrl_rep is not None and ctrl_rep.pacing is not None:

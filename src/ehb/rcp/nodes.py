@@ -95,6 +95,8 @@ class NodeReport:
     fallback: bool = False
     events: list[Event] = field(default_factory=list)
     pacing: PacingStats | None = None
+    #: what the real-time set-up did (``ehb.rcp.pacing.make_realtime``); None: not asked
+    realtime: str | None = None
     t: list[float] = field(default_factory=list)
     rows: list[tuple[float, ...]] = field(default_factory=list)
 
@@ -398,6 +400,8 @@ def summary(unit: NodeReport, ctrl: NodeReport) -> dict[str, Any]:
         out["controller_lateness_p99_us"] = ctrl.pacing.p99_us
         out["controller_lateness_max_us"] = ctrl.pacing.max_us
         out["controller_missed_deadlines"] = ctrl.pacing.missed
+    if unit.realtime is not None:
+        out["realtime"] = unit.realtime
     out.update({"frames_sent": unit.frames_sent + ctrl.frames_sent,
                 "frames_bad": unit.frames_bad + ctrl.frames_bad,
                 "safe_state_entries": unit.safe_state_entries + ctrl.safe_state_entries,

@@ -55,6 +55,42 @@ def lower_timer_slack() -> bool:
         return False
 
 
+MCL_CURRENT, MCL_FUTURE = 1, 2
+#: the SCHED_FIFO priority of the bench's parts with ``realtime``: above every normal
+#: process, below the kernel's watchdog threads at 99
+RT_PRIORITY = 80
+
+
+def make_realtime(priority: int = RT_PRIORITY, cpu: int | None = None) -> str:
+    """This process in the real-time class: ``SCHED_FIFO`` at ``priority``, pinned to
+    ``cpu`` (None: not pinned), its memory locked (``mlockall``: no page fault in a
+    tick). The usual set-up of a Linux control loop; it needs root or
+    ``CAP_SYS_NICE`` (and ``CAP_IPC_LOCK`` or a large enough memlock limit).
+
+    Returns what was done, one line; each step that the system refused is named with
+    its reason (the process then runs as before in that respect).
+    """
+    import os
+
+    done: list[str] = []
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        done.append(f"SCHED_FIFO {priority}")
+    except (OSError, AttributeError) as exc:
+        done.append(f"SCHED_FIFO refused ({exc})")
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(0, {cpu})
+            done.append(f"CPU {cpu}")
+        except (OSError, AttributeError) as exc:
+            done.append(f"CPU {cpu} refused ({exc})")
+    if _LIBC is not None and int(_LIBC.mlockall(MCL_CURRENT | MCL_FUTURE)) == 0:
+        done.append("memory locked")
+    else:
+        done.append("mlockall refused")
+    return ", ".join(done)
+
+
 @dataclass(frozen=True)
 class PacingStats:
     """Lateness of a paced run, in microseconds."""

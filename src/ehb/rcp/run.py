@@ -38,7 +38,7 @@ from ehb.control.base import Controller
 from ehb.params import PlantParams
 from ehb.plant.contract import PlantLike
 from ehb.rcp.nodes import ControllerNode, NodeReport, UnitNode, shared_start, summary
-from ehb.rcp.pacing import NoGC, Pacer
+from ehb.rcp.pacing import NoGC, Pacer, make_realtime
 from ehb.results import SimResult
 from ehb.sim.maneuvers import Maneuver
 from ehb.ticks import whole_multiple
@@ -142,9 +142,12 @@ def run_in_process(maneuver: Maneuver, controller: Controller,
 
 
 def _node_process(make_node: Callable[[can.BusABC], UnitNode | ControllerNode], channel: str,
-                  duration_s: float, conn: Any) -> None:
+                  duration_s: float, conn: Any, realtime: bool = False,
+                  cpu: int | None = None) -> None:
     """A child process: join the bus, build the node, say ready, run from the shared
-    start the parent sends, send the report back."""
+    start the parent sends, send the report back. ``realtime`` puts the process in the
+    real-time class first (pinned to ``cpu``, None: not pinned)."""
+    rt = make_realtime(cpu=cpu) if realtime else None
     bus = can.Bus(interface="ehb_local", channel=channel, receive_own_messages=False)
     try:
         node = make_node(bus)
@@ -154,6 +157,7 @@ def _node_process(make_node: Callable[[can.BusABC], UnitNode | ControllerNode], 
         pacer.start(t0_ns)
         with NoGC():
             report = node.run(duration_s, None, pacer)
+        report.realtime = rt
         conn.send(report)
     except BaseException as exc:           # the parent reports it; the child just ends
         conn.send(exc)
@@ -166,11 +170,17 @@ def run_in_processes(maneuver: Maneuver, controller: Controller,
                      params: PlantParams | None = None, plant: PlantLike | None = None,
                      seed: int = 0, unit_log: str | None = None,
                      controller_log: str | None = None, lead_s: float = 0.2,
-                     commands_lost_from_s: float | None = None) -> BenchRun:
+                     commands_lost_from_s: float | None = None,
+                     realtime: bool = False) -> BenchRun:
     """The unit and the controller as two processes on an ``ehb_local`` bus, in real
     time, for ``maneuver.duration_s`` (Linux: the processes are forked, so the
-    controller and plant objects need not be picklable; the reports come back)."""
+    controller and plant objects need not be picklable; the reports come back).
+
+    ``realtime``: each part in the real-time class (``ehb.rcp.pacing.make_realtime``:
+    SCHED_FIFO, its own CPU where there are two or more, memory locked); what the
+    system allowed is in each report's ``realtime``."""
     import multiprocessing as mp
+    import os
     import time
 
     params = params if params is not None else PlantParams()
@@ -190,11 +200,14 @@ def run_in_processes(maneuver: Maneuver, controller: Controller,
     # both parts tick on one grid from one start and end together: the unit's
     # last command arrives within a control period of its last tick, so neither
     # part sees the end of the run as the other one's silence
-    parts = [(make_unit, maneuver.duration_s), (make_ctrl, maneuver.duration_s)]
+    ncpu = os.cpu_count() or 1
+    cpus: list[int | None] = [ncpu - 1, 0] if ncpu >= 2 else [None, None]
+    parts = [(make_unit, maneuver.duration_s, cpus[0]), (make_ctrl, maneuver.duration_s, cpus[1])]
     pipes, procs = [], []
-    for make, duration in parts:
+    for make, duration, cpu in parts:
         here, there = ctx.Pipe()
-        proc = ctx.Process(target=_node_process, args=(make, channel, duration, there),
+        proc = ctx.Process(target=_node_process,
+                           args=(make, channel, duration, there, realtime, cpu),
                            name="ehb-bench-part")
         proc.start()
         pipes.append(here)
