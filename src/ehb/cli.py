@@ -7,7 +7,7 @@
     ehb reproduce [--out DIR] [--quick] [--quiet] [--figure N ...]
     ehb params [--write FILE] [--family NAME --sample K --split eval|design]
     ehb identify DATA --stage pressurize|depressurize [--na N --nb N --delay auto|N]
-                 [--linear-input] [--no-output-map] [--map NAME=CHANNEL ...]
+                 [--linear-input] [--no-output-map] [--tail auto|S] [--map NAME=CHANNEL ...]
                  [--method ls|rls] [--json]
     ehb identify DATA --out FILE.toml [--stage ...]   (both stages into a model file)
     ehb identify --bench [--out DIR|FILE.toml] [--json] [--params FILE] [--seed N]
@@ -34,6 +34,7 @@ from ehb.cli_common import (
     positive_float,
     ranges,
     seed_arg,
+    tail_arg,
 )
 from ehb.cli_simulate import (  # noqa: F401 - run_one, write_run: public here too
     MAN_CHOICES,
@@ -199,6 +200,12 @@ def _add_identify(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                           "paper does; without this flag identification also tries Wiener "
                           "output maps and keeps one that fits better (docs/model.md, the "
                           "output map)")
+    idf.add_argument("--tail", type=tail_arg, default=None, metavar="auto|S",
+                     help="how long each pressurising record runs on after the motor stops, "
+                          "in seconds, while the reducing valve stays closed; auto (the "
+                          "default): each candidate tried, the best fit of what follows the "
+                          "stop kept (docs/model.md, records after the motor stops); a tail "
+                          "of zero gives the paper's records")
     idf.add_argument("--map", action="append", metavar="NAME=CHANNEL",
                      help="which recorded channel is t, motor_pwm, valve_pwm or pressure")
     idf.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD,

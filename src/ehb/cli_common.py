@@ -199,6 +199,13 @@ def delay_arg(text: str) -> int | None:
     return int(number(int, 0, 100, "the delay in samples")(text))
 
 
+def tail_arg(text: str) -> float | None:
+    """``--tail auto|S``: seconds a pressurising record runs on after the motor stops."""
+    if text == "auto":
+        return None
+    return float(number(float, 0.0, 5.0, "the tail in seconds")(text))
+
+
 nonneg_float = number(float, 0.0, math.inf, "the value")
 np_arg = number(int, NP_MIN, NP_MAX, "Np")        # GPCSettings checks the same range
 nu_arg = number(int, NU_MIN, NU_MAX, "Nu")

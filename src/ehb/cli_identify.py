@@ -51,7 +51,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         if args.stage == "pressurize":
             res = identify_pressurize(ds, na=args.na, nb=args.nb, delay=args.delay,
                                       linear_input=args.linear_input, method=args.method,
-                                      output_map=args.output_map)
+                                      output_map=args.output_map, tail_s=args.tail)
         else:
             if args.na != PRESSURIZE_NA or args.nb != PRESSURIZE_NB:
                 raise UsageError("--na/--nb apply to the pressurising model; the release "
@@ -86,7 +86,8 @@ def _identify_bench(args: argparse.Namespace) -> int:
     if args.out is not None and model_out is None:
         out_dir(args.out)                    # a folder: a bad one fails now, not after the run
     ds = run_bench(params, BenchSettings(seed=args.seed))
-    press = identify_pressurize(ds, method=args.method, output_map=args.output_map)
+    press = identify_pressurize(ds, method=args.method, output_map=args.output_map,
+                                tail_s=args.tail)
     rel = identify_depressurize(ds, method=args.method)
     result = {"pressurize": press.to_dict(), "depressurize": rel.to_dict()}
     if model_out is not None:                # a model file only: the record stays in memory
@@ -163,7 +164,7 @@ def _identify_both(args: argparse.Namespace, model_out: Path | None) -> int:
     try:
         found.append(identify_pressurize(ds, na=args.na, nb=args.nb,
                                          linear_input=args.linear_input, method=args.method,
-                                         output_map=args.output_map))
+                                         output_map=args.output_map, tail_s=args.tail))
     except DataError as exc:
         missing.append(f"pressurize: {exc}")
     try:

@@ -76,7 +76,7 @@ def monitor_models(params: PlantParams, seed: int = 0) -> tuple[PlantModels, flo
 
     ds = run_bench(params, BenchSettings(seed=seed))
     # the residual is eq 17 in the pressure itself: the monitor's thresholds are in MPa
-    press = identify_pressurize(ds, output_map=False)
+    press = identify_pressurize(ds, output_map=False, tail_s=0.0)
     models = PlantModels.from_stages(press, identify_depressurize(ds))
     m = press.model
     k0 = max(m.na, m.delay_samples + m.b.size)

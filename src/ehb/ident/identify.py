@@ -18,11 +18,20 @@ also fitted on ``z = g(y)`` for each ``(a, psi)`` of ``OUTPUT_MAP_GRID``
 *pressure* (free run in ``z``, mapped back by ``g^-1``) when that fit beats the
 linear stage's by at least ``OUTPUT_MAP_MIN_GAIN`` percentage points, else the
 linear stage (``output_map=None``).
+
+Records after the motor stops (docs/model.md §27): the paper's records end when
+the motor stops, so the model never sees the pressure that keeps arriving after
+it (the rotor coasting down, the fluid in the lines). Each pressurising record
+may run on for ``tail`` seconds after the last motor sample, while valve 6 stays
+closed; the stage is identified for each tail of ``PRESSURIZE_TAILS_S`` and the
+model kept is the one whose free run best fits the validation records *with
+the longest tail* (the rise and what follows the stop), the shortest tail
+unless a longer one beats it by ``TAIL_MIN_GAIN`` points.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -48,6 +57,11 @@ OUTPUT_MAP_GRID = tuple((a, psi) for a in OUTPUT_MAP_A for psi in OUTPUT_MAP_PSI
 #: a map is taken only when it raises the validation fit by this much (points):
 #: less is within what a different noise record changes
 OUTPUT_MAP_MIN_GAIN = 1.0
+#: how long a pressurising record may run on after the motor stops (s, valve 6 closed):
+#: the candidates, the paper's (none) first (module notes; docs/model.md §27)
+PRESSURIZE_TAILS_S = (0.0, 0.2, 0.4)
+#: a longer tail is taken only when it raises the judged fit by this much (points)
+TAIL_MIN_GAIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -68,6 +82,11 @@ class StageResult:
     output_map: OutputMap | None = None
     #: the linear stage's fit (%) when an output map was taken, for comparison
     fit_percent_linear: float | None = None
+    #: how long the records ran on after the motor stopped (s; pressurising stage)
+    tail_s: float = 0.0
+    #: each tail tried (s) -> the fit (%) of its model on the longest-tail validation
+    #: records (None: one tail given)
+    tail_fits: dict[float, float] | None = None
 
     def simulate(self, u: np.ndarray, y0: float = 0.0) -> np.ndarray:
         """The model's free-run pressure for input ``u`` (from rest at ``y0`` for the
@@ -102,6 +121,9 @@ class StageResult:
             out["output_map"] = (None if g is None else
                                  {"a": g.a, "psi_mpa": g.psi_mpa,
                                   "fit_percent_linear": self.fit_percent_linear})
+            out["tail_s"] = self.tail_s
+            out["tail_fit_percent"] = (None if self.tail_fits is None else
+                                       {f"{k:g}": v for k, v in self.tail_fits.items()})
         return out
 
 
@@ -112,16 +134,17 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
 
 
-def pressurize_records(ds: Dataset, pre: int) -> list[tuple[int, int]]:
+def pressurize_records(ds: Dataset, pre: int, tail: int = 0) -> list[tuple[int, int]]:
     """Records for the pressurising model: valve closed, from ``pre`` samples
-    before the motor starts to the last sample with the motor on (+1)."""
+    before the motor starts to the last sample with the motor on (+1), and
+    ``tail`` samples more while the valve stays closed."""
     out = []
     for i0, i1 in _runs(ds.valve_pwm == 0.0):
         on = np.flatnonzero(ds.motor_pwm[i0:i1] > 0.0)
         if on.size == 0:
             continue
         a = max(i0, i0 + int(on[0]) - pre)
-        b = min(i1, i0 + int(on[-1]) + 2)
+        b = min(i1, i0 + int(on[-1]) + 2 + tail)
         if b - a > pre + 5:
             out.append((a, b))
     return out
@@ -217,14 +240,18 @@ def _fit_pressurize(est: list[tuple[np.ndarray, np.ndarray]],
 def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURIZE_NB,
                         delay: int | None = None, linear_input: bool = False,
                         max_delay: int = 12, method: str = DEFAULT_METHOD,
-                        output_map: bool = True) -> StageResult:
+                        output_map: bool = True, tail_s: float | None = None) -> StageResult:
     """The pressurising Hammerstein-ARX model at 10 ms (eq 17).
 
     ``delay=None`` searches 0..``max_delay``; ``method`` is ``"ls"`` (batch) or
     ``"rls"`` (eqs 15-16 with lambda_f = 1, P(0) = 10^6 I). ``output_map``
     searches the output maps of ``OUTPUT_MAP_GRID`` (module notes); ``False``
-    fits the linear stage only, as the paper does.
+    fits the linear stage only, as the paper does. ``tail_s``: how long the
+    records run on after the motor stops (s); ``None`` chooses among
+    ``PRESSURIZE_TAILS_S`` (module notes), ``0`` is the paper's records.
     """
+    if tail_s is not None and not (np.isfinite(tail_s) and 0.0 <= tail_s <= 5.0):
+        raise ValueError(f"tail_s must lie in [0, 5] s, got {tail_s!r}")
     ds = ds.resample(PRESSURIZE_TS_S)
     fmap: InputMap | None = None
     if linear_input:
@@ -232,9 +259,30 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
     else:
         fmap, _ = estimate_motor_map(ds)
         u_all = np.asarray(fmap(ds.motor_pwm))
+    args = (ds, u_all, fmap, na, nb, delay, max_delay, method, output_map)
+    if tail_s is not None:
+        return _pressurize_with_tail(*args, tail_s)
+    results = [_pressurize_with_tail(*args, t) for t in PRESSURIZE_TAILS_S]
+    # judged on the validation records with the longest tail: the rise, and after the stop
+    longest = results[-1]
+    judge = [longest.records[i] for i in longest.validation]
+    y_val = np.concatenate([y for _, y in judge])
+    fits = {t: fit_percent(y_val, np.concatenate([r.simulate(u) for u, _ in judge]))
+            for t, r in zip(PRESSURIZE_TAILS_S, results, strict=True)}
+    best = results[0]
+    for t, r in zip(PRESSURIZE_TAILS_S[1:], results[1:], strict=True):
+        if fits[t] >= max(fits[best.tail_s], fits[PRESSURIZE_TAILS_S[0]] + TAIL_MIN_GAIN):
+            best = r
+    return replace(best, tail_fits=fits)
+
+
+def _pressurize_with_tail(ds: Dataset, u_all: np.ndarray, fmap: InputMap | None, na: int,
+                          nb: int, delay: int | None, max_delay: int, method: str,
+                          output_map: bool, tail_s: float) -> StageResult:
+    """``identify_pressurize`` on records that run on ``tail_s`` after the motor stops."""
     # a given delay beyond the search range needs that much history in each record
     pre = max(na, nb + max(max_delay, delay or 0)) + 2
-    spans = pressurize_records(ds, pre)
+    spans = pressurize_records(ds, pre, round(tail_s / PRESSURIZE_TS_S))
     if not spans:
         raise DataError(f"{ds.source}: no pressurising record (motor on with valve 6 closed)"
                         + _too_short(pressurize_records(ds, 0), delay, pre, ds.dt_s))
@@ -259,7 +307,7 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
             fit, chosen, model, errors = best
     return StageResult("pressurize", model, fit, fit_data, errors,
                        xcorr(est, max_delay + 5), fmap, recs, val_i, method, chosen,
-                       fit_linear)
+                       fit_linear, tail_s)
 
 
 def simulate_log_model(model: ARXModel, u: np.ndarray, y0: float) -> np.ndarray:

@@ -92,6 +92,9 @@ class StageModel:
         The pressurising stage's output map (``None``: linear in the pressure).
     fit_percent_linear : float or None
         With an output map: the fit of the linear stage it beat, in %.
+    tail_s : float
+        How long the pressurising records ran on after the motor stopped (s;
+        docs/model.md §27); 0: the paper's records.
     """
 
     stage: str
@@ -104,12 +107,13 @@ class StageModel:
     method: str
     output_map: OutputMap | None = None
     fit_percent_linear: float | None = None
+    tail_s: float = 0.0
 
     @classmethod
     def from_result(cls, res: StageResult) -> StageModel:
         return cls(res.stage, res.model, res.input_map, res.fit_percent, res.fit_data,
                    len(res.records), tuple(int(i) for i in res.validation), res.method,
-                   res.output_map, res.fit_percent_linear)
+                   res.output_map, res.fit_percent_linear, res.tail_s)
 
 
 @dataclass(frozen=True)
@@ -184,6 +188,9 @@ def _stage_toml(sm: StageModel) -> list[str]:
              f"method = {_s(sm.method)}  # estimator: ls (batch least squares) or rls (eqs 15-16)",
              f"linear_input = {'true' if sm.input_map is None else 'false'}  # true: the PWM "
              "columns were taken as linearised inputs, no input_map"]
+    if sm.tail_s > 0.0:
+        lines.append(f"tail_s = {_f(sm.tail_s)}  # the records ran on this long after the "
+                     "motor stopped, s (docs/model.md §27)")
     if sm.input_map is not None:
         what = "motor" if sm.stage == "pressurize" else "valve"
         lines += ["", f"[{sm.stage}.input_map]",
@@ -240,7 +247,7 @@ def model_file_from_results(results: list[StageResult], provenance: Provenance) 
 # ---------------------------------------------------------------- reading
 
 _STAGE_KEYS = {"a", "b", "delay_samples", "ts_s", "fit_percent", "fit_data", "n_records",
-               "fit_records", "method", "linear_input", "input_map", "output_map"}
+               "fit_records", "method", "linear_input", "input_map", "output_map", "tail_s"}
 
 
 def _read_stage(r: Reader, stage: str) -> StageModel:
@@ -299,8 +306,15 @@ def _read_stage(r: Reader, stage: str) -> StageModel:
             raise orr.fail("a", f"and psi_mpa are not a valid output map: {exc}") from None
         if "fit_percent_linear" in orr.table:
             fit_linear = orr.number("fit_percent_linear")
+    tail = 0.0
+    if "tail_s" in r.table:
+        if stage != "pressurize":
+            raise r.fail("tail_s", "belongs to the pressurising stage only")
+        tail = r.number("tail_s")
+        if not 0.0 <= tail <= 5.0:
+            raise r.fail("tail_s", f"must lie in [0, 5] s, got {tail!r}")
     return StageModel(stage, model, fmap, r.number("fit_percent"), fit_data, n, fit_records,
-                      method, omap, fit_linear)
+                      method, omap, fit_linear, tail)
 
 
 def load_models(path: str | Path) -> ModelFile:
