@@ -170,3 +170,54 @@ def test_make_realtime_reports_what_the_system_did() -> None:
     assert ("SCHED_FIFO 80" in text) == (fifo and prio)
     assert ("SCHED_FIFO refused" in text) == (not fifo)
     assert ("CPU 0," in text) == (cpus == {0})
+
+
+@pytest.mark.parametrize("bad_tick", [120, 200, 300])
+def test_one_bad_command_frame_is_a_short_safe_state_not_a_fault(bad_tick: int) -> None:
+    # a corrupted command frame makes the unit safe for a few ticks (its E2E check); the
+    # supervisor learns from the status frames that the unit drove nothing meanwhile, so
+    # the motor's current, which then falls, is not taken for a motor fault (before:
+    # a current alarm at the same tick, and the fallback latched until power-up)
+    import can
+
+    from ehb.rcp.protocol import CTRL_ID, E2EProtector
+
+    params = PlantParams()
+    sup = supervised(None, params)
+
+    def inject(k: int, bus) -> None:
+        if k == bad_tick:
+            data = bytearray(E2EProtector("CtrlCmd").frame(MotorPwm=1.0, ValvePwm=0.0,
+                                                           Mode=0).data)
+            data[0] ^= 0xFF
+            bus.send(can.Message(arbitration_id=CTRL_ID, data=bytes(data),
+                                 is_extended_id=False))
+
+    bench = run_lockstep(make_maneuver("step", 0.8), sup, params, before_tick=inject)
+    assert _tick_of(bench.unit, "bad command frame") == bad_tick
+    assert _tick_of(bench.unit, "safe state left") > bad_tick
+    assert sup.detection is None and not bench.unit.fallback
+
+
+def test_a_plant_that_reports_no_current_gives_no_current_alarm() -> None:
+    # a user's plant returning only the pressure: its current travels as "no current"
+    # (MotorCurrent's top raw value) and comes back as NaN, which the checks skip
+    from ehb.plant import SensedPlant
+
+    class PressureOnly:
+        def __init__(self) -> None:
+            self.inner = SensedPlant(PlantParams(), 0)
+            self.dt_s = self.inner.dt_s
+
+        def reset(self, pressure_mpa: float = 0.0) -> None:
+            self.inner.reset(pressure_mpa)
+
+        def step(self, motor_pwm: float, valve_pwm: float) -> float:
+            return float(self.inner.step(motor_pwm, valve_pwm).pressure_mpa)
+
+    params = PlantParams()
+    sup = supervised(None, params)
+    bench = run_lockstep(make_maneuver("step", 0.6), sup, params, plant=PressureOnly())
+    assert sup.detection is None
+    c = bench.controller
+    assert c.first("requested") is None

@@ -126,15 +126,15 @@ def _cmd_rcp(args: argparse.Namespace) -> int:
 
     params = load_params(args.params)
     if args.role == "run":
+        if args.realtime and (args.lockstep or args.threads):
+            raise UsageError("--realtime runs the two parts as real-time processes; leave out "
+                             "--lockstep and --threads")
         maneuver = _rcp_maneuver(args)
         ctl = _controller(args, params)
         if args.brake_assist:
             ctl = BrakeAssist(ctl)
         ctl = _supervise(args, ctl, params)
         plant, lost = _unit_faults(args, maneuver, params, maneuver.duration_s, ctl.dt_s)
-        if args.realtime and (args.lockstep or args.threads):
-            raise UsageError("--realtime runs the two parts as real-time processes; leave out "
-                             "--lockstep and --threads")
         if args.realtime:
             bench = run_in_processes(maneuver, ctl, params, plant=plant, seed=args.seed,
                                      unit_log=args.log, controller_log=args.controller_log,

@@ -143,12 +143,14 @@ class MotorData:
                    params.pump.displacement_m3_per_rad * 1e6 / params.pump.mech_efficiency,
                    int(m.drive_quadrants), tick, max(1, round(period_s / tick)))
 
-    def advance(self, w: float, duty: float, pressure_mpa: float) -> tuple[float, float]:
+    def advance(self, w: float, duty: float, pressure_mpa: float,
+                supply_v: float | None = None) -> tuple[float, float]:
         """The rotor speed (rad/s) after one control period at ``duty`` against the pump
         load of ``pressure_mpa``, and the current (A) of its last tick (semi-implicit
-        Euler at the plant tick, as ``ehb.plant.kernel``)."""
+        Euler at the plant tick, as ``ehb.plant.kernel``); ``supply_v``: the supply the
+        unit reports (default: the data sheet's)."""
         R, ce, J = self.resistance_ohm, self.emf_constant_vs, self.inertia_kgm2
-        v = duty * self.supply_voltage_v
+        v = duty * (self.supply_voltage_v if supply_v is None else supply_v)
         load = self.load_nm_per_mpa * max(pressure_mpa, 0.0)
         dt = self.tick_s
         current = 0.0
@@ -314,6 +316,7 @@ class Supervisor:
         self.supply_source = supply_source
         self.on_safe = on_safe
         self.on_fallback = on_fallback
+        self.unit_ok_source: Callable[[], bool] | None = None
         self.name = f"{controller.name}+monitor"
         self.dt_s = controller.dt_s
         self.reset()
@@ -321,14 +324,18 @@ class Supervisor:
     def attach_unit(self, *, current_source: Callable[[], float] | None = None,
                     supply_source: Callable[[], float] | None = None,
                     on_safe: Callable[[], None] | None = None,
-                    on_fallback: Callable[[], None] | None = None) -> None:
+                    on_fallback: Callable[[], None] | None = None,
+                    unit_ok_source: Callable[[], bool] | None = None) -> None:
         """Take the unit's reports and requests from the bench's controller node
-        (``ehb.rcp.nodes.ControllerNode``): what the unit reports last, and how to ask
-        it for the safe state and the fallback."""
+        (``ehb.rcp.nodes.ControllerNode``): what the unit reports last, how to ask it
+        for the safe state and the fallback, and whether it applied the commands of
+        the period just ended (``unit_ok_source``: False while the unit is unarmed or
+        in its own safe state, when it drove neither actuator)."""
         self.current_source = current_source
         self.supply_source = supply_source
         self.on_safe = on_safe
         self.on_fallback = on_fallback
+        self.unit_ok_source = unit_ok_source
 
     def reset(self) -> None:
         """Forget all state, as at power-up (and the detections)."""
@@ -347,6 +354,12 @@ class Supervisor:
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
              pedal: PedalInput | None = None) -> PwmCommand:
         """Check, then either the wrapped controller's command or the safe state."""
+        if self.unit_ok_source is not None and self._vm and not self.unit_ok_source():
+            # the unit drove nothing over the period just ended (its own safe state):
+            # what acted was zero, not what was commanded
+            self._vm[-1] = 0.0
+            self._um[-1] = float(self.motor_map(0.0))
+            self._uv[-1] = float(self.valve_map(0.0))
         if self.detection is None:
             found = self._check(pressure_mpa)
             if found is not None:
@@ -482,7 +495,9 @@ class Supervisor:
         if md is None or not self._vm:
             return None
         y = self._y[-1]
-        self._w, predicted = md.advance(self._w, self._vm[-1], y)
+        supply = self.supply_source() if self.supply_source is not None else math.nan
+        self._w, predicted = md.advance(self._w, self._vm[-1], y,
+                                        supply if math.isfinite(supply) else None)
         # at rest or nearly, near breakaway: whether the rotor starts (or sticks) hangs
         # on the friction data; a turning rotor is past that question
         slow = self._w < SLOW_ROTOR_FRACTION * md.supply_voltage_v / md.emf_constant_vs

@@ -63,9 +63,11 @@ from ehb.rcp.protocol import (
     MODE_FALLBACK,
     MODE_NORMAL,
     MODE_SAFE,
+    NO_CURRENT_A,
     NO_READING_MPA,
     OK,
     STATUS_ID,
+    STATUS_OK,
     SUPPLY_ID,
     E2EChecker,
     E2EProtector,
@@ -171,8 +173,7 @@ class UnitNode(_Node):
         self.timeout_ticks = whole_multiple(timeout_periods * control_period_s, self.dt_s,
                                             "command timeout vs unit tick")
         self.fallback_ticks = round(fallback_s / self.dt_s)
-        self.supply_every = whole_multiple(control_period_s, self.dt_s,
-                                           "control period vs unit tick")
+        self.supply_every = max(1, round(control_period_s / self.dt_s))
         self.lost_from_tick = (None if commands_lost_from_s is None
                                else math.ceil(round(commands_lost_from_s / self.dt_s, 9)))
         self.pedal = pedal
@@ -235,7 +236,8 @@ class UnitNode(_Node):
             travel = float(self.pedal.travel(np.array([t]))[0])
             self._angle = self.pedal_sensor.sample(travel * self.pedal_sensor.deg_per_mm, k)
         status = self.safety.status
-        current = 0.0 if math.isnan(r.motor_current_a) else r.motor_current_a
+        current = (r.motor_current_a if math.isfinite(r.motor_current_a)
+                   else NO_CURRENT_A)            # the plant reports no current
         reading = r.pressure_mpa if math.isfinite(r.pressure_mpa) else NO_READING_MPA
         self.bus.send(self._status_tx.frame(Status=status, WheelPressure=reading,
                                             PedalAngle=self._angle, MotorCurrent=current))
@@ -271,7 +273,8 @@ class ControllerNode(_Node):
         attach = getattr(controller, "attach_unit", None)
         if callable(attach):             # a supervisor: the unit's reports, and two requests
             attach(current_source=lambda: self.current_a, supply_source=lambda: self.supply_v,
-                   on_safe=self.request_safe, on_fallback=self.request_fallback)
+                   on_safe=self.request_safe, on_fallback=self.request_fallback,
+                   unit_ok_source=lambda: self.unit_ok)
         self.reset()
 
     def reset(self) -> None:
@@ -285,6 +288,7 @@ class ControllerNode(_Node):
         self._k = 0
         self.current_a = math.nan        # the unit's last reported motor current (A)
         self.supply_v = math.nan         # and supply voltage (V)
+        self.unit_ok = False             # and whether it drove the actuators (Status ok)
         self.mode = MODE_NORMAL
         self._angle = 0.0
         self._last_valid = -10 ** 9
@@ -317,6 +321,7 @@ class ControllerNode(_Node):
         t = k * self.dt_s
         self._k = k
         latest: bytes | None = None
+        oks: list[bool] = []             # each valid status frame's Status == ok, in order
         while (msg := self.bus.recv(timeout=0.0)) is not None:
             if msg.arbitration_id == SUPPLY_ID:
                 data = bytes(msg.data)
@@ -332,13 +337,20 @@ class ControllerNode(_Node):
             rep.frames_received += 1
             if self._checker.check(data) == OK:
                 latest = data
+                oks.append(data[1] >> 4 == STATUS_OK)     # Status: bits 12-15 (the DBC)
             else:
                 rep.frames_bad += 1
+        if oks:
+            # a frame's reading is of the unit tick before it, made under the Status the
+            # frame before carried: the commands of the period just ended acted where the
+            # frames before the latest one say ok
+            self.unit_ok = all(oks[:-1]) if len(oks) > 1 else oks[0]
         if latest is not None:
             sig = decode(STATUS_ID, latest)
             y = float(sig["WheelPressure"])
             self._y = math.nan if y >= NO_READING_MPA else y       # the unit has no reading
-            self.current_a = float(sig["MotorCurrent"])
+            current = float(sig["MotorCurrent"])
+            self.current_a = math.nan if current >= NO_CURRENT_A else current
             self._angle = float(sig["PedalAngle"])
             self._last_valid = k
         stale = self._y is None or k - self._last_valid > self.timeout_periods
@@ -348,7 +360,8 @@ class ControllerNode(_Node):
                 rep.safe_state_entries += 1
                 rep.events.append(Event(k, t, "safe hold: no pressure frames"))
             self._holding = True
-            self.controller.reset()
+            if getattr(self.controller, "detection", None) is None:
+                self.controller.reset()   # a supervisor that has found a fault keeps it
             um = uv = 0.0
         else:
             if self._holding:

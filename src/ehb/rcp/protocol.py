@@ -33,6 +33,8 @@ SUPPLY_ID = 0x201
 MODE_NORMAL, MODE_SAFE, MODE_FALLBACK = 0, 1, 2
 #: ``UnitStatus.WheelPressure``'s top raw value: the unit has no valid reading
 NO_READING_MPA = 65.535
+#: ``UnitStatus.MotorCurrent``'s top raw value: the unit reports no current
+NO_CURRENT_A = 327.67
 
 OK, WRONG_CRC, REPEATED, WRONG_SEQUENCE = "ok", "wrong_crc", "repeated", "wrong_sequence"
 
