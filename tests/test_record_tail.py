@@ -45,6 +45,14 @@ def test_records_run_on_after_the_motor_until_the_tail_or_the_valve_ends_them() 
     assert pressurize_records(ds, 3) == [(7, 21)]
     assert pressurize_records(ds, 3, 10) == [(7, 31)]
     assert pressurize_records(ds, 3, 40) == [(7, 45)]
+    # a one-sample pulse is too short a record without a tail, and stays out with one:
+    # the records of every tail pair up one to one (the tail choice judges them so)
+    m[30] = 0.8
+    v[45:] = 0.0
+    v[28] = 0.5
+    ds = Dataset(np.arange(n) * 0.01, m, v, np.linspace(0.0, 5.0, n))
+    assert pressurize_records(ds, 3) == [(7, 21)]
+    assert pressurize_records(ds, 3, 40) == [(7, 28)]
 
 
 @pytest.fixture(scope="module")
@@ -94,3 +102,23 @@ def test_the_tail_travels_in_the_model_file_and_is_checked() -> None:
         parse_models(text.replace(f"tail_s = {res.tail_s!r}", "tail_s = -1.0"))
     with pytest.raises(ValueError, match="tail_s"):
         identify_pressurize(ds, tail_s=-0.1)
+    assert identify_pressurize(ds, tail_s=0.015).tail_s == 0.02     # whole samples
+
+
+def test_identify_cli_takes_the_tail_and_refuses_it_for_the_release(tmp_path, capsys) -> None:
+    import json
+
+    from ehb.cli import main
+
+    bench = tmp_path / "bench"
+    assert main(["identify", "--bench", "--out", str(bench)]) == 0
+    data = str(bench / "bench.mf4")
+    capsys.readouterr()
+    assert main(["identify", data, "--stage", "pressurize", "--tail", "0.2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["tail_s"] == 0.2 and out["tail_fit_percent"] is None
+    assert main(["identify", data, "--stage", "pressurize", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["tail_s"] == 0.0 and set(out["tail_fit_percent"]) == {"0", "0.2", "0.4"}
+    assert main(["identify", data, "--stage", "depressurize", "--tail", "0.2"]) == 2
+    assert "--tail applies to the pressurising records" in capsys.readouterr().err

@@ -56,6 +56,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
             if args.na != PRESSURIZE_NA or args.nb != PRESSURIZE_NB:
                 raise UsageError("--na/--nb apply to the pressurising model; the release "
                                  "model of eq 18 has fixed orders")
+            if args.tail is not None:
+                raise UsageError("--tail applies to the pressurising records; the release "
+                                 "records start after the motor has stopped")
             res = identify_depressurize(ds, delay=args.delay, linear_input=args.linear_input,
                                         method=args.method)
     except DataError as exc:

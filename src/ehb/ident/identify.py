@@ -137,16 +137,18 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def pressurize_records(ds: Dataset, pre: int, tail: int = 0) -> list[tuple[int, int]]:
     """Records for the pressurising model: valve closed, from ``pre`` samples
     before the motor starts to the last sample with the motor on (+1), and
-    ``tail`` samples more while the valve stays closed."""
+    ``tail`` samples more while the valve stays closed. Which records there are
+    does not depend on ``tail`` (each is judged long enough without it), so the
+    records of two tails pair up one to one."""
     out = []
     for i0, i1 in _runs(ds.valve_pwm == 0.0):
         on = np.flatnonzero(ds.motor_pwm[i0:i1] > 0.0)
         if on.size == 0:
             continue
         a = max(i0, i0 + int(on[0]) - pre)
-        b = min(i1, i0 + int(on[-1]) + 2 + tail)
+        b = min(i1, i0 + int(on[-1]) + 2)
         if b - a > pre + 5:
-            out.append((a, b))
+            out.append((a, min(i1, b + tail)))
     return out
 
 
@@ -252,6 +254,8 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
     """
     if tail_s is not None and not (np.isfinite(tail_s) and 0.0 <= tail_s <= 5.0):
         raise ValueError(f"tail_s must lie in [0, 5] s, got {tail_s!r}")
+    if tail_s is not None:
+        tail_s = round(round(tail_s / PRESSURIZE_TS_S) * PRESSURIZE_TS_S, 9)   # whole samples
     ds = ds.resample(PRESSURIZE_TS_S)
     fmap: InputMap | None = None
     if linear_input:
