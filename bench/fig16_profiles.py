@@ -7,9 +7,9 @@ on the built-in plant, without and with BA, the VBB on the same pedal through eq
 P-D curve) over a grid of pedal profiles that start at 0.7 s: a stab to ``d1`` mm by
 ``t1``, a slow part of ``dm`` mm to ``tm``, then a push to 18 mm by ``t2``. It prints
 the profiles whose three times come closest to the paper's (the largest of the three
-errors), and a bound from eq 17 alone: the paper's identified pressurising model at
-full input from the moment BA fires, against eq 22's pressure at the 8 mm that eq 24
-needs at that moment.
+errors), and what eq 17 alone gives: the paper's identified pressurising model at
+full input from rest from the moment BA fires, against eq 22's pressure at the 8 mm
+that eq 24 needs at that moment.
 
 Usage: ``python bench/fig16_profiles.py [--coarse]`` (1440 profiles, about 20 s;
 ``--coarse``: 36).
@@ -22,29 +22,24 @@ import itertools
 import time
 
 import numpy as np
-from scipy.signal import lfilter
 
 from ehb.experiments.pedal_figures import PAPER_FIG16_S, ba_runs
+from ehb.ident import PAPER_EQ17
 from ehb.params import PlantParams
 from ehb.pedal.profiles import PedalProfile
 from ehb.pedal.reference import GaussianMap
 from ehb.sim.maneuvers import profile_maneuver
 
-#: the paper's eq 17 (pressurising, Ts = 0.01 s, delay 5 samples; docs/model.md)
-EQ17_A = (1.0, -1.842, 0.8452)
-EQ17_B = (0.0466, 0.0441)
-EQ17_DELAY = 5
 
-
-def eq17_bound(t_fire_s: float) -> float:
-    """When eq 17 at full input from ``t_fire_s`` (from rest) first reaches eq 22's
-    pressure at 8 mm (the travel eq 24 needs when BA fires): the earliest VBB crossing
-    a pedal held at 8 mm would allow, were the pump idle before BA."""
+def eq17_time(t_fire_s: float) -> float:
+    """When the paper's eq 17 (``ehb.ident.PAPER_EQ17``: ``u(k-1-d)``, d = 5), at full
+    input from ``t_fire_s`` and from rest, first reaches eq 22's pressure at 8 mm (the
+    travel eq 24 needs when BA fires): the crossing a pedal held at 8 mm would give,
+    were the pump idle before BA."""
     p8 = float(GaussianMap()(np.array([8.0]))[0])
-    u = np.r_[np.zeros(EQ17_DELAY), np.ones(60)]
-    y = lfilter(EQ17_B, EQ17_A, u)
+    y = PAPER_EQ17.simulate(np.ones(60))
     k = int(np.flatnonzero(y >= p8)[0])
-    return t_fire_s + 0.01 * k
+    return t_fire_s + PAPER_EQ17.ts_s * k
 
 
 def main() -> None:
@@ -78,8 +73,8 @@ def main() -> None:
         print(f"   {err:.3f} s   {t1:.2f} {d1:5.1f} {tm:5.2f} {dm:5.1f} {t2:5.2f} | {times}")
     fired = min(v["ba_trigger_s"] for _, _, v in rows if v["ba_trigger_s"] is not None)
     print(f"earliest BA trigger over the grid: {fired:.2f} s")
-    print(f"eq 17 bound: full input from {PAPER_FIG16_S['ba_trigger_s']:g} s reaches eq 22's "
-          f"pressure at 8 mm at {eq17_bound(PAPER_FIG16_S['ba_trigger_s']):.2f} s")
+    print(f"eq 17 from rest: full input from {PAPER_FIG16_S['ba_trigger_s']:g} s reaches "
+          f"eq 22's pressure at 8 mm at {eq17_time(PAPER_FIG16_S['ba_trigger_s']):.2f} s")
 
 
 if __name__ == "__main__":
