@@ -243,7 +243,8 @@ def test_a_motor_stall_mid_apply_goes_to_the_fallback_at_once() -> None:
     assert stall["detected"] and stall["fallback_time_s"] <= 0.02 + 1e-9
     assert stall["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA
     leak = case_row(run_case(Fault("valve-stuck-open", 0.9), m), nominal)
-    assert not leak["detected"] and leak["below_fallback_mpa"] > 0.2
+    assert (not leak["detected"]) or leak["detection_time_s"] > 0.1    # late, if at all
+    assert leak["below_fallback_mpa"] > 0.2
 
 
 def test_the_unit_reports_its_supply_and_a_fault_changes_it_from_its_tick() -> None:

@@ -37,11 +37,12 @@ the parameters and the identification, never tuned on the faults):
 * **residual** (eq 17): ``r = y(k) - yhat(k)``, the one-step prediction of the
   pressurising model from the measured past and the applied, linearised motor
   inputs, while valve 6 has been closed for ``valve_quiet + na`` periods (its
-  delay, and the ``na`` past readings of eq 17 free of its last pulse) and the
-  only where the motor input the model remembers has not fallen (the model was
-  identified on rising inputs; behind the check valves the pressure does not
-  follow a falling one, and the model's memory extrapolates the motor's
-  momentum); threshold
+  delay, and the ``na`` past readings of eq 17 free of its last pulse) and
+  every motor input the model remembers is above ``HOLD_MARGIN`` (1.1) times
+  ``y(k-1)/K`` (``K`` eq 17's static gain), the input that holds the present
+  pressure at stall: then the pump delivers and the plant is the linear model;
+  below it the check valves close and the pressure holds where eq 17 would let
+  it fall (the 10 % margin is for the identified gain's error); threshold
   ``6 sqrt(sigma^2 (1 + a1^2 + a2^2) + sigma_m^2)`` with ``sigma_m`` the model's
   one-step RMS error on the identification's validation records;
 * **window residual**: the sum of the last ``W`` one-step residuals, against
@@ -104,6 +105,9 @@ CURRENT_MODEL_FRACTION = 0.25
 #: ... not judged near breakaway while the model's rotor turns slower than this fraction
 #: of the no-load speed Vs/Cemf (at rest, or about to stick)
 SLOW_ROTOR_FRACTION = 0.1
+#: the residuals are judged while every input eq 17 remembers is above this multiple of
+#: the input that holds the present pressure at stall (y / K): the pump delivers
+HOLD_MARGIN = 1.1
 #: control periods in the window residual and the release check (the 30 ms target)
 WINDOW = 3
 #: the release check: the pressure must fall by at least this fraction of eq 18's fall
@@ -309,6 +313,8 @@ class Supervisor:
                  on_fallback: Callable[[], None] | None = None) -> None:
         self.controller = controller
         self.model = motor_model
+        sg = motor_model.static_gain()
+        self._gain_k = sg if math.isfinite(sg) and sg > 0 else 0.0
         self.motor_map = motor_map
         self.valve_map = valve_map
         self.settings = settings
@@ -434,12 +440,14 @@ class Supervisor:
         quiet = self.settings.valve_quiet + na
         if len(self._y) < need or any(v > 0.0 for v in self._uv[-quiet:]):
             return math.nan
-        # eq 17 was identified on rising inputs; behind the check valves the pressure
-        # does not follow a falling one (docs/model.md §3), and the model's memory
-        # extrapolates the motor's momentum: judge only where the input that acts
-        # and the ones the model remembers did not fall
+        # behind the check valves the pressure does not follow an input below the one
+        # that holds it at stall, y/K (docs/model.md §3: the pump stops delivering, the
+        # pressure holds where eq 17 lets it fall): judge only while every input the
+        # model remembers keeps the pump delivering
         past = self._um[-(d + b.size + na):]
-        if any(later < earlier for earlier, later in zip(past, past[1:], strict=False)):
+        k = self._gain_k
+        hold = max(self._y[-1], 0.0) / k if k > 0.0 else math.inf
+        if any(u <= HOLD_MARGIN * hold for u in past):
             return math.nan
         # yhat(k) = -a1 y(k-1) - a2 y(k-2) + b0 um(k-1-d) + b1 um(k-2-d)     (eq 17)
         yhat = -sum(m.a[i] * self._y[-1 - i] for i in range(na))
