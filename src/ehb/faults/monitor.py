@@ -59,7 +59,8 @@ the parameters and the identification, never tuned on the faults):
 * **current**: with the motor held at a duty ``vm`` above the breakaway duty
   for a period, the current must lie between half the running current that
   Coulomb friction needs, ``Tc/(2 Cemf)``, and the stall current of that duty,
-  ``vm Vs/Rm``, plus 10 %; and a rotor held ``n_spin = ceil(tau_m ln 2 / T)``
+  ``vm Vs/Rm``, times ``STALL_CURRENT_MARGIN`` (1.25: a winding 15 % below its
+  data-sheet resistance draws 1.18 times it); and a rotor held ``n_spin = ceil(tau_m ln 2 / T)``
   periods at a duty whose stall torque is at least 1.25 times breakaway plus
   pump load must have brought its current below 0.95 of the stall current (a healthy
   one is at most at 0.9 by then; a seized rotor stays at 1);
@@ -99,6 +100,9 @@ STUCK_FALSE_ALARM = 1e-6
 #: the supply detector: below this fraction of the supply the models were identified at
 #: (9.6 V on a 12 V unit), the motor no longer is the one eq 17 describes
 UNDERVOLTAGE_FRACTION = 0.8
+#: the current's upper bound: this multiple of the duty's stall current vm Vs/Rm (a
+#: winding 15 % below its data-sheet resistance, a cold one, draws 1/0.85 = 1.18 times it)
+STALL_CURRENT_MARGIN = 1.25
 #: the current-model detector: the largest difference from eq 1's current, as a fraction
 #: of the full-duty stall current (module notes)
 CURRENT_MODEL_FRACTION = 0.25
@@ -521,7 +525,8 @@ class Supervisor:
             return None
         vm = self._vm[-1]
         if vm >= s.breakaway_duty:
-            if vm >= self._vm[-2] and current_a > 1.1 * vm * s.stall_current_per_duty_a:
+            stall = vm * s.stall_current_per_duty_a
+            if vm >= self._vm[-2] and current_a > STALL_CURRENT_MARGIN * stall:
                 return "current"
             # not after a higher duty: a rotor slowing down may draw little or, with the
             # half-bridge, negative current
