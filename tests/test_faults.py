@@ -315,13 +315,15 @@ def test_an_open_motor_circuit_in_track_is_found_by_the_current_model_at_once() 
     assert run.t_detect_s == pytest.approx(run.t_observable_s)
 
 
-@pytest.mark.parametrize(("r_scale", "emf_scale"), [(1.15, 1.1), (0.85, 1.1), (1.15, 0.9)])
-def test_the_current_model_tolerates_the_winding_data_it_states(r_scale: float,
-                                                                emf_scale: float) -> None:
-    """The current model's bound (0.25 of the stall current) is stated to cover a
-    resistance off by 15 % and a back-EMF constant off by 10 %: the supervisor, built on
-    the data sheet, runs a plant whose motor differs so, and the current model stays
-    quiet through a step."""
+@pytest.mark.parametrize(("r_scale", "emf_scale"),
+                         [(1.15, 1.1), (0.85, 1.1), (1.15, 0.9), (0.85, 0.9)])
+def test_the_current_checks_tolerate_the_winding_data_they_state(r_scale: float,
+                                                                 emf_scale: float) -> None:
+    """The current model's bound (0.25 of the stall current) and the bounds check's
+    (1.25 x the duty's stall current) are stated to cover a resistance off by 15 % and a
+    back-EMF constant off by 10 %: the supervisor, built on the data sheet, runs a plant
+    whose motor differs so, and nothing fires through a step (with the bounds check's
+    former 1.1, R x0.85 and Cemf x0.9 gave a false alarm)."""
     from dataclasses import replace
 
     from ehb.faults.matrix import driver_force, supervised
@@ -336,4 +338,4 @@ def test_the_current_model_tolerates_the_winding_data_it_states(r_scale: float,
     plant = FaultyPlant(SensedPlant(p, 0), [], pedal_force_n=driver_force(m))
     sup.attach_unit(current_source=lambda: plant.last_reading.motor_current_a)
     simulate(m, sup, p, seed=0, plant=plant)
-    assert sup.detection is None or sup.detection[1] != "current-model"
+    assert sup.detection is None
