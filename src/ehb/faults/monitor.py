@@ -94,6 +94,7 @@ from ehb.control.base import Controller, PedalInput, PwmCommand
 from ehb.lti import ARXModel
 from ehb.maps import InputMap
 from ehb.params import PlantParams
+from ehb.plant.kernel import motor as kernel_motor
 
 #: per-sample false-alarm probability the stuck detector is sized for
 STUCK_FALSE_ALARM = 1e-6
@@ -154,29 +155,21 @@ class MotorData:
     def advance(self, w: float, duty: float, pressure_mpa: float,
                 supply_v: float | None = None) -> tuple[float, float]:
         """The rotor speed (rad/s) after one control period at ``duty`` against the pump
-        load of ``pressure_mpa``, and the current (A) of its last tick (semi-implicit
-        Euler at the plant tick, as ``ehb.plant.kernel``); ``supply_v``: the supply the
-        unit reports (default: the data sheet's)."""
-        R, ce, J = self.resistance_ohm, self.emf_constant_vs, self.inertia_kgm2
+        load of ``pressure_mpa``, and the current (A) of its last tick: the plant's own
+        motor step (``ehb.plant.kernel.motor``, eq 1) once per plant tick, a rotor at
+        rest stuck until it breaks loose; ``supply_v``: the supply the unit reports
+        (default: the data sheet's)."""
+        R, ce = self.resistance_ohm, self.emf_constant_vs
         v = duty * (self.supply_voltage_v if supply_v is None else supply_v)
         load = self.load_nm_per_mpa * max(pressure_mpa, 0.0)
-        dt = self.tick_s
+        damping = self.viscous_friction_nms + ce * ce / R
+        stuck = w <= 0.0
         current = 0.0
         for _ in range(self.ticks_per_period):
-            if w <= 0.0:
-                w = 0.0
-                if ce * v / R <= self.breakaway_torque_nm + load:
-                    current = v / R                    # held at rest by static friction
-                    continue
-            drive = ce * v / R
-            damping = self.viscous_friction_nms + ce * ce / R
-            if self.drive_quadrants == 1 and ce * w >= v:
-                drive, damping = 0.0, self.viscous_friction_nms      # coasting: no current
-            w = (w + dt / J * (drive - self.coulomb_friction_nm - load)) / (1.0 + dt / J * damping)
-            w = max(w, 0.0)
-            current = (v - ce * w) / R
-            if self.drive_quadrants == 1:
-                current = max(current, 0.0)
+            w, stuck, current = kernel_motor(
+                w, stuck, v, load, R, ce, self.viscous_friction_nms, damping,
+                self.coulomb_friction_nm, self.breakaway_torque_nm, self.inertia_kgm2,
+                self.tick_s, self.drive_quadrants == 2)
         return w, current
 
     def near_breakaway(self, duty: float, pressure_mpa: float) -> bool:
@@ -322,11 +315,8 @@ class Supervisor:
         self.motor_map = motor_map
         self.valve_map = valve_map
         self.settings = settings
-        self.current_source = current_source
-        self.supply_source = supply_source
-        self.on_safe = on_safe
-        self.on_fallback = on_fallback
-        self.unit_ok_source: Callable[[], bool] | None = None
+        self.attach_unit(current_source=current_source, supply_source=supply_source,
+                         on_safe=on_safe, on_fallback=on_fallback)
         self.name = f"{controller.name}+monitor"
         self.dt_s = controller.dt_s
         self.reset()
