@@ -10,7 +10,7 @@ from typing import Any
 from ehb.cli_common import load_params, out_dir
 from ehb.faults.matrix import CaseRun, driver_force, fault_matrix
 from ehb.faults.plant import FaultyPlant
-from ehb.faults.spec import KINDS, parse_fault
+from ehb.faults.spec import KINDS, Fault, parse_fault
 from ehb.io import jsonable, write_json, write_text
 from ehb.params import PlantParams
 from ehb.plant import SensedPlant
@@ -19,17 +19,24 @@ from ehb.sim.maneuvers import Maneuver
 MATRIX_MANEUVERS = ("step", "track", "pedal-fast-apply", "pedal-slow-release")
 
 
+def parse_run_faults(specs: Sequence[str], duration_s: float) -> list[Fault]:
+    """``--fault SPEC ...`` of a run of ``duration_s``; a ``ValueError`` names a bad spec
+    or a fault that starts at or after the end of the run."""
+    faults = [parse_fault(s) for s in specs]
+    for f in faults:
+        if f.t_s >= duration_s:
+            raise ValueError(f"fault {f.spec}: starts at or after the end of the run "
+                             f"({duration_s:g} s); give a time inside it")
+    return faults
+
+
 def faulty_plant(specs: Sequence[str], maneuver: Maneuver, params: PlantParams, seed: int,
                  control_dt_s: float) -> FaultyPlant:
     """The plant of ``ehb simulate --fault SPEC ...``: the library plant with those faults.
 
     A ``ValueError`` names a bad spec. Faults inside the run's time only.
     """
-    faults = [parse_fault(s) for s in specs]
-    for f in faults:
-        if f.t_s >= maneuver.duration_s:
-            raise ValueError(f"fault {f.spec}: starts at or after the end of the run "
-                             f"({maneuver.duration_s:g} s); give a time inside it")
+    faults = parse_run_faults(specs, maneuver.duration_s)
     return FaultyPlant(SensedPlant(params, seed), faults, pedal_force_n=driver_force(maneuver),
                        control_period_ticks=round(control_dt_s / params.solver.plant_dt_s))
 

@@ -59,17 +59,13 @@ def _unit_faults(args: argparse.Namespace, maneuver: Maneuver | None, params: Pl
     lost (``ehb.faults.matrix.bench_unit_faults``); ``(None, None)`` without faults."""
     if not getattr(args, "fault", None):
         return None, None
-    from ehb.faults import parse_fault
+    from ehb.cli_faults import parse_run_faults
     from ehb.faults.matrix import bench_unit_faults
 
     try:
-        faults = [parse_fault(spec) for spec in args.fault]
+        faults = parse_run_faults(args.fault, duration_s)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    for f in faults:
-        if f.t_s >= duration_s:
-            raise UsageError(f"--fault {f.spec}: starts at or after the end of the run "
-                             f"({duration_s:g} s); give a time inside it")
     return bench_unit_faults(faults, maneuver, params, args.seed, control_dt_s)
 
 
