@@ -223,12 +223,12 @@ class UnitNode(_Node):
         for text in self.safety.tick(k):
             rep.events.append(Event(k, t, text))
         rep.safe_state_entries = self.safety.safe_entries
-        rep.fallback = self.safety.fallback
-        if self.safety.fallback:
+        if self.safety.fallback and not rep.fallback:
             # the de-energised valves 2 and 4: the driver's foot brakes (docs/model.md §22)
             request = getattr(self.plant, "request_fallback", None)
             if request is not None:
                 request()
+        rep.fallback = self.safety.fallback
         am, av = (self._um, self._uv) if self.safety.actuate else (0.0, 0.0)
         # 2. the status frame: the latest reading, the pedal angle sensor
         r = self._reading
