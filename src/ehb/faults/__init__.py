@@ -3,6 +3,8 @@
 * :mod:`ehb.faults.spec`: fault kinds and the ``KIND@T_S[:ARG]`` parser;
 * :mod:`ehb.faults.plant`: :class:`FaultyPlant`, any plant with faults (plant contract);
 * :mod:`ehb.faults.monitor`: :class:`Supervisor`, detectors and reaction (controller contract);
+* :mod:`ehb.faults.thresholds`: :class:`MonitorSettings` (the detectors' thresholds) and the
+  motor data of its current model;
 * :mod:`ehb.faults.fallback`: the master cylinder that brakes when the unit gives up;
 * :mod:`ehb.faults.matrix`: every fault kind on the matrix's maneuvers (``ehb faults``).
 

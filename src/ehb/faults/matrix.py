@@ -39,9 +39,10 @@ import numpy as np
 
 from ehb.control.base import Controller
 from ehb.faults.fallback import fallback_pressure_mpa, force_for_reference_n
-from ehb.faults.monitor import WINDOW, MonitorSettings, Supervisor
+from ehb.faults.monitor import Supervisor
 from ehb.faults.plant import FaultyPlant
 from ehb.faults.spec import KINDS, Fault
+from ehb.faults.thresholds import WINDOW, MonitorSettings
 from ehb.params import PlantParams
 from ehb.pedal.pfs import PFSParams
 from ehb.plant import SensedPlant
