@@ -11,7 +11,7 @@ import numpy as np
 
 from ehb.lti import ARXModel
 from ehb.params import PlantParams
-from ehb.plant.kernel import motor as kernel_motor
+from ehb.plant import motor_step
 
 #: per-sample false-alarm probability the stuck detector is sized for
 STUCK_FALSE_ALARM = 1e-6
@@ -52,7 +52,7 @@ class MotorData:
                 supply_v: float | None = None) -> tuple[float, float]:
         """The rotor speed (rad/s) after one control period at ``duty`` against the pump
         load of ``pressure_mpa``, and the current (A) of its last tick: the plant's own
-        motor step (``ehb.plant.kernel.motor``, eq 1) once per plant tick, a rotor at
+        motor step (``ehb.plant.motor_step``, eq 1) once per plant tick, a rotor at
         rest stuck until it breaks loose; ``supply_v``: the supply the unit reports
         (default: the data sheet's)."""
         R, ce = self.resistance_ohm, self.emf_constant_vs
@@ -62,7 +62,7 @@ class MotorData:
         stuck = w <= 0.0
         current = 0.0
         for _ in range(self.ticks_per_period):
-            w, stuck, current = kernel_motor(
+            w, stuck, current = motor_step(
                 w, stuck, v, load, R, ce, self.viscous_friction_nms, damping,
                 self.coulomb_friction_nm, self.breakaway_torque_nm, self.inertia_kgm2,
                 self.tick_s, self.drive_quadrants == 2)
