@@ -175,7 +175,7 @@ def test_quick_matrix_subset_meets_the_targets_where_it_should() -> None:
     by_kind = {c["kind"]: c for c in out["cases"]}
     # a shorted winding draws more than the stall current of its duty, and more than
     # eq 1 says for the healthy winding
-    assert by_kind["motor-short"]["detector"] in ("current", "current-model")
+    assert by_kind["motor-short"]["detector"] in ("current", "current-model", "current-turning")
     assert by_kind["motor-short"]["detection_time_s"] <= 0.03
     assert by_kind["motor-short"]["safe_time_s"] == 0.0
     # a closed valve in a pure apply is never seen: not observable, and said why

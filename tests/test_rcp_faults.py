@@ -221,3 +221,22 @@ def test_a_plant_that_reports_no_current_gives_no_current_alarm() -> None:
     assert sup.detection is None
     c = bench.controller
     assert c.first("requested") is None
+
+
+def test_a_sensor_dropout_is_found_from_the_units_count_in_its_supply_frame() -> None:
+    # no new pressure sample from unit tick 1500 (1.5 s of the slow release): the unit
+    # counts its samples that repeat the one before; the supply frame of tick 1510
+    # carries the count up to the reading of tick 1509 (10 >= 7 repeats, 8 samples), the
+    # controller's tick at 1510 finds it, and its safe-state command acts at tick 1511
+    params = PlantParams()
+    m = make_maneuver("pedal-slow-release", 1.7)
+    sup = supervised(None, params)
+    plant, _ = bench_unit_faults([Fault("sensor-dropout", 1.5)], m, params, seed=0,
+                                 control_dt_s=sup.dt_s)
+    bench = run_lockstep(m, sup, params, plant=plant)
+    assert sup.detection is not None and sup.detection[1] == "stuck"
+    assert sup.detection[0] == pytest.approx(1.51)
+    assert _tick_of(bench.unit, "safe state") == 1511
+    u = bench.unit.array()
+    # the held reading, as logged: row k shows the reading of tick k - 1
+    assert np.all(u[1501:1551, 1] == u[1500, 1]) and u[1500, 1] != u[1499, 1]

@@ -10,7 +10,9 @@ Times in a case (s): ``t_fault_s`` injection, ``t_observable_s`` the first
 control sample at or after the tick at which the fault became observable
 (``FaultyPlant``), ``t_detect_s`` the supervisor's (or, for
 ``controller-loss``, the unit watchdog's) detection. ``detection_time_s`` is
-``t_detect_s - t_observable_s``; ``safe_time_s`` from detection to the first
+``t_detect_s - t_observable_s``, or 0 where the detection came first (a frozen
+reading found by the unit's count of repeated samples before it moved 3 sigma
+off the healthy unit's); ``safe_time_s`` from detection to the first
 tick with motor and valve 6 both off; ``fallback_time_s`` from detection to
 the fallback. ``max_pressure_error_mpa`` is the largest difference of the wheel
 pressure from the same run without the fault, from the injection until the
@@ -148,6 +150,7 @@ def run_case(fault: Fault | None, maneuver: Maneuver, params: PlantParams | None
                         fallback_after_s=sup.settings.fallback_after_s)
     sup.attach_unit(current_source=lambda: plant.last_reading.motor_current_a,
                     supply_source=lambda: plant.last_reading.supply_v,
+                    repeats_source=lambda: plant.repeats.count,
                     on_safe=plant.request_safe, on_fallback=plant.request_fallback)
     result = simulate(maneuver, sup, p, seed=seed, plant=plant)
     dt, ctrl = plant.dt_s, plant.n_ctrl
@@ -197,8 +200,10 @@ def case_row(run: CaseRun, nominal: SimResult) -> dict[str, Any]:
         "fault": f.spec, "kind": f.kind, "maneuver": r.maneuver,
         "detected": t_det is not None, "detector": run.detector,
         "t_fault_s": f.t_s, "t_observable_s": run.t_observable_s, "t_detect_s": t_det,
+        # 0 when found before the reading moved 3 sigma off the healthy unit's (the
+        # unit's count of repeated samples finds a frozen reading sooner)
         "detection_time_s": (None if t_det is None or run.t_observable_s is None
-                             else round(t_det - run.t_observable_s, 6)),
+                             else round(max(t_det - run.t_observable_s, 0.0), 6)),
         "safe_time_s": (None if t_det is None or run.t_safe_s is None
                         else round(run.t_safe_s - t_det, 6)),
         "fallback_time_s": (None if t_det is None or run.t_fallback_s is None

@@ -33,7 +33,12 @@ the parameters and the identification, never tuned on the faults):
   valve 6 fully open, eq 39) plus ``6 sqrt(2) sigma`` of sensor noise;
 * **stuck**: ``n_stuck`` equal readings in a row above ``3 sigma`` (a noisy
   reading repeats with probability ``p1 ~ res/(2 sigma sqrt(pi))``; ``n_stuck``
-  is the least count with ``p1^(n-1) < 1e-6``);
+  is the least count with ``p1^(n-1) < 1e-6``); and, where the unit reports it,
+  the unit's own count of equal samples at the sensor's rate (``SampleRepeats``,
+  ten samples per period here) reaching ``n_stuck_samples``, the least count with
+  ``p1^(n-1)`` below ``1e-6`` shared among a period's samples (8 samples, 8 ms,
+  on the default sensor): a frozen or lost sensor is found before the next
+  control period;
 * **residual** (eq 17): ``r = y(k) - yhat(k)``, the one-step prediction of the
   pressurising model from the measured past and the applied, linearised motor
   inputs, while valve 6 has been closed for ``valve_quiet + na`` periods (its
@@ -64,6 +69,13 @@ the parameters and the identification, never tuned on the faults):
   periods at a duty whose stall torque is at least 1.25 times breakaway plus
   pump load must have brought its current below 0.95 of the stall current (a healthy
   one is at most at 0.9 by then; a seized rotor stays at 1);
+* **current while turning** (eq 1): the current model's rotor turning faster
+  than ``TURNING_FRACTION`` (0.4) of the duty's no-load speed ``vm Vs/Cemf``
+  over the whole period, yet the current at or above 0.95 of the duty's stall
+  current ``vm Vs/Rm``: the back-EMF is gone (a seized rotor) or the winding is
+  shorted. A healthy rotor then draws at most 0.6 of it (under 0.95 with a
+  winding 15 % below its data-sheet resistance and a rotor 40 % slower than
+  eq 1's), so no wait for a steady duty is needed;
 * **current model** (eq 1, docs/model.md §2): the motor's own equations, stepped
   at the plant tick with the applied duty and the measured pressure as the pump
   load (``MotorData``), predict the rotor speed and so the current
@@ -94,6 +106,7 @@ from ehb.faults.thresholds import (  # noqa: F401 - public here too
     WINDOW,
     MonitorSettings,
     MotorData,
+    SampleRepeats,
 )
 from ehb.lti import ARXModel
 from ehb.maps import InputMap
@@ -107,6 +120,12 @@ CURRENT_MODEL_FRACTION = 0.25
 #: ... not judged near breakaway while the model's rotor turns slower than this fraction
 #: of the no-load speed Vs/Cemf (at rest, or about to stick)
 SLOW_ROTOR_FRACTION = 0.1
+#: the current model's rotor turns faster than this fraction of the duty's no-load speed
+#: vm Vs/Cemf over a whole period: a healthy rotor then draws at most 1 - 0.4 of its
+#: duty's stall current vm Vs/Rm, and still under 0.95 of it with a winding 15 % below
+#: its data-sheet resistance and a rotor 40 % slower than eq 1's; a seized one draws
+#: all of it
+TURNING_FRACTION = 0.4
 #: the residuals are judged while every input eq 17 remembers is above this multiple of
 #: the input that holds the present pressure at stall (y / K): the pump delivers
 HOLD_MARGIN = 1.1
@@ -153,6 +172,7 @@ class Supervisor:
                  valve_map: InputMap, settings: MonitorSettings, *,
                  current_source: Callable[[], float] | None = None,
                  supply_source: Callable[[], float] | None = None,
+                 repeats_source: Callable[[], float] | None = None,
                  on_safe: Callable[[], None] | None = None,
                  on_fallback: Callable[[], None] | None = None) -> None:
         self.controller = controller
@@ -163,13 +183,15 @@ class Supervisor:
         self.valve_map = valve_map
         self.settings = settings
         self.attach_unit(current_source=current_source, supply_source=supply_source,
-                         on_safe=on_safe, on_fallback=on_fallback)
+                         repeats_source=repeats_source, on_safe=on_safe,
+                         on_fallback=on_fallback)
         self.name = f"{controller.name}+monitor"
         self.dt_s = controller.dt_s
         self.reset()
 
     def attach_unit(self, *, current_source: Callable[[], float] | None = None,
                     supply_source: Callable[[], float] | None = None,
+                    repeats_source: Callable[[], float] | None = None,
                     on_safe: Callable[[], None] | None = None,
                     on_fallback: Callable[[], None] | None = None,
                     unit_ok_source: Callable[[], bool] | None = None) -> None:
@@ -177,9 +199,12 @@ class Supervisor:
         (``ehb.rcp.nodes.ControllerNode``): what the unit reports last, how to ask it
         for the safe state and the fallback, and whether it applied the commands of
         the period just ended (``unit_ok_source``: False while the unit is unarmed or
-        in its own safe state, when it drove neither actuator)."""
+        in its own safe state, when it drove neither actuator); ``repeats_source``: how
+        many of the unit's latest pressure samples, at the sensor's own rate, repeated the
+        one before (``SampleRepeats``; ``nan``: not reported)."""
         self.current_source = current_source
         self.supply_source = supply_source
+        self.repeats_source = repeats_source
         self.on_safe = on_safe
         self.on_fallback = on_fallback
         self.unit_ok_source = unit_ok_source
@@ -256,6 +281,10 @@ class Supervisor:
         self._same = self._same + 1 if (y == y1 and 3.0 * s.noise_mpa < y) else 0
         if s.n_stuck and self._same >= s.n_stuck - 1:
             return "stuck"
+        if self.repeats_source is not None and s.n_stuck_samples and 3.0 * s.noise_mpa < y:
+            repeats = self.repeats_source()
+            if math.isfinite(repeats) and repeats >= s.n_stuck_samples - 1:
+                return "stuck"
         if abs(r) > s.residual_mpa:
             return "residual"
         last = self._r[-s.window:]
@@ -345,8 +374,17 @@ class Supervisor:
             return None
         y = self._y[-1]
         supply = self.supply_source() if self.supply_source is not None else math.nan
+        w0 = self._w
         self._w, predicted = md.advance(self._w, self._vm[-1], y,
                                         supply if math.isfinite(supply) else None)
+        # a rotor that turns fast (eq 1's, over the whole period) cannot draw its duty's
+        # stall current: that needs the back-EMF gone (a seized rotor) or the winding
+        # shorted
+        s, vm = self.settings, self._vm[-1]
+        turning = TURNING_FRACTION * vm * md.supply_voltage_v / md.emf_constant_vs
+        if (min(w0, self._w) > turning and vm >= s.breakaway_duty and math.isfinite(current_a)
+                and current_a >= 0.95 * vm * s.stall_current_per_duty_a):
+            return "current-turning"
         # at rest or nearly, near breakaway: whether the rotor starts (or sticks) hangs
         # on the friction data; a turning rotor is past that question
         slow = self._w < SLOW_ROTOR_FRACTION * md.supply_voltage_v / md.emf_constant_vs

@@ -16,7 +16,10 @@ The wrapper also plays the unit's own part:
   closed), then the fallback ``fallback_after_s`` later;
 * the hydraulic fallback (:mod:`ehb.faults.fallback`), entered on
   :meth:`request_fallback` (the controller side's supervisor) or by the
-  watchdog: the wheel pressure then follows the driver's pedal force.
+  watchdog: the wheel pressure then follows the driver's pedal force;
+* its sensor monitoring: ``repeats`` (``ehb.faults.thresholds.SampleRepeats``)
+  counts the pressure samples in a row that repeat the one before, as the unit
+  sees every sample (what the supervisor's stuck check reads).
 
 With a ``twin`` (the same plant, healthy, stepped with the same commands; same
 sensor seed) it records when the fault becomes observable: the first tick at
@@ -39,6 +42,7 @@ import numpy as np
 
 from ehb.faults.fallback import MasterCylinder
 from ehb.faults.spec import KINDS, Fault
+from ehb.faults.thresholds import SampleRepeats
 from ehb.params import PlantParams
 from ehb.plant import PlantLike, PlantReading, SensedPlant, as_reading
 
@@ -107,6 +111,9 @@ class FaultyPlant:
         self.params: PlantParams = (plant.params if isinstance(plant, SensedPlant)
                                     else PlantParams())
         self._healthy = self.params
+        #: the unit's count of repeated pressure samples (its sensor monitoring)
+        self.repeats = SampleRepeats(max(1, round(1.0 / (self.params.sensor.pressure_rate_hz
+                                                         * self.dt_s))))
         self.reset()
 
     # -- contract -----------------------------------------------------------
@@ -118,6 +125,7 @@ class FaultyPlant:
         if self.twin is not None:
             self.twin.reset(pressure_mpa)
         self._rng = np.random.default_rng(self.seed)
+        self.repeats.reset()
         self.k = 0
         self._physics: tuple[str, ...] = ()
         self._last_out = float(pressure_mpa)
@@ -161,6 +169,7 @@ class FaultyPlant:
             y_meas, y_true = self._fallback(t, y_meas, y_true)
             current = 0.0
         y_meas = self._reading(t, active, y_meas)
+        self.repeats.update(y_meas)
         self.k += 1
         self._observe(t, motor_pwm, valve_pwm, y_meas, current, supply)
         self._last_out = y_meas

@@ -22,6 +22,41 @@ UNDERVOLTAGE_FRACTION = 0.8
 WINDOW = 3
 
 
+class SampleRepeats:
+    """The unit's count of pressure samples in a row that repeat the one before.
+
+    The unit sees every sample of its sensor (1 kHz here), the controller one per
+    control period. A frozen or lost sensor repeats its last value; a healthy noisy
+    one repeats a sample with probability ``p1`` (``MonitorSettings.derive``), so the
+    count ``n`` has probability ``p1^n``. ``update`` takes the reading of each unit
+    tick; ticks between the sensor's own samples (a sensor slower than the tick
+    holds its value) are not counted. A reading that is not finite resets the count.
+    """
+
+    def __init__(self, ticks_per_sample: int = 1) -> None:
+        if ticks_per_sample < 1:
+            raise ValueError(f"ticks_per_sample must be >= 1, got {ticks_per_sample!r}")
+        self.every = int(ticks_per_sample)
+        self.reset()
+
+    def reset(self) -> None:
+        """No sample seen."""
+        self.count = 0
+        self._k = 0
+        self._last = math.nan
+
+    def update(self, reading: float) -> int:
+        """One unit tick's reading; the count after it."""
+        if self._k % self.every == 0:
+            if math.isfinite(reading) and reading == self._last:
+                self.count += 1
+            else:
+                self.count = 0
+            self._last = reading
+        self._k += 1
+        return self.count
+
+
 @dataclass(frozen=True)
 class MotorData:
     """The motor and pump data the current model steps (docs/model.md §2-3)."""
@@ -101,6 +136,9 @@ class MonitorSettings:
     n_spin: int
     undervoltage_v: float = 0.0
     motor: MotorData | None = None
+    #: equal samples in a row, at the sensor's own rate, that make the unit's count a
+    #: stuck sensor (0: off); sized for ``STUCK_FALSE_ALARM`` per control period
+    n_stuck_samples: int = 0
     fallback_after_s: float = 0.1
 
     def __post_init__(self) -> None:
@@ -111,7 +149,7 @@ class MonitorSettings:
         if not (math.isfinite(self.fallback_after_s) and self.fallback_after_s >= 0):
             raise ValueError(f"monitor fallback_after_s must be >= 0 s, got "
                              f"{self.fallback_after_s!r}")
-        if self.n_stuck < 0 or self.valve_quiet < 1:
+        if self.n_stuck < 0 or self.n_stuck_samples < 0 or self.valve_quiet < 1:
             raise ValueError("monitor n_stuck must be >= 0 (0: off) and valve_quiet >= 1")
 
     @classmethod
@@ -128,11 +166,16 @@ class MonitorSettings:
         # fastest fall: d ln y/dt = -(Cv av / C) y^(theta - 1), valve fully open (eq 39)
         kv = params.valve.discharge_coeff * params.valve.orifice_area_m2
         sigma = math.hypot(s.pressure_noise_mpa, s.pressure_resolution_mpa / math.sqrt(12.0))
-        n_stuck = 0
+        n_stuck = n_stuck_samples = 0
         if s.pressure_noise_mpa > 0:
             p1 = min(s.pressure_resolution_mpa / (2.0 * s.pressure_noise_mpa * math.sqrt(math.pi)),
                      0.5)
             n_stuck = 1 + math.ceil(math.log(STUCK_FALSE_ALARM) / math.log(p1))
+            # the unit's count: one chance per sample, so the control period's
+            # false-alarm probability is shared among its samples
+            per_period = max(1.0, s.pressure_rate_hz * motor_model.ts_s)
+            n_stuck_samples = 1 + math.ceil(math.log(STUCK_FALSE_ALARM / per_period)
+                                            / math.log(p1))
         # mechanical time constant Jm / (kf + Cemf^2/Rm)     (eq 1, docs/model.md §2)
         tau_m = m.inertia_kgm2 / (m.viscous_friction_nms + m.emf_constant_vs ** 2
                                   / m.resistance_ohm)
@@ -167,4 +210,5 @@ class MonitorSettings:
                    n_spin=max(2, math.ceil(tau_m * math.log(2.0) / motor_model.ts_s)),
                    undervoltage_v=UNDERVOLTAGE_FRACTION * m.supply_voltage_v,
                    motor=MotorData.of(params, motor_model.ts_s),
+                   n_stuck_samples=n_stuck_samples,
                    fallback_after_s=fallback_after_s)

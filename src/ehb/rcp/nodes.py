@@ -5,7 +5,9 @@ meets ``ehb.plant.PlantLike``: ``dt_s``, ``reset(pressure_mpa)``,
 ``step(motor_pwm, valve_pwm) -> measured pressure``) at its tick (1 kHz),
 applies the PWM frames it receives, and sends a status frame every tick with
 the wheel-pressure reading, the pedal angle and the current (and, once per
-control period, the supply voltage, where the plant reports it). A plant with
+control period, the supply voltage, where the plant reports it, and the count of
+pressure samples in a row that repeat the one before: the unit's own sensor
+monitoring, ``ehb.faults.thresholds.SampleRepeats``). A plant with
 faults (``ehb.faults.FaultyPlant``) is such a plant: its faults act by its tick
 count, which is the unit's tick; the unit asks it for the hydraulic fallback
 (``request_fallback``, where it has one) when its safety logic latches it, so the
@@ -35,10 +37,10 @@ Safety (both checked by tests):
   as a safe-state entry).
 
 A controller that watches the unit (one with an ``attach_unit`` method, as
-``ehb.faults.Supervisor``) is handed the unit's last reported motor current and
-supply voltage and two requests: the safe state (``Mode`` 1 in every command
-frame from then on) and the hydraulic fallback (``Mode`` 2); the unit's safety
-logic acts on them as on its own timeout.
+``ehb.faults.Supervisor``) is handed the unit's last reported motor current,
+supply voltage and count of repeated samples, and two requests: the safe state
+(``Mode`` 1 in every command frame from then on) and the hydraulic fallback
+(``Mode`` 2); the unit's safety logic acts on them as on its own timeout.
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ import can
 import numpy as np
 
 from ehb.control.base import Controller, PedalInput
+from ehb.faults.thresholds import SampleRepeats
 from ehb.params import PlantParams
 from ehb.pedal.chain import PedalChain, pedal_angle_sensor
 from ehb.pedal.profiles import PedalProfile
@@ -60,11 +63,13 @@ from ehb.rcp.mdflog import MdfLog
 from ehb.rcp.pacing import Pacer, PacingStats
 from ehb.rcp.protocol import (
     CTRL_ID,
+    MAX_REPEATS,
     MODE_FALLBACK,
     MODE_NORMAL,
     MODE_SAFE,
     NO_CURRENT_A,
     NO_READING_MPA,
+    NO_SUPPLY_V,
     OK,
     STATUS_ID,
     STATUS_OK,
@@ -174,6 +179,8 @@ class UnitNode(_Node):
                                             "command timeout vs unit tick")
         self.fallback_ticks = round(fallback_s / self.dt_s)
         self.supply_every = max(1, round(control_period_s / self.dt_s))
+        self._repeats = SampleRepeats(max(1, round(1.0 / (self.params.sensor.pressure_rate_hz
+                                                          * self.dt_s))))
         self.lost_from_tick = (None if commands_lost_from_s is None
                                else math.ceil(round(commands_lost_from_s / self.dt_s, 9)))
         self.pedal = pedal
@@ -194,6 +201,7 @@ class UnitNode(_Node):
         self._supply_tx = E2EProtector("UnitSupply")
         self._checker = E2EChecker(CTRL_ID)
         self._reading = PlantReading(self.p0, self.p0, 0.0, self._supply0)
+        self._repeats.reset()
         self._um = self._uv = 0.0
         self._angle = 0.0
         self.report = NodeReport()
@@ -242,8 +250,10 @@ class UnitNode(_Node):
         self.bus.send(self._status_tx.frame(Status=status, WheelPressure=reading,
                                             PedalAngle=self._angle, MotorCurrent=current))
         rep.frames_sent += 1
-        if k % self.supply_every == 0 and math.isfinite(r.supply_v):
-            self.bus.send(self._supply_tx.frame(SupplyVoltage=r.supply_v))
+        if k % self.supply_every == 0:
+            supply = r.supply_v if math.isfinite(r.supply_v) else NO_SUPPLY_V
+            self.bus.send(self._supply_tx.frame(
+                SupplyVoltage=supply, PressureRepeats=min(self._repeats.count, MAX_REPEATS)))
             rep.frames_sent += 1
         row = (r.pressure_true_mpa, r.pressure_mpa, am, av, r.motor_current_a, float(status),
                self._angle, r.supply_v)
@@ -251,8 +261,9 @@ class UnitNode(_Node):
         rep.rows.append(row)
         if self.log is not None:
             self.log.add(t, *row)
-        # 3. the plant, one tick
+        # 3. the plant, one tick; the unit sees every sample of its sensor
         self._reading = as_reading(self.plant.step(am, av))
+        self._repeats.update(self._reading.pressure_mpa)
 
 
 class ControllerNode(_Node):
@@ -273,8 +284,8 @@ class ControllerNode(_Node):
         attach = getattr(controller, "attach_unit", None)
         if callable(attach):             # a supervisor: the unit's reports, and two requests
             attach(current_source=lambda: self.current_a, supply_source=lambda: self.supply_v,
-                   on_safe=self.request_safe, on_fallback=self.request_fallback,
-                   unit_ok_source=lambda: self.unit_ok)
+                   repeats_source=lambda: self.repeats, on_safe=self.request_safe,
+                   on_fallback=self.request_fallback, unit_ok_source=lambda: self.unit_ok)
         self.reset()
 
     def reset(self) -> None:
@@ -288,6 +299,7 @@ class ControllerNode(_Node):
         self._k = 0
         self.current_a = math.nan        # the unit's last reported motor current (A)
         self.supply_v = math.nan         # and supply voltage (V)
+        self.repeats = math.nan          # and count of repeated pressure samples
         self.unit_ok = False             # and whether it drove the actuators (Status ok)
         self.mode = MODE_NORMAL
         self._angle = 0.0
@@ -327,7 +339,10 @@ class ControllerNode(_Node):
                 data = bytes(msg.data)
                 rep.frames_received += 1
                 if self._supply_checker.check(data) == OK:
-                    self.supply_v = float(decode(SUPPLY_ID, data)["SupplyVoltage"])
+                    sup = decode(SUPPLY_ID, data)
+                    v = float(sup["SupplyVoltage"])
+                    self.supply_v = math.nan if v >= NO_SUPPLY_V else v
+                    self.repeats = float(sup["PressureRepeats"])
                 else:
                     rep.frames_bad += 1
                 continue

@@ -1,0 +1,119 @@
+"""The supervisor's sensor-rate stuck check and its current check on a turning rotor.
+
+References: the probability that two samples of the quantised Gaussian sensor repeat
+is computed exactly with ``scipy.stats.norm`` (the sum over quantisation bins of the
+squared bin probability) and against the sensor model's own draws; the rest are
+known-effect checks of a fault, asserted on control samples and unit ticks, never
+on wall-clock time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from ehb.faults import Fault
+from ehb.faults.matrix import run_case, supervised
+from ehb.faults.thresholds import STUCK_FALSE_ALARM, MonitorSettings, SampleRepeats
+from ehb.params import PlantParams
+from ehb.plant.sensors import PressureSensor
+from ehb.sim.maneuvers import make_maneuver
+
+
+def test_sample_repeats_counts_equal_samples_at_the_sensors_own_rate() -> None:
+    c = SampleRepeats()
+    seen = [c.update(v) for v in (1.0, 1.0, 1.0, 2.0, 2.0, math.nan, math.nan, 3.0, 3.0)]
+    assert seen == [0, 1, 2, 0, 1, 0, 0, 0, 1]        # a reading that is not finite resets
+    # a sensor sampled every other tick holds its value in between: not a repeat
+    slow = SampleRepeats(ticks_per_sample=2)
+    seen = [slow.update(v) for v in (1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0)]
+    assert seen == [0, 0, 1, 1, 0, 0, 1, 1]
+    slow.reset()
+    assert slow.count == 0 and slow.update(2.0) == 0
+    with pytest.raises(ValueError, match="ticks_per_sample"):
+        SampleRepeats(0)
+
+
+def test_repeat_probability_and_the_units_count_threshold() -> None:
+    """The stuck check's ``p1 = res / (2 sigma sqrt(pi))`` against the exact repeat
+    probability of the quantised Gaussian (scipy) and the sensor model's own samples;
+    ``n_stuck_samples`` is the least count with ``p1^(n-1)`` below the false-alarm
+    probability shared among a control period's ten samples."""
+    p = PlantParams()
+    s = p.sensor
+    sigma, res, mu = s.pressure_noise_mpa, s.pressure_resolution_mpa, 5.0
+    j = np.arange(round((mu - 10 * sigma) / res), round((mu + 10 * sigma) / res) + 1)
+    bins = norm.cdf((j + 0.5) * res, mu, sigma) - norm.cdf((j - 0.5) * res, mu, sigma)
+    exact = float(np.sum(bins ** 2))
+    p1 = res / (2.0 * sigma * math.sqrt(math.pi))
+    assert p1 == pytest.approx(exact, rel=0.01)
+    sensor = PressureSensor(s, p.solver.plant_dt_s, np.random.default_rng(7))
+    n = 200_000
+    y = sensor.measure(np.full(n, mu))
+    empirical = float(np.mean(y[1:] == y[:-1]))
+    assert abs(empirical - exact) < 5.0 * math.sqrt(exact * (1.0 - exact) / n)
+    from ehb.faults.matrix import monitor_models
+
+    models, rms, rms_w = monitor_models(p)
+    st = MonitorSettings.derive(p, models.motor_model, models.valve_model, rms, rms_w)
+    per_sample = STUCK_FALSE_ALARM / (s.pressure_rate_hz * models.motor_model.ts_s)
+    k = st.n_stuck_samples
+    assert p1 ** (k - 1) < per_sample <= p1 ** (k - 2)
+    assert k == 8 and st.n_stuck == 7      # 8 samples (8 ms) against 7 periods (60 ms)
+
+
+def test_a_dropout_in_the_slow_release_is_found_by_the_units_count_within_a_period(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The sensor gives no new sample from 1.5 s for 50 ms while the pressure falls
+    slowly: the unit's count reaches 8 samples by unit tick 1507, so the control sample
+    of 1.51 s finds it. Without the count, the stuck check on the control samples needs
+    7 of them (60 ms, longer than the dropout) and nothing else fires."""
+    m = make_maneuver("pedal-slow-release", 1.7)
+    run = run_case(Fault("sensor-dropout", 1.5), m)
+    assert run.detector == "stuck"
+    assert run.t_detect_s == pytest.approx(1.51)
+    assert run.t_safe_s == pytest.approx(1.51)
+    monkeypatch.setattr(SampleRepeats, "update", lambda self, reading: 0)
+    assert run_case(Fault("sensor-dropout", 1.5), m).t_detect_s is None
+
+
+def test_a_seized_rotor_mid_rise_is_found_at_the_first_sample() -> None:
+    """Stall at 0.3 s of ``step``, the motor turning at about half its duty's no-load
+    speed: the current jumps to the duty's stall current, which a turning rotor cannot
+    draw. Found at the first control sample after it (before: 100 ms later, when the
+    bounds check had seen a steady duty for ``n_spin`` periods)."""
+    run = run_case(Fault("motor-stall", 0.3), make_maneuver("step", 0.6))
+    assert run.detector == "current-turning"
+    assert run.t_observable_s == pytest.approx(0.31)
+    assert run.t_detect_s == pytest.approx(0.31)
+
+
+@pytest.mark.parametrize(("r_scale", "emf_scale"),
+                         [(1.15, 1.1), (0.85, 1.1), (1.15, 0.9), (0.85, 0.9)])
+@pytest.mark.parametrize("name", ["track", "pedal-fast-apply"])
+def test_the_turning_check_tolerates_the_winding_data_it_states(r_scale: float,
+                                                                emf_scale: float,
+                                                                name: str) -> None:
+    """The supervisor built on the data sheet, the plant's winding off by the stated
+    15 % (resistance) and 10 % (back-EMF constant): nothing fires through maneuvers with
+    restarts and a fast apply."""
+    from ehb.faults import FaultyPlant
+    from ehb.faults.matrix import driver_force
+    from ehb.plant import SensedPlant
+    from ehb.sim.loop import simulate
+
+    nominal = PlantParams()
+    p = replace(nominal, motor=replace(nominal.motor,
+                                       resistance_ohm=nominal.motor.resistance_ohm * r_scale,
+                                       emf_constant_vs=nominal.motor.emf_constant_vs * emf_scale))
+    m = make_maneuver(name, 4.0 if name == "track" else None)
+    sup = supervised(None, nominal)
+    plant = FaultyPlant(SensedPlant(p, 0), [], pedal_force_n=driver_force(m))
+    sup.attach_unit(current_source=lambda: plant.last_reading.motor_current_a,
+                    repeats_source=lambda: plant.repeats.count)
+    simulate(m, sup, p, seed=0, plant=plant)
+    assert sup.detection is None
