@@ -18,9 +18,10 @@ from scipy.stats import norm
 
 from ehb.faults import Fault
 from ehb.faults.matrix import run_case, supervised
-from ehb.faults.thresholds import STUCK_FALSE_ALARM, MonitorSettings, SampleRepeats
+from ehb.faults.thresholds import STUCK_FALSE_ALARM, MonitorSettings
 from ehb.params import PlantParams
 from ehb.plant.sensors import PressureSensor
+from ehb.rcp.unit_checks import SampleRepeats
 from ehb.sim.maneuvers import make_maneuver
 
 
@@ -117,3 +118,78 @@ def test_the_turning_check_tolerates_the_winding_data_it_states(r_scale: float,
                     repeats_source=lambda: plant.repeats.count)
     simulate(m, sup, p, seed=0, plant=plant)
     assert sup.detection is None
+
+
+@pytest.mark.parametrize("duty", [0.05, 0.3, 0.55, 0.97])
+def test_valve_drive_feedback_is_the_carriers_on_time(duty: float) -> None:
+    """The share of each tick valve 6's driver has its coil on, summed over one 20 ms
+    carrier period, is the latched duty times 20 ticks (the carrier of docs/model.md §7:
+    the duty latched at the period's start, the coil on for duty x 20 ms); off at once
+    on a zero command."""
+    from ehb.plant import SensedPlant
+
+    plant = SensedPlant(PlantParams())
+    plant.reset(5.0)
+    on = [plant.step(0.0, duty).valve_drive for _ in range(40)]
+    assert sum(on[20:40]) == pytest.approx(duty * 20, abs=1e-9)
+    assert sum(on[0:20]) == pytest.approx(duty * 20, abs=1e-9)
+    assert plant.step(0.0, 0.0).valve_drive == 0.0
+
+
+@pytest.mark.parametrize("name", ["step", "track", "pedal-fast-apply", "pedal-slow-release"])
+def test_a_valve_driver_stuck_on_is_found_at_the_first_sample(name: str) -> None:
+    """Valve 6's driver stuck on while commanded off: the unit's feedback says the coil
+    is on; found at the first control sample after the fault (before the feedback: 10 to
+    310 ms later, by the pressure checks)."""
+    from ehb.faults.matrix import fault_time
+
+    t = fault_time("valve-stuck-open", name)
+    run = run_case(Fault("valve-stuck-open", t), make_maneuver(name, t + 0.2))
+    assert run.detector == "valve-drive"
+    assert run.t_detect_s == pytest.approx(run.t_observable_s)
+
+
+def test_a_valve_driver_stuck_off_is_found_within_three_periods_of_its_command() -> None:
+    """Valve 6's driver stuck off from 4.6 s of ``track``: nothing shows until the valve
+    is commanded; then no tick of three periods has the coil on, where a healthy driver
+    latches the duty within one 20 ms carrier period."""
+    from ehb.faults.matrix import fault_time
+
+    t = fault_time("valve-stuck-closed", "track")
+    run = run_case(Fault("valve-stuck-closed", t), make_maneuver("track", t + 0.6))
+    assert run.detector == "valve-drive"
+    assert run.t_observable_s is not None
+    assert 0.0 <= run.t_detect_s - run.t_observable_s <= 0.03 + 1e-9
+
+
+def test_the_rise_checks_slope_and_its_spread_against_numpy() -> None:
+    """``ls_slope`` is the degree-1 least-squares fit (``numpy.polyfit``); its spread
+    over white noise is ``slope_std_per_noise`` times the noise (Monte Carlo, 20,000
+    windows of 30 readings: within 3 % of it)."""
+    from ehb.faults.monitor import ls_slope, slope_std_per_noise
+
+    rng = np.random.default_rng(3)
+    ys = list(2.0 + 0.004 * np.arange(30) + 0.02 * rng.standard_normal(30))
+    assert ls_slope(ys) == pytest.approx(np.polyfit(np.arange(30), ys, 1)[0], rel=1e-12)
+    w = rng.standard_normal((20_000, 30))
+    slopes = np.polyfit(np.arange(30), w.T, 1)[0]
+    assert np.std(slopes) == pytest.approx(slope_std_per_noise(30), rel=0.03)
+
+
+@pytest.mark.parametrize("name", ["track", "pedal-slow-release"])
+def test_a_drifting_sensor_is_found_where_the_motor_is_off_and_the_reading_climbs(
+        name: str) -> None:
+    """Drift of 0.5 MPa/s (reading high): the loop follows it and lets the true pressure
+    sink. With the motor off nothing can raise the pressure, so a reading that climbs
+    over 30 periods by more than six standard deviations of its slope is the sensor's.
+    Before the rise check the drift was never found in ``track`` and 5.2 s late in the
+    slow release, and it left the driver 1.25 and 0.71 MPa short of the fallback."""
+    from ehb.faults.matrix import BELOW_FALLBACK_TOL_MPA, case_row, fault_time
+
+    m = make_maneuver(name)
+    nominal = run_case(None, m)
+    assert nominal.t_detect_s is None
+    row = case_row(run_case(Fault("sensor-drift", fault_time("sensor-drift", name)), m),
+                   nominal.result)
+    assert row["detector"] == "rise"
+    assert row["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA

@@ -227,13 +227,16 @@ def test_fallback_pressure_trace_is_the_lagged_master_cylinder() -> None:
         fallback_pressure_mpa(t, np.zeros(3))
 
 
-def test_a_motor_stall_mid_apply_goes_to_the_fallback_at_once() -> None:
+def test_a_motor_stall_mid_apply_goes_to_the_fallback_at_once(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """The below-fallback check (issue 14: no fault leaves the driver with less than the
     fallback): a stalled motor at 0.9 s of the fast apply is detected while the driver
     still presses for more, so the supervisor asks for the fallback at once instead of
     holding 0.1 s (which left the driver 0.97 MPa short for 78 ms); the driver is then
     never short by more than the check's tolerance. A fault the supervisor does not see
-    in time (valve 6 stuck open while the pump outpaces it) shows the check can fail."""
+    in time shows the check can fail: valve 6 stuck open while the pump outpaces it, on
+    a unit that does not report its valve driver's feedback (found then only by the
+    pressure residual, 0.31 s late); with the feedback it is found at once."""
     from ehb.faults.matrix import BELOW_FALLBACK_TOL_MPA, QUICK_AFTER_S, case_row
     from ehb.sim.maneuvers import make_maneuver
 
@@ -242,6 +245,12 @@ def test_a_motor_stall_mid_apply_goes_to_the_fallback_at_once() -> None:
     stall = case_row(run_case(Fault("motor-stall", 0.9), m), nominal)
     assert stall["detected"] and stall["fallback_time_s"] <= 0.02 + 1e-9
     assert stall["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA
+    found = case_row(run_case(Fault("valve-stuck-open", 0.9), m), nominal)
+    assert found["detector"] == "valve-drive" and found["detection_time_s"] == 0.0
+    assert found["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA
+    from ehb.rcp.unit_checks import ValveDriveCheck
+
+    monkeypatch.setattr(ValveDriveCheck, "update", lambda self, commanded, drive: 0)
     leak = case_row(run_case(Fault("valve-stuck-open", 0.9), m), nominal)
     assert (not leak["detected"]) or leak["detection_time_s"] > 0.1    # late, if at all
     assert leak["below_fallback_mpa"] > 0.2

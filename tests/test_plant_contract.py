@@ -88,8 +88,12 @@ def test_as_reading() -> None:
 
 def _run(plant: SensedPlant) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rows = [plant.step(um, uv) for um, uv, n in PROFILE for _ in range(n)]
-    meas, true, cur, supply = (np.array(c) for c in zip(*rows, strict=True))
+    meas, true, cur, supply, drive = (np.array(c) for c in zip(*rows, strict=True))
     assert np.all(supply == plant.params.motor.supply_voltage_v)   # the supply it runs on
+    # valve 6's driver: off where the valve is commanded off (a zero command switches off
+    # at once), on for a share of the tick in [0, 1] where commanded
+    uv = np.array([uv for _, uv, n in PROFILE for _ in range(n)])
+    assert np.all(drive[uv == 0.0] == 0.0) and np.all((drive >= 0.0) & (drive <= 1.0))
     return meas, true, cur
 
 

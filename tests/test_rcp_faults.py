@@ -240,3 +240,17 @@ def test_a_sensor_dropout_is_found_from_the_units_count_in_its_supply_frame() ->
     u = bench.unit.array()
     # the held reading, as logged: row k shows the reading of tick k - 1
     assert np.all(u[1501:1551, 1] == u[1500, 1]) and u[1500, 1] != u[1499, 1]
+
+
+def test_a_valve_driver_stuck_on_is_found_from_the_units_drive_feedback() -> None:
+    # valve 6 driven full on from unit tick 305 while the controller commands it off; the
+    # duty latches at the carrier's next start (20 ticks: tick 320), so the coil is on
+    # from tick 320; the unit counts each such tick, its supply frame of tick 330
+    # carries the count, the controller's tick at 330 finds it and asks for the fallback
+    # at once (the stuck valve stays open whatever the safe state commands; only the
+    # fallback's valves 1, 3, 5 cut it off): the request acts at tick 331
+    bench, sup, plant, m = _bench("valve-stuck-open", 0.305, 0.6)
+    assert sup.detection is not None and sup.detection[1] == "valve-drive"
+    assert sup.detection[0] == pytest.approx(0.33)
+    assert _tick_of(bench.unit, "hydraulic fallback: requested") == 331
+    assert plant.fallback_tick == 331

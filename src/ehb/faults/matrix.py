@@ -151,6 +151,7 @@ def run_case(fault: Fault | None, maneuver: Maneuver, params: PlantParams | None
     sup.attach_unit(current_source=lambda: plant.last_reading.motor_current_a,
                     supply_source=lambda: plant.last_reading.supply_v,
                     repeats_source=lambda: plant.repeats.count,
+                    drive_source=lambda: plant.valve_check.count,
                     on_safe=plant.request_safe, on_fallback=plant.request_fallback)
     result = simulate(maneuver, sup, p, seed=seed, plant=plant)
     dt, ctrl = plant.dt_s, plant.n_ctrl

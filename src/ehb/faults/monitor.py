@@ -15,6 +15,10 @@ driver asks for more than the safe state holds: the reference (from the pedal
 sensor, not the pressure sensor) rising more than ``FALLBACK_NOW_RISE_MPA``
 above its value at the detection. Only the foot on the master cylinder can
 raise the pressure then; waiting would leave the driver below the fallback.
+It asks at once, too, when valve 6's driver was found not following its
+command (``valve-drive``): stuck on, it drains the wheels through valve 6
+whatever the safe state commands, and only the fallback's normally closed
+valves 1, 3 and 5 cut that circuit off (docs/model.md §22).
 
 The detectors and their thresholds (:class:`MonitorSettings`, derived from
 the parameters and the identification, never tuned on the faults):
@@ -25,6 +29,12 @@ the parameters and the identification, never tuned on the faults):
   the pump's flow per unit of duty: below that the plant's gain is under 0.8 of
   eq 17's, the floor of the band within which the self-tuning GPC accepts a
   gain (``ehb.control.selftuning``);
+* **valve drive** (where the unit checks valve 6's driver against its own
+  commands, tick by tick: ``ehb.rcp.unit_checks.ValveDriveCheck``): the coil on in a tick commanded
+  off, or never on through a 20 ms carrier period and a tick commanded on: a
+  driver stuck on or off. A healthy driver never does either, so the count must
+  stay 0. A jammed armature with a healthy driver is not seen here, only by the
+  pressure checks below;
 * **range**: ``y`` not finite, below zero or at or above the sensor's full
   scale (a healthy sensor clips to ``[0, full scale]``; the controllers never
   ask for pressures near full scale);
@@ -34,8 +44,9 @@ the parameters and the identification, never tuned on the faults):
 * **stuck**: ``n_stuck`` equal readings in a row above ``3 sigma`` (a noisy
   reading repeats with probability ``p1 ~ res/(2 sigma sqrt(pi))``; ``n_stuck``
   is the least count with ``p1^(n-1) < 1e-6``); and, where the unit reports it,
-  the unit's own count of equal samples at the sensor's rate (``SampleRepeats``,
-  ten samples per period here) reaching ``n_stuck_samples``, the least count with
+  the unit's own count of equal samples at the sensor's rate
+  (``ehb.rcp.unit_checks.SampleRepeats``, ten samples per period here) reaching
+  ``n_stuck_samples``, the least count with
   ``p1^(n-1)`` below ``1e-6`` shared among a period's samples (8 samples, 8 ms,
   on the default sensor): a frozen or lost sensor is found before the next
   control period;
@@ -61,6 +72,11 @@ the parameters and the identification, never tuned on the faults):
   the mean of the last ``W`` readings may not fall below the mean of the ``W``
   before by more than ``6 sigma sqrt(2/W)`` (the pump cannot lower the
   pressure), nor, with the motor off too, rise above it;
+* **rise**: the motor commanded off for ``RISE_WINDOW`` (30) periods after its
+  delayed flow and run-down have gone, yet the least-squares slope of those
+  readings above six standard deviations of a slope of 30 noisy readings
+  (0.25 MPa/s on the default sensor): neither the leak nor valve 6 can raise
+  the pressure, so a climbing reading is a drifting sensor;
 * **current**: with the motor held at a duty ``vm`` above the breakaway duty
   for a period, the current must lie between half the running current that
   Coulomb friction needs, ``Tc/(2 Cemf)``, and the stall current of that duty,
@@ -106,7 +122,6 @@ from ehb.faults.thresholds import (  # noqa: F401 - public here too
     WINDOW,
     MonitorSettings,
     MotorData,
-    SampleRepeats,
 )
 from ehb.lti import ARXModel
 from ehb.maps import InputMap
@@ -126,6 +141,9 @@ SLOW_ROTOR_FRACTION = 0.1
 #: its data-sheet resistance and a rotor 40 % slower than eq 1's; a seized one draws
 #: all of it
 TURNING_FRACTION = 0.4
+#: the rise check: control periods of readings whose slope it judges (0.3 s: a slope of
+#: 0.25 MPa/s is six standard deviations of the default sensor's noise over them)
+RISE_WINDOW = 30
 #: the residuals are judged while every input eq 17 remembers is above this multiple of
 #: the input that holds the present pressure at stall (y / K): the pump delivers
 HOLD_MARGIN = 1.1
@@ -138,6 +156,19 @@ RELEASE_FRACTION = 0.25
 #: hold gives. The reference comes from the pedal sensor (eq 22 of its filtered
 #: travel): 0.1 MPa is well above the wobble its 0.1 mm steps give a held pedal.
 FALLBACK_NOW_RISE_MPA = 0.1
+
+
+def ls_slope(ys: list[float]) -> float:
+    """The least-squares slope of ``ys`` against their index (per sample)."""
+    n = len(ys)
+    mid = (n - 1) / 2.0
+    return sum((i - mid) * v for i, v in enumerate(ys)) / (n * (n * n - 1) / 12.0)
+
+
+def slope_std_per_noise(n: int) -> float:
+    """The standard deviation of ``ls_slope`` of ``n`` readings with unit white noise:
+    ``1 / sqrt(sum (i - mean)^2) = 1 / sqrt(n (n^2 - 1) / 12)``."""
+    return 1.0 / math.sqrt(n * (n * n - 1) / 12.0)
 
 
 class Supervisor:
@@ -173,6 +204,7 @@ class Supervisor:
                  current_source: Callable[[], float] | None = None,
                  supply_source: Callable[[], float] | None = None,
                  repeats_source: Callable[[], float] | None = None,
+                 drive_source: Callable[[], float] | None = None,
                  on_safe: Callable[[], None] | None = None,
                  on_fallback: Callable[[], None] | None = None) -> None:
         self.controller = controller
@@ -183,8 +215,8 @@ class Supervisor:
         self.valve_map = valve_map
         self.settings = settings
         self.attach_unit(current_source=current_source, supply_source=supply_source,
-                         repeats_source=repeats_source, on_safe=on_safe,
-                         on_fallback=on_fallback)
+                         repeats_source=repeats_source, drive_source=drive_source,
+                         on_safe=on_safe, on_fallback=on_fallback)
         self.name = f"{controller.name}+monitor"
         self.dt_s = controller.dt_s
         self.reset()
@@ -192,6 +224,7 @@ class Supervisor:
     def attach_unit(self, *, current_source: Callable[[], float] | None = None,
                     supply_source: Callable[[], float] | None = None,
                     repeats_source: Callable[[], float] | None = None,
+                    drive_source: Callable[[], float] | None = None,
                     on_safe: Callable[[], None] | None = None,
                     on_fallback: Callable[[], None] | None = None,
                     unit_ok_source: Callable[[], bool] | None = None) -> None:
@@ -201,10 +234,13 @@ class Supervisor:
         the period just ended (``unit_ok_source``: False while the unit is unarmed or
         in its own safe state, when it drove neither actuator); ``repeats_source``: how
         many of the unit's latest pressure samples, at the sensor's own rate, repeated the
-        one before (``SampleRepeats``; ``nan``: not reported)."""
+        one before (``SampleRepeats``; ``nan``: not reported); ``drive_source``: the
+        unit's count of ticks at which valve 6's driver did not do what it commanded
+        (``ValveDriveCheck``; ``nan``: not reported)."""
         self.current_source = current_source
         self.supply_source = supply_source
         self.repeats_source = repeats_source
+        self.drive_source = drive_source
         self.on_safe = on_safe
         self.on_fallback = on_fallback
         self.unit_ok_source = unit_ok_source
@@ -242,8 +278,11 @@ class Supervisor:
         if self.detection is not None:
             driver_wants_more = (pressure_ref_mpa
                                  > self._ref_at_detection + FALLBACK_NOW_RISE_MPA)
+            # a valve driver that does not follow its command cannot be trusted to hold
+            # valve 6 closed: only the fallback's normally closed valves 1, 3, 5 isolate it
+            untrusted_valve = self.detection[1] == "valve-drive"
             if self.fallback_t_s is None and (
-                    driver_wants_more
+                    driver_wants_more or untrusted_valve
                     or t_s >= self.detection[0] + self.settings.fallback_after_s - 1e-9):
                 self.fallback_t_s = t_s
                 if self.on_fallback is not None:
@@ -266,6 +305,9 @@ class Supervisor:
         if not math.isfinite(y) or y < 0.0 or y >= s.full_scale_mpa:
             self._r.append(math.nan)
             return "range"
+        if self._valve_drive_wrong():
+            self._r.append(math.nan)
+            return "valve-drive"
         if not self._y:
             self._r.append(math.nan)
             return None
@@ -295,10 +337,20 @@ class Supervisor:
             return "release"
         if self._hold_moves(y):
             return "hold"
+        if self._rises_unpumped(y):
+            return "rise"
         if self.current_source is not None:
             current = self.current_source()
             return self._current_bad(current) or self._current_model_bad(current)
         return None
+
+    def _valve_drive_wrong(self) -> bool:
+        """The unit's check of valve 6's driver (``ValveDriveCheck``) has counted a tick
+        at which the driver did not do what it was commanded."""
+        if self.drive_source is None:
+            return False
+        n = self.drive_source()
+        return math.isfinite(n) and n > 0
 
     def _residual(self, y: float) -> float:
         """One-step residual of eq 17 while valve 6 has been quiet; nan otherwise."""
@@ -366,6 +418,23 @@ class Supervisor:
         if change < -bound:
             return True                              # the pump cannot lower the pressure
         return change > bound and not any(u > 0.0 for u in self._um[-quiet:])
+
+    def _rises_unpumped(self, y: float) -> bool:
+        """With the motor off, the pressure cannot rise, whatever valve 6 does.
+
+        The motor commanded off for ``RISE_WINDOW`` periods, after its delayed
+        flow (eq 17's delay and input terms) and its run-down (``n_spin``) have
+        gone: the least-squares slope of the last ``RISE_WINDOW`` readings may not
+        exceed ``6 sigma / sqrt(n (n^2 - 1) / 12)`` per period (six standard
+        deviations of the slope of ``n`` readings with noise ``sigma``). The leak
+        and valve 6 only lower the pressure; a reading that climbs is the sensor's.
+        """
+        n = RISE_WINDOW
+        quiet = self.model.delay_samples + self.model.b.size + self.settings.n_spin + n
+        if len(self._vm) < quiet or any(v > 0.0 for v in self._vm[-quiet:]):
+            return False
+        ys = [*self._y[-(n - 1):], y]                # y(k) is appended after the check
+        return ls_slope(ys) > 6.0 * self.settings.noise_mpa * slope_std_per_noise(n)
 
     def _current_model_bad(self, current_a: float) -> str | None:
         """Eq 1's current over the period just ended against the reported one."""

@@ -17,19 +17,24 @@ The wrapper also plays the unit's own part:
 * the hydraulic fallback (:mod:`ehb.faults.fallback`), entered on
   :meth:`request_fallback` (the controller side's supervisor) or by the
   watchdog: the wheel pressure then follows the driver's pedal force;
-* its sensor monitoring: ``repeats`` (``ehb.faults.thresholds.SampleRepeats``)
+* its sensor monitoring: ``repeats`` (``ehb.rcp.unit_checks.SampleRepeats``)
   counts the pressure samples in a row that repeat the one before, as the unit
-  sees every sample (what the supervisor's stuck check reads).
+  sees every sample (what the supervisor's stuck check reads), and
+  ``valve_check`` (``ValveDriveCheck``) counts the ticks at which valve 6's
+  driver did not do what the unit commanded (what its drive check reads).
 
 With a ``twin`` (the same plant, healthy, stepped with the same commands; same
 sensor seed) it records when the fault becomes observable: the first tick at
 which what the unit reports differs from the healthy unit's report by more than
 ``3 sigma`` of the sensor noise (or a reading is not finite), the motor
-current by more than 5 % of the stall current, or the supply voltage by more
-than 5 % of its nominal value; for ``controller-loss``, the
+current by more than 5 % of the stall current, the supply voltage by more
+than 5 % of its nominal value, or valve 6's drive (the share of the tick its
+coil is on) by more than 0.05; for ``controller-loss``, the
 first control period that brings no command. ``safe_tick`` is the first tick
 after the safe state was asked for at which both actuators are commanded off
-(the valve's armature then closes within its stroke time, docs/model.md §7).
+(the valve's armature then closes within its stroke time, docs/model.md §7), or
+the fallback has cut the pump circuit off (valves 1, 3, 5 closed: where valve 6
+cannot be closed, that is the safe state).
 """
 
 from __future__ import annotations
@@ -42,9 +47,9 @@ import numpy as np
 
 from ehb.faults.fallback import MasterCylinder
 from ehb.faults.spec import KINDS, Fault
-from ehb.faults.thresholds import SampleRepeats
 from ehb.params import PlantParams
 from ehb.plant import PlantLike, PlantReading, SensedPlant, as_reading
+from ehb.rcp.unit_checks import SampleRepeats, ValveDriveCheck
 
 #: how long a ``sensor-noise`` burst lasts (s)
 NOISE_BURST_S = 0.1
@@ -114,6 +119,8 @@ class FaultyPlant:
         #: the unit's count of repeated pressure samples (its sensor monitoring)
         self.repeats = SampleRepeats(max(1, round(1.0 / (self.params.sensor.pressure_rate_hz
                                                          * self.dt_s))))
+        #: ... and its check of valve 6's driver against its commands
+        self.valve_check = ValveDriveCheck.of(self.params)
         self.reset()
 
     # -- contract -----------------------------------------------------------
@@ -126,6 +133,7 @@ class FaultyPlant:
             self.twin.reset(pressure_mpa)
         self._rng = np.random.default_rng(self.seed)
         self.repeats.reset()
+        self.valve_check.reset()
         self.k = 0
         self._physics: tuple[str, ...] = ()
         self._last_out = float(pressure_mpa)
@@ -135,7 +143,7 @@ class FaultyPlant:
         self._stuck: float | None = None
         self.params = self._healthy
         self.last_reading = PlantReading(float(pressure_mpa), float(pressure_mpa), 0.0,
-                                         self._healthy.motor.supply_voltage_v)
+                                         self._healthy.motor.supply_voltage_v, 0.0)
         self.observable_tick: int | None = None
         self.unit_safe_tick: int | None = None       # the watchdog's safe state
         self.fallback_tick: int | None = None
@@ -158,23 +166,25 @@ class FaultyPlant:
         active = [f for f in self.faults if t >= f.t_s]
         m, v = self._commands(t, active, motor_pwm, valve_pwm)
         self._apply_physics(t, active)
-        if m == 0.0 and v == 0.0 and self._safe_wanted_tick is not None and self.safe_tick is None:
-            self.safe_tick = self.k
+        if (self._safe_wanted_tick is not None and self.safe_tick is None
+                and ((m == 0.0 and v == 0.0) or self.fallback_tick is not None)):
+            self.safe_tick = self.k                    # both off, or the circuit isolated
         r = as_reading(self.inner.step(m, v))
         y_meas, y_true, current = r.pressure_mpa, r.pressure_true_mpa, r.motor_current_a
-        supply = r.supply_v
+        supply, drive = r.supply_v, r.valve_drive
         if any(f.kind == "brown-out" and t < f.t_s + f.value for f in active):
             supply = 0.0                               # the actuators' supply is lost
         if self.fallback_tick is not None:
             y_meas, y_true = self._fallback(t, y_meas, y_true)
-            current = 0.0
+            current, drive = 0.0, 0.0                  # every valve de-energised
         y_meas = self._reading(t, active, y_meas)
         self.repeats.update(y_meas)
+        self.valve_check.update(self._unit_valve, drive)
         self.k += 1
-        self._observe(t, motor_pwm, valve_pwm, y_meas, current, supply)
+        self._observe(t, motor_pwm, valve_pwm, y_meas, current, supply, drive)
         self._last_out = y_meas
         self._last_current = current
-        self.last_reading = PlantReading(y_meas, y_true, current, supply)
+        self.last_reading = PlantReading(y_meas, y_true, current, supply, drive)
         return self.last_reading
 
     # -- the parts ----------------------------------------------------------
@@ -196,6 +206,7 @@ class FaultyPlant:
             self._held_cmd = (m, v)
         if self.unit_safe_tick is not None or self.fallback_tick is not None:
             m, v = 0.0, 0.0                            # safe state / valves de-energised
+        self._unit_valve = v                           # what the unit asks its driver for
         for f in active:
             if f.kind == "valve-stuck-closed":
                 v = 0.0
@@ -281,7 +292,7 @@ class FaultyPlant:
         return self._stuck
 
     def _observe(self, t: float, m_cmd: float, v_cmd: float, y: float, current: float,
-                 supply: float = math.nan) -> None:
+                 supply: float = math.nan, drive: float = math.nan) -> None:
         if self.observable_tick is not None or not any(t >= f.t_s for f in self.faults):
             if self.twin is not None and self.observable_tick is None:
                 self.twin.step(m_cmd, v_cmd)
@@ -302,7 +313,9 @@ class FaultyPlant:
                 or (math.isfinite(current) and math.isfinite(ref.motor_current_a)
                     and abs(current - ref.motor_current_a) > 0.05 * i_stall)
                 or (math.isfinite(supply) and math.isfinite(ref.supply_v)
-                    and abs(supply - ref.supply_v) > 0.05 * v_nom))
+                    and abs(supply - ref.supply_v) > 0.05 * v_nom)
+                or (math.isfinite(drive) and math.isfinite(ref.valve_drive)
+                    and abs(drive - ref.valve_drive) > 0.05))
         if seen:
             self.observable_tick = self.k
 

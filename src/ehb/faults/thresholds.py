@@ -22,41 +22,6 @@ UNDERVOLTAGE_FRACTION = 0.8
 WINDOW = 3
 
 
-class SampleRepeats:
-    """The unit's count of pressure samples in a row that repeat the one before.
-
-    The unit sees every sample of its sensor (1 kHz here), the controller one per
-    control period. A frozen or lost sensor repeats its last value; a healthy noisy
-    one repeats a sample with probability ``p1`` (``MonitorSettings.derive``), so the
-    count ``n`` has probability ``p1^n``. ``update`` takes the reading of each unit
-    tick; ticks between the sensor's own samples (a sensor slower than the tick
-    holds its value) are not counted. A reading that is not finite resets the count.
-    """
-
-    def __init__(self, ticks_per_sample: int = 1) -> None:
-        if ticks_per_sample < 1:
-            raise ValueError(f"ticks_per_sample must be >= 1, got {ticks_per_sample!r}")
-        self.every = int(ticks_per_sample)
-        self.reset()
-
-    def reset(self) -> None:
-        """No sample seen."""
-        self.count = 0
-        self._k = 0
-        self._last = math.nan
-
-    def update(self, reading: float) -> int:
-        """One unit tick's reading; the count after it."""
-        if self._k % self.every == 0:
-            if math.isfinite(reading) and reading == self._last:
-                self.count += 1
-            else:
-                self.count = 0
-            self._last = reading
-        self._k += 1
-        return self.count
-
-
 @dataclass(frozen=True)
 class MotorData:
     """The motor and pump data the current model steps (docs/model.md §2-3)."""

@@ -22,8 +22,9 @@ What a plant returns, from ``step``, for the end of that tick:
 * the *measured* wheel pressure in MPa as a ``float`` (what its sensor reads:
   noise, quantisation, offset, sample-and-hold are the plant's own business), or
 * a :class:`PlantReading` when it knows more: the measured pressure, the true
-  pressure (MPa), the motor current (A, the tick's mean) and the supply voltage
-  of the actuators (V, as the unit measures it); any may be ``nan`` when unknown.
+  pressure (MPa), the motor current (A, the tick's mean), the supply voltage
+  of the actuators (V, as the unit measures it) and the share of the tick valve
+  6's driver had its coil on; any may be ``nan`` when unknown.
 
 The reading is what a controller sees: ehb adds no sensor model to a user's
 plant. Nothing else is asked: no parameters, no state, no other methods.
@@ -46,8 +47,9 @@ A plant written from scratch, a first-order lag from motor PWM to pressure:
 ...         return self.p
 >>> isinstance(Lag(), PlantLike)
 True
->>> as_reading(3.0)
-PlantReading(pressure_mpa=3.0, pressure_true_mpa=nan, motor_current_a=nan, supply_v=nan)
+>>> r = as_reading(3.0)
+>>> r.pressure_mpa, r.motor_current_a, r.valve_drive
+(3.0, nan, nan)
 """
 
 from __future__ import annotations
@@ -66,15 +68,18 @@ from ehb.plant.trace import PlantTrace
 class PlantReading(NamedTuple):
     """One tick's reading: measured pressure (MPa), and what else the plant knows.
 
-    ``pressure_true_mpa`` (MPa), ``motor_current_a`` (A, tick mean) and
-    ``supply_v`` (the actuators' supply voltage, V) are ``nan`` when the plant
-    does not know them.
+    ``pressure_true_mpa`` (MPa), ``motor_current_a`` (A, tick mean),
+    ``supply_v`` (the actuators' supply voltage, V) and ``valve_drive`` (the share
+    of the tick, 0 to 1, for which valve 6's driver switched its coil on: the
+    output stage's feedback, not the command) are ``nan`` when the plant does
+    not know them.
     """
 
     pressure_mpa: float
     pressure_true_mpa: float = math.nan
     motor_current_a: float = math.nan
     supply_v: float = math.nan
+    valve_drive: float = math.nan
 
 
 @runtime_checkable
@@ -145,10 +150,14 @@ class SensedPlant:
         self.sensor.sample(self.plant.pressure_mpa, 0)   # the held sample of tick 0
 
     def step(self, motor_pwm: float, valve_pwm: float) -> PlantReading:
-        """One tick: the sensor's reading, the true pressure, the motor current, the supply."""
+        """One tick: the sensor's reading, the true pressure, the motor current, the
+        supply, and the share of the tick valve 6's coil was switched on."""
         self.plant.advance_into(motor_pwm, valve_pwm, 1, self._tick, 0)
         self.k += 1
         y = self.plant.pressure_mpa
         current = float(self._tick.motor_current_a[0])
-        return PlantReading(self.sensor.sample(y, self.k), y, current,
-                            self.plant.params.motor.supply_voltage_v)
+        m = self.plant.params.motor
+        coil_w = m.supply_voltage_v * self.plant.params.valve.coil_current_a
+        drive = float(self._tick.valve_power_w[0]) / coil_w if coil_w > 0.0 else math.nan
+        return PlantReading(self.sensor.sample(y, self.k), y, current, m.supply_voltage_v,
+                            drive)

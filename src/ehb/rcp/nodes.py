@@ -6,8 +6,10 @@ meets ``ehb.plant.PlantLike``: ``dt_s``, ``reset(pressure_mpa)``,
 applies the PWM frames it receives, and sends a status frame every tick with
 the wheel-pressure reading, the pedal angle and the current (and, once per
 control period, the supply voltage, where the plant reports it, and the count of
-pressure samples in a row that repeat the one before: the unit's own sensor
-monitoring, ``ehb.faults.thresholds.SampleRepeats``). A plant with
+pressure samples in a row that repeat the one before, the unit's own sensor
+monitoring, ``ehb.rcp.unit_checks.SampleRepeats``, and its count of ticks at
+which valve 6's driver contradicted its command, ``ValveDriveCheck``, where the
+plant reports the driver's feedback). A plant with
 faults (``ehb.faults.FaultyPlant``) is such a plant: its faults act by its tick
 count, which is the unit's tick; the unit asks it for the hydraulic fallback
 (``request_fallback``, where it has one) when its safety logic latches it, so the
@@ -38,9 +40,10 @@ Safety (both checked by tests):
 
 A controller that watches the unit (one with an ``attach_unit`` method, as
 ``ehb.faults.Supervisor``) is handed the unit's last reported motor current,
-supply voltage and count of repeated samples, and two requests: the safe state
-(``Mode`` 1 in every command frame from then on) and the hydraulic fallback
-(``Mode`` 2); the unit's safety logic acts on them as on its own timeout.
+supply voltage, count of repeated samples and valve-driver check, and two
+requests: the safe state (``Mode`` 1 in every command frame from then on) and
+the hydraulic fallback (``Mode`` 2); the unit's safety logic acts on them as on
+its own timeout.
 """
 
 from __future__ import annotations
@@ -54,7 +57,6 @@ import can
 import numpy as np
 
 from ehb.control.base import Controller, PedalInput
-from ehb.faults.thresholds import SampleRepeats
 from ehb.params import PlantParams
 from ehb.pedal.chain import PedalChain, pedal_angle_sensor
 from ehb.pedal.profiles import PedalProfile
@@ -70,6 +72,7 @@ from ehb.rcp.protocol import (
     NO_CURRENT_A,
     NO_READING_MPA,
     NO_SUPPLY_V,
+    NO_VALVE_CHECK,
     OK,
     STATUS_ID,
     STATUS_OK,
@@ -79,6 +82,7 @@ from ehb.rcp.protocol import (
     decode,
 )
 from ehb.rcp.safety import UnitSafety
+from ehb.rcp.unit_checks import SampleRepeats, ValveDriveCheck
 from ehb.sim.maneuvers import Maneuver
 from ehb.ticks import whole_multiple
 
@@ -202,6 +206,8 @@ class UnitNode(_Node):
         self._checker = E2EChecker(CTRL_ID)
         self._reading = PlantReading(self.p0, self.p0, 0.0, self._supply0)
         self._repeats.reset()
+        self._valve_check = ValveDriveCheck.of(self.params)
+        self._drive_known = False
         self._um = self._uv = 0.0
         self._angle = 0.0
         self.report = NodeReport()
@@ -252,8 +258,11 @@ class UnitNode(_Node):
         rep.frames_sent += 1
         if k % self.supply_every == 0:
             supply = r.supply_v if math.isfinite(r.supply_v) else NO_SUPPLY_V
+            checked = (min(self._valve_check.count, NO_VALVE_CHECK - 1) if self._drive_known
+                       else NO_VALVE_CHECK)
             self.bus.send(self._supply_tx.frame(
-                SupplyVoltage=supply, PressureRepeats=min(self._repeats.count, MAX_REPEATS)))
+                SupplyVoltage=supply, PressureRepeats=min(self._repeats.count, MAX_REPEATS),
+                ValveDriveFaults=checked))
             rep.frames_sent += 1
         row = (r.pressure_true_mpa, r.pressure_mpa, am, av, r.motor_current_a, float(status),
                self._angle, r.supply_v)
@@ -264,6 +273,9 @@ class UnitNode(_Node):
         # 3. the plant, one tick; the unit sees every sample of its sensor
         self._reading = as_reading(self.plant.step(am, av))
         self._repeats.update(self._reading.pressure_mpa)
+        drive = self._reading.valve_drive
+        self._drive_known = math.isfinite(drive)
+        self._valve_check.update(av, drive)
 
 
 class ControllerNode(_Node):
@@ -284,7 +296,8 @@ class ControllerNode(_Node):
         attach = getattr(controller, "attach_unit", None)
         if callable(attach):             # a supervisor: the unit's reports, and two requests
             attach(current_source=lambda: self.current_a, supply_source=lambda: self.supply_v,
-                   repeats_source=lambda: self.repeats, on_safe=self.request_safe,
+                   repeats_source=lambda: self.repeats,
+                   drive_source=lambda: self.valve_faults, on_safe=self.request_safe,
                    on_fallback=self.request_fallback, unit_ok_source=lambda: self.unit_ok)
         self.reset()
 
@@ -300,6 +313,7 @@ class ControllerNode(_Node):
         self.current_a = math.nan        # the unit's last reported motor current (A)
         self.supply_v = math.nan         # and supply voltage (V)
         self.repeats = math.nan          # and count of repeated pressure samples
+        self.valve_faults = math.nan     # and its count of valve-driver faults
         self.unit_ok = False             # and whether it drove the actuators (Status ok)
         self.mode = MODE_NORMAL
         self._angle = 0.0
@@ -343,6 +357,8 @@ class ControllerNode(_Node):
                     v = float(sup["SupplyVoltage"])
                     self.supply_v = math.nan if v >= NO_SUPPLY_V else v
                     self.repeats = float(sup["PressureRepeats"])
+                    n = int(sup["ValveDriveFaults"])
+                    self.valve_faults = math.nan if n >= NO_VALVE_CHECK else float(n)
                 else:
                     rep.frames_bad += 1
                 continue

@@ -5,8 +5,9 @@
 a request for the safe state or the hydraulic fallback), ``UnitStatus``
 (0x200, unit -> controller, every unit tick: wheel pressure, pedal angle,
 motor current, status) and ``UnitSupply`` (0x201, unit -> controller, once per
-control period: the actuators' supply voltage, and the unit's count of pressure
-samples in a row that repeat the one before). All carry an alive counter
+control period: the actuators' supply voltage, the unit's count of pressure
+samples in a row that repeat the one before, and its count of ticks at which
+valve 6's driver contradicted its command). All carry an alive counter
 (4 bits, +1 per frame) and a
 CRC-8 SAE J1850 over the data ID and payload bytes 1-7, as AUTOSAR's E2E
 profile 1 does (polynomial 0x1D, initial value and final XOR 0xFF; the
@@ -40,6 +41,9 @@ NO_CURRENT_A = 327.67
 NO_SUPPLY_V = 655.35
 #: ``UnitSupply.PressureRepeats``' top value (the count saturates there)
 MAX_REPEATS = 255
+#: ``UnitSupply.ValveDriveFaults``: the top raw value says the unit has no driver
+#: feedback; the count saturates one below
+NO_VALVE_CHECK = 255
 
 OK, WRONG_CRC, REPEATED, WRONG_SEQUENCE = "ok", "wrong_crc", "repeated", "wrong_sequence"
 
