@@ -193,3 +193,5 @@ def test_a_drifting_sensor_is_found_where_the_motor_is_off_and_the_reading_climb
                    nominal.result)
     assert row["detector"] == "rise"
     assert row["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA
+    # later than 30 ms: the case says why
+    assert row["detection_time_s"] > 0.03 and "six standard deviations" in row["late_reason"]

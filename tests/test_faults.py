@@ -193,8 +193,9 @@ def test_ehb_faults_writes_json_table_and_pngs(tmp_path, capsys) -> None:
     case = data["cases"][0]
     assert set(case) >= {"fault", "maneuver", "detected", "detection_time_s", "safe_time_s",
                          "fallback_time_s", "max_pressure_error_mpa", "fallback_pressure_mpa",
-                         "not_detectable_reason"}
+                         "not_detectable_reason", "late_reason"}
     assert case["detected"] and case["not_detectable_reason"] is None
+    assert case["late_reason"] is None                  # found at its first sample
     assert json.loads((out / "faults.json").read_text())["cases"] == data["cases"]
     assert (out / "step_sensor-high.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "sensor-high@0.3" in (out / "faults.txt").read_text()

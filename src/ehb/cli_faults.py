@@ -60,6 +60,12 @@ def table(out: dict[str, Any]) -> str:
     lines.append(f"observable cases detected within {t['detect_within_s'] * 1e3:g} ms: "
                  f"{t['detected_in_time']} of {t['observable_cases']}")
     lines.append(f"late or missed: {', '.join(t['late_or_missed']) or 'none'}")
+    reasons: dict[str, list[str]] = {}
+    for c in out["cases"]:
+        if c.get("late_reason"):
+            reasons.setdefault(c["late_reason"], []).append(f"{c['kind']} {c['maneuver']}")
+    for why, which in reasons.items():
+        lines.append(f"  why ({', '.join(which)}): {why}")
     lines.append(f"not in the safe state within {t['safe_within_s'] * 1e3:g} ms of detection: "
                  f"{', '.join(t['not_safe_in_time']) or 'none'}")
     lines.append(f"left below the fallback's pressure by more than "

@@ -26,7 +26,9 @@ lines' lag), or the fault-free by-wire run's where that is lower (during a
 fast apply the pump's dead time keeps the by-wire pressure below the master
 cylinder's for a moment, with or without a fault). ``below_fallback_s`` is how
 long it is short by more than ``BELOW_FALLBACK_TOL_MPA``. The target: no fault
-leaves the driver with less than the fallback.
+leaves the driver with less than the fallback. ``late_reason`` says, for an
+observable case found later than ``DETECT_WITHIN_S`` (or not at all), why
+(``LATE``, by kind).
 """
 
 from __future__ import annotations
@@ -67,6 +69,24 @@ NOT_OBSERVABLE = {
     "valve-stuck-closed": "valve 6 is not commanded in this maneuver after the fault, so a "
                           "closed valve changes nothing the unit reports",
     "sensor-stuck": "the reading stays within the noise of the stuck value",
+}
+
+
+#: why an observable case is found later than ``DETECT_WITHIN_S``, by kind: what its
+#: signature in 30 ms is against the noise the detectors work at (docs/faults.md)
+LATE = {
+    "sensor-drift": "5 kPa per control period, a quarter of the sensor noise, and the loop "
+                    "follows the reading; a slope of 5 kPa per period stands six standard "
+                    "deviations above the noise only over 20 readings or more, so the rise "
+                    "check waits for the motor to be off for 30 periods",
+    "leak": "36 kPa per period at 8 MPa, within the noise of two 30 ms means; in closed loop "
+            "the controller holds the pressure against it with the motor at the input that "
+            "holds at stall, where eq 17 is not judged, so it is found when motor and "
+            "valve rest",
+    "sensor-stuck": "frozen at or below 3 sigma, where a healthy sensor's readings clip at 0 "
+                    "and repeat anyway; found when the pump should have raised the pressure",
+    "sensor-dropout": "frozen at or below 3 sigma, where a healthy sensor's readings clip at 0 "
+                      "and repeat anyway, and over before the pump raises the pressure",
 }
 
 
@@ -190,6 +210,10 @@ def case_row(run: CaseRun, nominal: SimResult) -> dict[str, Any]:
                                             "before the run ended")
     elif t_det is None:
         reason = "observable, but no detector fired (see docs/faults.md)"
+    late = None
+    if run.t_observable_s is not None and (t_det is None or
+                                           t_det - run.t_observable_s > DETECT_WITHIN_S + 1e-9):
+        late = LATE.get(f.kind, "see docs/faults.md")
     force = np.array([run.driver_force_n(float(t)) for t in r.t])
     owed = np.minimum(fallback_pressure_mpa(r.t, force), nominal.pressure)
     short = owed - r.pressure
@@ -213,6 +237,7 @@ def case_row(run: CaseRun, nominal: SimResult) -> dict[str, Any]:
         "fallback_pressure_mpa": (round(float(r.pressure[-1]), 4)
                                   if run.t_fallback_s is not None else None),
         "not_detectable_reason": reason,
+        "late_reason": late,
         "below_fallback_mpa": round(below, 4),
         "below_fallback_s": round(below_s, 6),
     }
