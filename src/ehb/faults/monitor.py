@@ -77,33 +77,9 @@ the parameters and the identification, never tuned on the faults):
   readings above six standard deviations of a slope of 30 noisy readings
   (0.25 MPa/s on the default sensor): neither the leak nor valve 6 can raise
   the pressure, so a climbing reading is a drifting sensor;
-* **current**: with the motor held at a duty ``vm`` above the breakaway duty
-  for a period, the current must lie between half the running current that
-  Coulomb friction needs, ``Tc/(2 Cemf)``, and the stall current of that duty,
-  ``vm Vs/Rm``, times ``STALL_CURRENT_MARGIN`` (1.25: a winding 15 % below its
-  data-sheet resistance draws 1.18 times it); and a rotor held ``n_spin = ceil(tau_m ln 2 / T)``
-  periods at a duty whose stall torque is at least 1.25 times breakaway plus
-  pump load must have brought its current below 0.95 of the stall current (a healthy
-  one is at most at 0.9 by then; a seized rotor stays at 1);
-* **current while turning** (eq 1): the current model's rotor turning faster
-  than ``TURNING_FRACTION`` (0.4) of the duty's no-load speed ``vm Vs/Cemf``
-  over the whole period, yet the current at or above 0.95 of the duty's stall
-  current ``vm Vs/Rm``: the back-EMF is gone (a seized rotor) or the winding is
-  shorted. A healthy rotor then draws at most 0.6 of it (under 0.95 with a
-  winding 15 % below its data-sheet resistance and a rotor 40 % slower than
-  eq 1's), so no wait for a steady duty is needed;
-* **current model** (eq 1, docs/model.md §2): the motor's own equations, stepped
-  at the plant tick with the applied duty and the measured pressure as the pump
-  load (``MotorData``), predict the rotor speed and so the current
-  ``(vm Vs - Cemf w)/Rm``; the reported current may not differ from it by more
-  than ``CURRENT_MODEL_FRACTION`` (0.25) of the full-duty stall current
-  ``Vs/Rm``: a resistance off by 15 % (a hot winding) and a back-EMF constant
-  off by 10 % move the current by at most about 0.2 of it at any duty. Not
-  judged while the model's rotor turns slower than 0.1 of the no-load speed
-  and the duty of this or the last period lies within 25 % of what breaks the
-  rotor loose against the pump load (whether a rotor at rest starts, or one
-  slowing down sticks, then hangs on the friction data), nor before the model
-  has run ``n_spin`` periods.
+* **current**, **current while turning**, **current model**: the motor current
+  the unit reports against the motor's data and eq 1 (``CurrentChecks``,
+  ``ehb.faults.current_checks``).
 
 Symbols: ``y`` measured pressure (MPa), ``um`` linearised motor input, ``vm``
 motor duty, ``sigma`` sensor noise (MPa), ``Vs``, ``Rm``, ``Cemf``, ``Tc``
@@ -116,6 +92,13 @@ import math
 from collections.abc import Callable
 
 from ehb.control.base import Controller, PedalInput, PwmCommand
+from ehb.faults.current_checks import (  # noqa: F401 - public here too
+    CURRENT_MODEL_FRACTION,
+    SLOW_ROTOR_FRACTION,
+    STALL_CURRENT_MARGIN,
+    TURNING_FRACTION,
+    CurrentChecks,
+)
 from ehb.faults.thresholds import (  # noqa: F401 - public here too
     STUCK_FALSE_ALARM,
     UNDERVOLTAGE_FRACTION,
@@ -126,21 +109,6 @@ from ehb.faults.thresholds import (  # noqa: F401 - public here too
 from ehb.lti import ARXModel
 from ehb.maps import InputMap
 
-#: the current's upper bound: this multiple of the duty's stall current vm Vs/Rm (a
-#: winding 15 % below its data-sheet resistance, a cold one, draws 1/0.85 = 1.18 times it)
-STALL_CURRENT_MARGIN = 1.25
-#: the current-model detector: the largest difference from eq 1's current, as a fraction
-#: of the full-duty stall current (module notes)
-CURRENT_MODEL_FRACTION = 0.25
-#: ... not judged near breakaway while the model's rotor turns slower than this fraction
-#: of the no-load speed Vs/Cemf (at rest, or about to stick)
-SLOW_ROTOR_FRACTION = 0.1
-#: the current model's rotor turns faster than this fraction of the duty's no-load speed
-#: vm Vs/Cemf over a whole period: a healthy rotor then draws at most 1 - 0.4 of its
-#: duty's stall current vm Vs/Rm, and still under 0.95 of it with a winding 15 % below
-#: its data-sheet resistance and a rotor 40 % slower than eq 1's; a seized one draws
-#: all of it
-TURNING_FRACTION = 0.4
 #: the rise check: control periods of readings whose slope it judges (0.3 s: a slope of
 #: 0.25 MPa/s is six standard deviations of the default sensor's noise over them)
 RISE_WINDOW = 30
@@ -254,7 +222,7 @@ class Supervisor:
         self._vm: list[float] = []
         self._r: list[float] = []          # one-step residuals (nan: not computed)
         self._same = 0
-        self._w = 0.0                      # the current model's rotor speed (rad/s)
+        self._current = CurrentChecks(self.settings)
         self.detection: tuple[float, str] | None = None
         self.fallback_t_s: float | None = None
         self._ref_at_detection = 0.0
@@ -340,8 +308,8 @@ class Supervisor:
         if self._rises_unpumped(y):
             return "rise"
         if self.current_source is not None:
-            current = self.current_source()
-            return self._current_bad(current) or self._current_model_bad(current)
+            supply = self.supply_source() if self.supply_source is not None else math.nan
+            return self._current.check(self.current_source(), self._vm, self._y, supply)
         return None
 
     def _valve_drive_wrong(self) -> bool:
@@ -435,56 +403,3 @@ class Supervisor:
             return False
         ys = [*self._y[-(n - 1):], y]                # y(k) is appended after the check
         return ls_slope(ys) > 6.0 * self.settings.noise_mpa * slope_std_per_noise(n)
-
-    def _current_model_bad(self, current_a: float) -> str | None:
-        """Eq 1's current over the period just ended against the reported one."""
-        md = self.settings.motor
-        if md is None or not self._vm:
-            return None
-        y = self._y[-1]
-        supply = self.supply_source() if self.supply_source is not None else math.nan
-        w0 = self._w
-        self._w, predicted = md.advance(self._w, self._vm[-1], y,
-                                        supply if math.isfinite(supply) else None)
-        # a rotor that turns fast (eq 1's, over the whole period) cannot draw its duty's
-        # stall current: that needs the back-EMF gone (a seized rotor) or the winding
-        # shorted
-        s, vm = self.settings, self._vm[-1]
-        turning = TURNING_FRACTION * vm * md.supply_voltage_v / md.emf_constant_vs
-        if (min(w0, self._w) > turning and vm >= s.breakaway_duty and math.isfinite(current_a)
-                and current_a >= 0.95 * vm * s.stall_current_per_duty_a):
-            return "current-turning"
-        # at rest or nearly, near breakaway: whether the rotor starts (or sticks) hangs
-        # on the friction data; a turning rotor is past that question
-        slow = self._w < SLOW_ROTOR_FRACTION * md.supply_voltage_v / md.emf_constant_vs
-        if (len(self._vm) < self.settings.n_spin + 1 or not math.isfinite(current_a)
-                or (slow and any(md.near_breakaway(v, y) for v in self._vm[-2:]))):
-            return None
-        limit = CURRENT_MODEL_FRACTION * md.supply_voltage_v / md.resistance_ohm
-        return "current-model" if abs(current_a - predicted) > limit else None
-
-    def _current_bad(self, current_a: float) -> str | None:
-        s = self.settings
-        if len(self._vm) < max(s.n_spin, 2) or not math.isfinite(current_a):
-            return None
-        vm = self._vm[-1]
-        if vm >= s.breakaway_duty:
-            stall = vm * s.stall_current_per_duty_a
-            if vm >= self._vm[-2] and current_a > STALL_CURRENT_MARGIN * stall:
-                return "current"
-            # not after a higher duty: a rotor slowing down may draw little or, with the
-            # half-bridge, negative current
-            if vm >= max(self._vm[-s.n_spin - 1:]) and current_a < 0.5 * s.running_current_a:
-                return "current"
-        # a rotor that turns: held for n_spin periods at a duty whose running load current
-        # is at most 0.8 of its stall current, the current has fallen to at most
-        # 0.8 + 0.2 exp(-n_spin T/tau_m) <= 0.9 of it (spin-up decays with the mechanical
-        # time constant tau_m, docs/model.md §2); a seized rotor stays at 1
-        y = self._y[-1]
-        # at v_min the stall torque is 1.25 x breakaway plus pump load: the rotor turns
-        load = s.breakaway_current_a + s.load_current_per_mpa_a * max(y, 0.0)
-        v_min = load / (0.8 * s.stall_current_per_duty_a)
-        recent = self._vm[-s.n_spin:]
-        if min(recent) >= v_min and current_a >= 0.95 * vm * s.stall_current_per_duty_a:
-            return "current-stall"
-        return None
