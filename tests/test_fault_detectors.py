@@ -40,31 +40,51 @@ def test_sample_repeats_counts_equal_samples_at_the_sensors_own_rate() -> None:
 
 
 def test_repeat_probability_and_the_units_count_threshold() -> None:
-    """The stuck check's ``p1 = res / (2 sigma sqrt(pi))`` against the exact repeat
-    probability of the quantised Gaussian (scipy) and the sensor model's own samples;
-    ``n_stuck_samples`` is the least count with ``p1^(n-1)`` below the false-alarm
-    probability shared among a control period's ten samples."""
+    """The stuck checks' thresholds: the probability that ``n`` readings of one pressure
+    land in one quantisation step, ``sum_j P_j^n`` (the worst pressure within a step),
+    against scipy's normal CDF and, for two readings, the sensor model's own draws;
+    ``n_stuck`` and ``n_stuck_samples`` are the least ``n`` below the budget (1e-6 per
+    control sample; shared among the period's ten samples for the unit's count). The
+    approximation ``p1^(n-1)``, ``p1 = res/(2 sigma sqrt(pi))``, was used before: it
+    puts 8 equal samples at 3.5e-8 where they are 1.36e-7, above the count's budget."""
+    from ehb.faults.thresholds import equal_run_probability
+
     p = PlantParams()
     s = p.sensor
-    sigma, res, mu = s.pressure_noise_mpa, s.pressure_resolution_mpa, 5.0
-    j = np.arange(round((mu - 10 * sigma) / res), round((mu + 10 * sigma) / res) + 1)
-    bins = norm.cdf((j + 0.5) * res, mu, sigma) - norm.cdf((j - 0.5) * res, mu, sigma)
-    exact = float(np.sum(bins ** 2))
-    p1 = res / (2.0 * sigma * math.sqrt(math.pi))
-    assert p1 == pytest.approx(exact, rel=0.01)
+    sigma, res = s.pressure_noise_mpa, s.pressure_resolution_mpa
+
+    def exact(n: int) -> float:
+        worst = 0.0
+        for i in range(16):
+            mu = res * i / 16
+            j = np.arange(-40, 41)
+            bins = norm.cdf((j + 0.5) * res, mu, sigma) - norm.cdf((j - 0.5) * res, mu, sigma)
+            worst = max(worst, float(np.sum(bins ** n)))
+        return worst
+
+    for n in (2, 7, 8, 9):
+        assert equal_run_probability(n, sigma, res) == pytest.approx(exact(n), rel=1e-9)
+    assert equal_run_probability(8, sigma, res) == pytest.approx(1.36e-7, rel=0.01)
     sensor = PressureSensor(s, p.solver.plant_dt_s, np.random.default_rng(7))
     n = 200_000
-    y = sensor.measure(np.full(n, mu))
-    empirical = float(np.mean(y[1:] == y[:-1]))
-    assert abs(empirical - exact) < 5.0 * math.sqrt(exact * (1.0 - exact) / n)
+    y = sensor.measure(np.full(n, 5.0))
+    two = exact(2)
+    assert abs(float(np.mean(y[1:] == y[:-1])) - two) < 5.0 * math.sqrt(two * (1 - two) / n)
     from ehb.faults.matrix import monitor_models
 
     models, rms, rms_w = monitor_models(p)
     st = MonitorSettings.derive(p, models.motor_model, models.valve_model, rms, rms_w)
     per_sample = STUCK_FALSE_ALARM / (s.pressure_rate_hz * models.motor_model.ts_s)
-    k = st.n_stuck_samples
-    assert p1 ** (k - 1) < per_sample <= p1 ** (k - 2)
-    assert k == 8 and st.n_stuck == 7      # 8 samples (8 ms) against 7 periods (60 ms)
+    k, m = st.n_stuck_samples, st.n_stuck
+    assert exact(k) < per_sample <= exact(k - 1)
+    assert exact(m) < STUCK_FALSE_ALARM <= exact(m - 1)
+    assert (k, m) == (9, 8)         # 9 samples (9 ms) at the unit, 8 periods (70 ms)
+    # a sensor whose noise is below its step: the run that clears the budget is long
+    # (the former cap of p1 at 0.5 gave 25 samples, a false alarm in 3 % of periods)
+    low = p.replace(sensor={"pressure_noise_mpa": 0.002})
+    st_low = MonitorSettings.derive(low, models.motor_model, models.valve_model, rms, rms_w)
+    assert st_low.n_stuck_samples == 0 or (
+        equal_run_probability(st_low.n_stuck_samples, 0.002, res) < per_sample)
 
 
 def test_a_dropout_in_the_slow_release_is_found_by_the_units_count_within_a_period(
@@ -133,6 +153,12 @@ def test_valve_drive_feedback_is_the_carriers_on_time(duty: float) -> None:
     on = [plant.step(0.0, duty).valve_drive for _ in range(40)]
     assert sum(on[20:40]) == pytest.approx(duty * 20, abs=1e-9)
     assert sum(on[0:20]) == pytest.approx(duty * 20, abs=1e-9)
+    # off at once: a zero command in the middle of a carrier period, where the coil of
+    # a high duty is still on (tick 41 of a 0.97 duty is; the latched duty would keep it)
+    plant.reset(5.0)
+    for _ in range(41):
+        plant.step(0.0, 0.97)
+    assert plant.step(0.0, 0.97).valve_drive == 1.0
     assert plant.step(0.0, 0.0).valve_drive == 0.0
 
 
@@ -195,3 +221,82 @@ def test_a_drifting_sensor_is_found_where_the_motor_is_off_and_the_reading_climb
     assert row["below_fallback_mpa"] < BELOW_FALLBACK_TOL_MPA
     # later than 30 ms: the case says why
     assert row["detection_time_s"] > 0.03 and "six standard deviations" in row["late_reason"]
+
+
+def test_valve_drive_check_counts_only_what_a_healthy_driver_never_does() -> None:
+    """``ValveDriveCheck`` on hand-made ticks (carrier 20 ticks): a duty that waits up to
+    20 ticks for the carrier's next start is healthy, 21 dark ticks commanded on are not;
+    the coil on in a tick commanded off is not; feedback that is not finite breaks a
+    dark run and leaves the check unknown until feedback comes."""
+    from ehb.rcp.unit_checks import ValveDriveCheck
+
+    c = ValveDriveCheck(20)
+    assert math.isnan(c.value) and not c.known
+    for _ in range(20):
+        c.update(0.3, 0.0)                 # commanded on, the duty not latched yet
+    c.update(0.3, 1.0)                     # the carrier starts: on
+    c.update(0.0, 0.0)                     # commanded off, off
+    assert c.count == 0 and c.value == 0.0
+    for _ in range(21):
+        c.update(0.3, 0.0)
+    assert c.count == 1                    # the 21st dark tick
+    c.update(0.0, 0.4)
+    assert c.count == 2                    # on while commanded off
+    c.reset()
+    for _ in range(15):
+        c.update(0.3, 0.0)
+    c.update(0.3, math.nan)                # no feedback this tick: the dark run restarts
+    for _ in range(15):
+        c.update(0.3, 0.0)
+    assert c.count == 0
+
+
+def test_a_healthy_sensor_at_rest_builds_no_repeat_count() -> None:
+    """At 0 MPa about half the readings clip to 0 and repeat; the unit counts only above
+    its floor (3 sigma), so 600 s of a healthy sensor at rest (600,000 samples) never
+    build a count near the stuck check's, wherever the reading it is read with comes
+    from (on the real-time bench the count and the reading cross the bus in frames up
+    to a period apart)."""
+    from ehb.rcp.unit_checks import SampleRepeats
+
+    p = PlantParams()
+    sensor = PressureSensor(p.sensor, p.solver.plant_dt_s, np.random.default_rng(11))
+    y = sensor.measure(np.zeros(600_000))
+    assert np.mean(y == 0.0) > 0.4
+    c = SampleRepeats.of(p, p.solver.plant_dt_s)
+    assert max(c.update(float(v)) for v in y) <= 2
+    raw = SampleRepeats()                  # no floor: the zeros would count
+    assert max(raw.update(float(v)) for v in y[:20_000]) >= 8
+
+
+def test_the_units_checks_stay_off_where_it_does_not_know_the_hardware() -> None:
+    """A user's plant (a float reading, its own 200 Hz sample-and-hold) and the library
+    plant at a 0.5 ms tick behind the bench's unit, the unit's parameters left at their
+    default: the unit counts repeats only for a sensor it knows, and sizes its valve check
+    from its own tick; nothing fires (before: a false stuck at 0.88 s, and a false
+    valve-drive at 4.56 s of ``track``)."""
+    import math as _m
+
+    from ehb.plant import SensedPlant
+    from ehb.rcp.run import run_lockstep
+
+    class UserPlant:                       # returns a float, as the contract allows
+        def __init__(self, inner: SensedPlant) -> None:
+            self.inner, self.dt_s = inner, inner.dt_s     # (its insides are its own)
+
+        def reset(self, pressure_mpa: float = 0.0) -> None:
+            self.inner.reset(pressure_mpa)
+
+        def step(self, motor_pwm: float, valve_pwm: float) -> float:
+            return float(self.inner.step(motor_pwm, valve_pwm).pressure_mpa)
+
+    slow = PlantParams().replace(sensor={"pressure_rate_hz": 200.0})
+    sup = supervised(None, PlantParams())
+    bench = run_lockstep(make_maneuver("step", 1.5), sup, PlantParams(),
+                         plant=UserPlant(SensedPlant(slow, 0)))
+    assert sup.detection is None and _m.isnan(sup.repeats_source())
+    assert bench.unit.safe_state_entries == 0
+    fast = PlantParams().replace(solver={"plant_dt_s": 5e-4})
+    sup = supervised(None, PlantParams())
+    run_lockstep(make_maneuver("track", 6.0), sup, PlantParams(), plant=SensedPlant(fast, 0))
+    assert sup.detection is None and sup.drive_source() == 0.0

@@ -12,23 +12,24 @@ control sample at or after the tick at which the fault became observable
 ``controller-loss``, the unit watchdog's) detection. ``detection_time_s`` is
 ``t_detect_s - t_observable_s``, or 0 where the detection came first (a frozen
 reading found by the unit's count of repeated samples before it moved 3 sigma
-off the healthy unit's); ``safe_time_s`` from detection to the first
-tick with motor and valve 6 both off; ``fallback_time_s`` from detection to
-the fallback. ``max_pressure_error_mpa`` is the largest difference of the wheel
-pressure from the same run without the fault, from the injection until the
-fallback (or the end): what the fault did before the fallback took over;
-``fallback_pressure_mpa`` the wheel pressure at the end of the run, in
-fallback, under the driver's pedal force. ``below_fallback_mpa`` is the
-largest shortfall of the wheel pressure, from the injection on, below what the
-driver is owed: the hydraulic fallback's pressure for the driver's force at
-that time (``fallback.fallback_pressure_mpa``: the master cylinder behind the
-lines' lag), or the fault-free by-wire run's where that is lower (during a
-fast apply the pump's dead time keeps the by-wire pressure below the master
-cylinder's for a moment, with or without a fault). ``below_fallback_s`` is how
-long it is short by more than ``BELOW_FALLBACK_TOL_MPA``. The target: no fault
-leaves the driver with less than the fallback. ``late_reason`` says, for an
-observable case found later than ``DETECT_WITHIN_S`` (or not at all), why
-(``LATE``, by kind).
+off the healthy unit's); a detection before the fault itself keeps its negative
+time and is listed in the targets' ``detected_before_fault``; ``safe_time_s``
+from detection to the first tick with motor and valve 6 both off;
+``fallback_time_s`` from detection to the fallback. ``max_pressure_error_mpa``
+is the largest difference of the wheel pressure from the same run without the
+fault, from the injection until the fallback (or the end): what the fault did
+before the fallback took over; ``fallback_pressure_mpa`` the wheel pressure at
+the end of the run, in fallback, under the driver's pedal force.
+``below_fallback_mpa`` is the largest shortfall of the wheel pressure, from the
+injection on, below what the driver is owed: the hydraulic fallback's pressure
+for the driver's force at that time (``fallback.fallback_pressure_mpa``: the
+master cylinder behind the lines' lag), or the fault-free by-wire run's where
+that is lower (during a fast apply the pump's dead time keeps the by-wire
+pressure below the master cylinder's for a moment, with or without a fault).
+``below_fallback_s`` is how long it is short by more than
+``BELOW_FALLBACK_TOL_MPA``. The target: no fault leaves the driver with less
+than the fallback. ``late_reason`` says, for an observable case found later
+than ``DETECT_WITHIN_S`` (or not at all), why (``LATE``, by kind).
 """
 
 from __future__ import annotations
@@ -170,8 +171,7 @@ def run_case(fault: Fault | None, maneuver: Maneuver, params: PlantParams | None
                         fallback_after_s=sup.settings.fallback_after_s)
     sup.attach_unit(current_source=lambda: plant.last_reading.motor_current_a,
                     supply_source=lambda: plant.last_reading.supply_v,
-                    repeats_source=lambda: plant.repeats.count,
-                    drive_source=lambda: plant.valve_check.count,
+                    repeats_source=plant.repeats_count, drive_source=plant.valve_faults,
                     on_safe=plant.request_safe, on_fallback=plant.request_fallback)
     result = simulate(maneuver, sup, p, seed=seed, plant=plant)
     dt, ctrl = plant.dt_s, plant.n_ctrl
@@ -225,10 +225,12 @@ def case_row(run: CaseRun, nominal: SimResult) -> dict[str, Any]:
         "fault": f.spec, "kind": f.kind, "maneuver": r.maneuver,
         "detected": t_det is not None, "detector": run.detector,
         "t_fault_s": f.t_s, "t_observable_s": run.t_observable_s, "t_detect_s": t_det,
-        # 0 when found before the reading moved 3 sigma off the healthy unit's (the
-        # unit's count of repeated samples finds a frozen reading sooner)
+        # 0 when found after the fault but before the reading moved 3 sigma off the
+        # healthy unit's (the unit's count of repeated samples finds a frozen reading
+        # sooner); negative, as measured, when found before the fault (a false alarm)
         "detection_time_s": (None if t_det is None or run.t_observable_s is None
-                             else round(max(t_det - run.t_observable_s, 0.0), 6)),
+                             else round(t_det - run.t_observable_s if t_det < f.t_s - 1e-9
+                                        else max(t_det - run.t_observable_s, 0.0), 6)),
         "safe_time_s": (None if t_det is None or run.t_safe_s is None
                         else round(run.t_safe_s - t_det, 6)),
         "fallback_time_s": (None if t_det is None or run.t_fallback_s is None
@@ -295,9 +297,13 @@ def targets(cases: list[dict[str, Any]], false_alarms: int) -> dict[str, Any]:
                                   or c["safe_time_s"] > SAFE_WITHIN_S + 1e-9)]
     short = [c["fault"] + " " + c["maneuver"] for c in cases
              if c.get("below_fallback_mpa", 0.0) > BELOW_FALLBACK_TOL_MPA]
+    early = [c["fault"] + " " + c["maneuver"] for c in cases
+             if c["t_detect_s"] is not None and c["t_detect_s"] < c["t_fault_s"] - 1e-9]
     return {"detect_within_s": DETECT_WITHIN_S, "safe_within_s": SAFE_WITHIN_S,
             "observable_cases": len(detectable),
             "detected_in_time": len(detectable) - len(late), "late_or_missed": late,
             "not_safe_in_time": slow, "false_alarms": false_alarms,
             "below_fallback": short, "below_fallback_tol_mpa": BELOW_FALLBACK_TOL_MPA,
-            "all_met": not late and not slow and false_alarms == 0 and not short}
+            "detected_before_fault": early,
+            "all_met": (not late and not slow and false_alarms == 0 and not short
+                        and not early)}

@@ -41,15 +41,16 @@ the parameters and the identification, never tuned on the faults):
 * **rate**: ``|y(k) - y(k-1)|`` above the fastest change the hydraulics allow
   in one period (pump at the motor's no-load speed into the compliances;
   valve 6 fully open, eq 39) plus ``6 sqrt(2) sigma`` of sensor noise;
-* **stuck**: ``n_stuck`` equal readings in a row above ``3 sigma`` (a noisy
-  reading repeats with probability ``p1 ~ res/(2 sigma sqrt(pi))``; ``n_stuck``
-  is the least count with ``p1^(n-1) < 1e-6``); and, where the unit reports it,
-  the unit's own count of equal samples at the sensor's rate
-  (``ehb.rcp.unit_checks.SampleRepeats``, ten samples per period here) reaching
-  ``n_stuck_samples``, the least count with
-  ``p1^(n-1)`` below ``1e-6`` shared among a period's samples (8 samples, 8 ms,
-  on the default sensor): a frozen or lost sensor is found before the next
-  control period;
+* **stuck**: ``n_stuck`` equal readings in a row above ``3 sigma``, ``n_stuck``
+  the least number that ``n`` readings of a healthy sensor land in one
+  quantisation step with a probability below ``1e-6`` (``sum_j P_j^n``, the
+  noise's mass ``P_j`` in step ``j``: 8 readings, 70 ms, on the default
+  sensor); and, where the unit reports it, the unit's own count of samples in
+  a row above ``3 sigma`` that repeat the one before, at the sensor's rate
+  (``ehb.rcp.unit_checks.SampleRepeats``, ten samples per period here),
+  reaching ``n_stuck_samples - 1``, sized so with the budget shared among a
+  period's samples (9 equal samples, 9 ms): a frozen or lost sensor is found
+  at the first or second control sample after it freezes;
 * **residual** (eq 17): ``r = y(k) - yhat(k)``, the one-step prediction of the
   pressurising model from the measured past and the applied, linearised motor
   inputs, while valve 6 has been closed for ``valve_quiet + na`` periods (its
@@ -73,7 +74,7 @@ the parameters and the identification, never tuned on the faults):
   before by more than ``6 sigma sqrt(2/W)`` (the pump cannot lower the
   pressure), nor, with the motor off too, rise above it;
 * **rise**: the motor commanded off for ``RISE_WINDOW`` (30) periods after its
-  delayed flow and run-down have gone, yet the least-squares slope of those
+  delayed flow and ``n_spin`` periods of run-down, yet the least-squares slope of those
   readings above six standard deviations of a slope of 30 noisy readings
   (0.25 MPa/s on the default sensor): neither the leak nor valve 6 can raise
   the pressure, so a climbing reading is a drifting sensor;
@@ -391,8 +392,9 @@ class Supervisor:
         """With the motor off, the pressure cannot rise, whatever valve 6 does.
 
         The motor commanded off for ``RISE_WINDOW`` periods, after its delayed
-        flow (eq 17's delay and input terms) and its run-down (``n_spin``) have
-        gone: the least-squares slope of the last ``RISE_WINDOW`` readings may not
+        flow (eq 17's delay and input terms) and ``n_spin`` periods more for the
+        rotor's run-down (its half-speed time; the pump's outlet check valve closes
+        as it slows): the least-squares slope of the last ``RISE_WINDOW`` readings may not
         exceed ``6 sigma / sqrt(n (n^2 - 1) / 12)`` per period (six standard
         deviations of the slope of ``n`` readings with noise ``sigma``). The leak
         and valve 6 only lower the pressure; a reading that climbs is the sensor's.

@@ -17,11 +17,12 @@ The wrapper also plays the unit's own part:
 * the hydraulic fallback (:mod:`ehb.faults.fallback`), entered on
   :meth:`request_fallback` (the controller side's supervisor) or by the
   watchdog: the wheel pressure then follows the driver's pedal force;
-* its sensor monitoring: ``repeats`` (``ehb.rcp.unit_checks.SampleRepeats``)
-  counts the pressure samples in a row that repeat the one before, as the unit
-  sees every sample (what the supervisor's stuck check reads), and
-  ``valve_check`` (``ValveDriveCheck``) counts the ticks at which valve 6's
-  driver did not do what the unit commanded (what its drive check reads).
+* its own checks, around the library plant (``ehb.rcp.unit_checks``: the unit
+  must know the sensor and the valve carrier): ``repeats_count`` is its count
+  of pressure samples in a row that repeat the one before, as the unit sees
+  every sample (what the supervisor's stuck check reads), and ``valve_faults``
+  the count of ticks at which valve 6's driver did not do what the unit
+  commanded (what its drive check reads); ``nan`` around any other plant.
 
 With a ``twin`` (the same plant, healthy, stepped with the same commands; same
 sensor seed) it records when the fault becomes observable: the first tick at
@@ -49,7 +50,7 @@ from ehb.faults.fallback import MasterCylinder
 from ehb.faults.spec import KINDS, Fault
 from ehb.params import PlantParams
 from ehb.plant import PlantLike, PlantReading, SensedPlant, as_reading
-from ehb.rcp.unit_checks import SampleRepeats, ValveDriveCheck
+from ehb.rcp.unit_checks import SampleRepeats, ValveDriveCheck, known_params
 
 #: how long a ``sensor-noise`` burst lasts (s)
 NOISE_BURST_S = 0.1
@@ -116,11 +117,15 @@ class FaultyPlant:
         self.params: PlantParams = (plant.params if isinstance(plant, SensedPlant)
                                     else PlantParams())
         self._healthy = self.params
-        #: the unit's count of repeated pressure samples (its sensor monitoring)
-        self.repeats = SampleRepeats(max(1, round(1.0 / (self.params.sensor.pressure_rate_hz
-                                                         * self.dt_s))))
-        #: ... and its check of valve 6's driver against its commands
-        self.valve_check = ValveDriveCheck.of(self.params)
+        # the unit's own checks, where it knows the sensor and the valve carrier (the
+        # library plant): its count of repeated pressure samples and its check of valve
+        # 6's driver against its commands (``ehb.rcp.unit_checks``)
+        known = known_params(plant)
+        #: what the unit knows of the hardware it watches (``known_params``): the
+        #: library plant's parameters, or None around any other plant
+        self.unit_params: PlantParams | None = known
+        self.repeats = None if known is None else SampleRepeats.of(known, self.dt_s)
+        self.valve_check = None if known is None else ValveDriveCheck.of(known, self.dt_s)
         self.reset()
 
     # -- contract -----------------------------------------------------------
@@ -132,8 +137,10 @@ class FaultyPlant:
         if self.twin is not None:
             self.twin.reset(pressure_mpa)
         self._rng = np.random.default_rng(self.seed)
-        self.repeats.reset()
-        self.valve_check.reset()
+        if self.repeats is not None:
+            self.repeats.reset()
+        if self.valve_check is not None:
+            self.valve_check.reset()
         self.k = 0
         self._physics: tuple[str, ...] = ()
         self._last_out = float(pressure_mpa)
@@ -178,8 +185,10 @@ class FaultyPlant:
             y_meas, y_true = self._fallback(t, y_meas, y_true)
             current, drive = 0.0, 0.0                  # every valve de-energised
         y_meas = self._reading(t, active, y_meas)
-        self.repeats.update(y_meas)
-        self.valve_check.update(self._unit_valve, drive)
+        if self.repeats is not None:
+            self.repeats.update(y_meas)
+        if self.valve_check is not None:
+            self.valve_check.update(self._unit_valve, drive)
         self.k += 1
         self._observe(t, motor_pwm, valve_pwm, y_meas, current, supply, drive)
         self._last_out = y_meas
@@ -318,6 +327,16 @@ class FaultyPlant:
                     and abs(drive - ref.valve_drive) > 0.05))
         if seen:
             self.observable_tick = self.k
+
+    def repeats_count(self) -> float:
+        """The unit's count of repeated pressure samples; ``nan`` where it cannot count
+        (a plant whose sensor it does not know)."""
+        return math.nan if self.repeats is None else float(self.repeats.count)
+
+    def valve_faults(self) -> float:
+        """The unit's count of ticks at which valve 6's driver contradicted its command;
+        ``nan`` where the plant gives no driver feedback or its carrier is not known."""
+        return math.nan if self.valve_check is None else self.valve_check.value
 
     def describe(self) -> str:
         """The injected faults, one line."""

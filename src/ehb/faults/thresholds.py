@@ -22,6 +22,38 @@ UNDERVOLTAGE_FRACTION = 0.8
 WINDOW = 3
 
 
+def equal_run_probability(n: int, noise_mpa: float, resolution_mpa: float,
+                          offset_steps: int = 16) -> float:
+    """The probability that ``n`` independent readings of one pressure all land in the
+    same quantisation step: ``sum_j P_j^n``, ``P_j`` the Gaussian noise's mass in step
+    ``j``; the largest over ``offset_steps`` positions of the pressure within a step."""
+    if noise_mpa <= 0.0:
+        return 1.0
+    if resolution_mpa <= 0.0:
+        return 0.0 if n > 1 else 1.0
+    span = math.ceil(10.0 * noise_mpa / resolution_mpa) + 1
+    worst = 0.0
+    for i in range(offset_steps):
+        mu = resolution_mpa * i / offset_steps
+        total = 0.0
+        for j in range(-span, span + 1):
+            lo = ((j - 0.5) * resolution_mpa - mu) / (noise_mpa * math.sqrt(2.0))
+            hi = ((j + 0.5) * resolution_mpa - mu) / (noise_mpa * math.sqrt(2.0))
+            total += (0.5 * (math.erf(hi) - math.erf(lo))) ** n
+        worst = max(worst, total)
+    return worst
+
+
+def least_equal_run(noise_mpa: float, resolution_mpa: float, budget: float,
+                    n_max: int = 200) -> int:
+    """The least ``n`` with ``equal_run_probability(n) < budget``; 0 if none up to
+    ``n_max`` (a sensor that hardly moves between steps: no stuck check)."""
+    for n in range(2, n_max + 1):
+        if equal_run_probability(n, noise_mpa, resolution_mpa) < budget:
+            return n
+    return 0
+
+
 @dataclass(frozen=True)
 class MotorData:
     """The motor and pump data the current model steps (docs/model.md §2-3)."""
@@ -101,10 +133,10 @@ class MonitorSettings:
     n_spin: int
     undervoltage_v: float = 0.0
     motor: MotorData | None = None
+    fallback_after_s: float = 0.1
     #: equal samples in a row, at the sensor's own rate, that make the unit's count a
     #: stuck sensor (0: off); sized for ``STUCK_FALSE_ALARM`` per control period
     n_stuck_samples: int = 0
-    fallback_after_s: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("full_scale_mpa", "rise_mpa_s", "residual_mpa"):
@@ -115,7 +147,8 @@ class MonitorSettings:
             raise ValueError(f"monitor fallback_after_s must be >= 0 s, got "
                              f"{self.fallback_after_s!r}")
         if self.n_stuck < 0 or self.n_stuck_samples < 0 or self.valve_quiet < 1:
-            raise ValueError("monitor n_stuck must be >= 0 (0: off) and valve_quiet >= 1")
+            raise ValueError("monitor n_stuck and n_stuck_samples must be >= 0 (0: off) and "
+                             "valve_quiet >= 1")
 
     @classmethod
     def derive(cls, params: PlantParams, motor_model: ARXModel, valve_model: ARXModel,
@@ -131,16 +164,15 @@ class MonitorSettings:
         # fastest fall: d ln y/dt = -(Cv av / C) y^(theta - 1), valve fully open (eq 39)
         kv = params.valve.discharge_coeff * params.valve.orifice_area_m2
         sigma = math.hypot(s.pressure_noise_mpa, s.pressure_resolution_mpa / math.sqrt(12.0))
-        n_stuck = n_stuck_samples = 0
-        if s.pressure_noise_mpa > 0:
-            p1 = min(s.pressure_resolution_mpa / (2.0 * s.pressure_noise_mpa * math.sqrt(math.pi)),
-                     0.5)
-            n_stuck = 1 + math.ceil(math.log(STUCK_FALSE_ALARM) / math.log(p1))
-            # the unit's count: one chance per sample, so the control period's
-            # false-alarm probability is shared among its samples
-            per_period = max(1.0, s.pressure_rate_hz * motor_model.ts_s)
-            n_stuck_samples = 1 + math.ceil(math.log(STUCK_FALSE_ALARM / per_period)
-                                            / math.log(p1))
+        # the stuck checks: the least number of equal readings in a row that a healthy
+        # sensor gives with a probability below the budget (0: none does, the check is
+        # off); the unit's count has one chance per sample, so the control period's
+        # budget is shared among its samples
+        per_period = max(1.0, s.pressure_rate_hz * motor_model.ts_s)
+        n_stuck = least_equal_run(s.pressure_noise_mpa, s.pressure_resolution_mpa,
+                                  STUCK_FALSE_ALARM)
+        n_stuck_samples = least_equal_run(s.pressure_noise_mpa, s.pressure_resolution_mpa,
+                                          STUCK_FALSE_ALARM / per_period)
         # mechanical time constant Jm / (kf + Cemf^2/Rm)     (eq 1, docs/model.md §2)
         tau_m = m.inertia_kgm2 / (m.viscous_friction_nms + m.emf_constant_vs ** 2
                                   / m.resistance_ohm)

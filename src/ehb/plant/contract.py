@@ -71,8 +71,10 @@ class PlantReading(NamedTuple):
     ``pressure_true_mpa`` (MPa), ``motor_current_a`` (A, tick mean),
     ``supply_v`` (the actuators' supply voltage, V) and ``valve_drive`` (the share
     of the tick, 0 to 1, for which valve 6's driver switched its coil on: the
-    output stage's feedback, not the command) are ``nan`` when the plant does
-    not know them.
+    output stage's feedback for this tick's command, not the command) are
+    ``nan`` when the plant does not know them. The unit checks ``valve_drive``
+    against its commands only on the library's plant, whose valve carrier it
+    knows (``ehb.rcp.unit_checks``).
     """
 
     pressure_mpa: float

@@ -70,12 +70,12 @@ from ehb.rcp.node_base import (  # noqa: F401 - public here too
 )
 from ehb.rcp.protocol import (
     CTRL_ID,
-    MAX_REPEATS,
     MODE_FALLBACK,
     MODE_NORMAL,
     MODE_SAFE,
     NO_CURRENT_A,
     NO_READING_MPA,
+    NO_REPEATS,
     NO_SUPPLY_V,
     NO_VALVE_CHECK,
     OK,
@@ -87,7 +87,7 @@ from ehb.rcp.protocol import (
     decode,
 )
 from ehb.rcp.safety import UnitSafety
-from ehb.rcp.unit_checks import SampleRepeats, ValveDriveCheck
+from ehb.rcp.unit_checks import SampleRepeats, ValveDriveCheck, known_params
 from ehb.sim.maneuvers import Maneuver
 from ehb.ticks import whole_multiple
 
@@ -114,8 +114,11 @@ class UnitNode(_Node):
                                             "command timeout vs unit tick")
         self.fallback_ticks = round(fallback_s / self.dt_s)
         self.supply_every = max(1, round(control_period_s / self.dt_s))
-        self._repeats = SampleRepeats(max(1, round(1.0 / (self.params.sensor.pressure_rate_hz
-                                                          * self.dt_s))))
+        # the unit's own checks, where it knows its sensor and valve carrier (the
+        # library plant, also inside a FaultyPlant): ``ehb.rcp.unit_checks``
+        known = known_params(self.plant)
+        self._repeats = None if known is None else SampleRepeats.of(known, self.dt_s)
+        self._valve_check = None if known is None else ValveDriveCheck.of(known, self.dt_s)
         self.lost_from_tick = (None if commands_lost_from_s is None
                                else math.ceil(round(commands_lost_from_s / self.dt_s, 9)))
         self.pedal = pedal
@@ -136,9 +139,9 @@ class UnitNode(_Node):
         self._supply_tx = E2EProtector("UnitSupply")
         self._checker = E2EChecker(CTRL_ID)
         self._reading = PlantReading(self.p0, self.p0, 0.0, self._supply0)
-        self._repeats.reset()
-        self._valve_check = ValveDriveCheck.of(self.params)
-        self._drive_known = False
+        for check in (self._repeats, self._valve_check):
+            if check is not None:
+                check.reset()
         self._um = self._uv = 0.0
         self._angle = 0.0
         self.report = NodeReport()
@@ -189,11 +192,12 @@ class UnitNode(_Node):
         rep.frames_sent += 1
         if k % self.supply_every == 0:
             supply = r.supply_v if math.isfinite(r.supply_v) else NO_SUPPLY_V
-            checked = (min(self._valve_check.count, NO_VALVE_CHECK - 1) if self._drive_known
-                       else NO_VALVE_CHECK)
+            repeats = (NO_REPEATS if self._repeats is None
+                       else min(self._repeats.count, NO_REPEATS - 1))
+            checked = (NO_VALVE_CHECK if self._valve_check is None or not self._valve_check.known
+                       else min(self._valve_check.count, NO_VALVE_CHECK - 1))
             self.bus.send(self._supply_tx.frame(
-                SupplyVoltage=supply, PressureRepeats=min(self._repeats.count, MAX_REPEATS),
-                ValveDriveFaults=checked))
+                SupplyVoltage=supply, PressureRepeats=repeats, ValveDriveFaults=checked))
             rep.frames_sent += 1
         row = (r.pressure_true_mpa, r.pressure_mpa, am, av, r.motor_current_a, float(status),
                self._angle, r.supply_v)
@@ -203,10 +207,10 @@ class UnitNode(_Node):
             self.log.add(t, *row)
         # 3. the plant, one tick; the unit sees every sample of its sensor
         self._reading = as_reading(self.plant.step(am, av))
-        self._repeats.update(self._reading.pressure_mpa)
-        drive = self._reading.valve_drive
-        self._drive_known = math.isfinite(drive)
-        self._valve_check.update(av, drive)
+        if self._repeats is not None:
+            self._repeats.update(self._reading.pressure_mpa)
+        if self._valve_check is not None:
+            self._valve_check.update(av, self._reading.valve_drive)
 
 
 class ControllerNode(_Node):
@@ -287,7 +291,8 @@ class ControllerNode(_Node):
                     sup = decode(SUPPLY_ID, data)
                     v = float(sup["SupplyVoltage"])
                     self.supply_v = math.nan if v >= NO_SUPPLY_V else v
-                    self.repeats = float(sup["PressureRepeats"])
+                    n = int(sup["PressureRepeats"])
+                    self.repeats = math.nan if n >= NO_REPEATS else float(n)
                     n = int(sup["ValveDriveFaults"])
                     self.valve_faults = math.nan if n >= NO_VALVE_CHECK else float(n)
                 else:

@@ -39,8 +39,9 @@ NO_READING_MPA = 65.535
 NO_CURRENT_A = 327.67
 #: ``UnitSupply.SupplyVoltage``'s top raw value: the unit reports no supply voltage
 NO_SUPPLY_V = 655.35
-#: ``UnitSupply.PressureRepeats``' top value (the count saturates there)
-MAX_REPEATS = 255
+#: ``UnitSupply.PressureRepeats``: the top raw value says the unit cannot count (it does
+#: not know the plant's sensor); the count saturates one below
+NO_REPEATS = 255
 #: ``UnitSupply.ValveDriveFaults``: the top raw value says the unit has no driver
 #: feedback; the count saturates one below
 NO_VALVE_CHECK = 255

@@ -6,13 +6,43 @@ checks run at the unit (the bench's ``ehb.rcp.nodes.UnitNode``, and
 ``ehb.faults.FaultyPlant``, which plays the unit in simulation); their counts
 go to the controller side's supervisor (``ehb.faults.Supervisor``), on the
 bench in the ``UnitSupply`` frame.
+
+Both need to know the hardware they watch: the sensor's sample rate and noise,
+the valve carrier's period, in unit ticks. The unit knows them for the
+library's plant (``ehb.plant.SensedPlant``, or a wrapper that declares them as
+``unit_params``, as ``FaultyPlant`` does around it): ``known_params`` finds its
+parameter set. For any other plant they are not known, and the unit reports neither (the
+checks then stay off): a plant's sample-and-hold and its valve driver are its
+own business (``ehb.plant.contract``).
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from ehb.params import PlantParams
+from ehb.plant.contract import SensedPlant
+
+#: a repeat count above the floor: this many sensor noise sigmas (clipped readings at
+#: 0 repeat on a healthy sensor, a reading above it does so with probability p1)
+FLOOR_SIGMAS = 3.0
+
+
+def known_params(plant: Any) -> PlantParams | None:
+    """The parameters of the hardware the unit watches: a ``SensedPlant``'s, or what a
+    wrapper declares as its ``unit_params`` (``ehb.faults.FaultyPlant`` around the
+    library plant); None for any other plant."""
+    if isinstance(plant, SensedPlant):
+        return plant.params
+    declared = getattr(plant, "unit_params", None)
+    return declared if isinstance(declared, PlantParams) else None
+
+
+def sensor_sigma_mpa(params: PlantParams) -> float:
+    """The pressure reading's noise: Gaussian noise and the quantisation's ``res/sqrt(12)``."""
+    s = params.sensor
+    return math.hypot(s.pressure_noise_mpa, s.pressure_resolution_mpa / math.sqrt(12.0))
 
 
 class SampleRepeats:
@@ -20,16 +50,20 @@ class SampleRepeats:
 
     The unit sees every sample of its sensor (1 kHz here), the controller one per
     control period. A frozen or lost sensor repeats its last value; a healthy noisy
-    one repeats a sample with probability ``p1`` (``MonitorSettings.derive``), so the
-    count ``n`` has probability ``p1^n``. ``update`` takes the reading of each unit
-    tick; ticks between the sensor's own samples (a sensor slower than the tick
-    holds its value) are not counted. A reading that is not finite resets the count.
+    one lands ``n + 1`` samples in a row in one quantisation step with a small
+    probability (``MonitorSettings.derive`` sizes the supervisor's threshold on
+    it). ``update`` takes the reading of each unit tick; ticks between the sensor's
+    own samples (a sensor slower than the tick holds its value) are not counted.
+    A reading at or below ``floor`` (where a healthy sensor clips at 0 and repeats)
+    or not finite resets the count, so the count means the same at the unit and
+    wherever it is read, whatever reading goes with it there.
     """
 
-    def __init__(self, ticks_per_sample: int = 1) -> None:
+    def __init__(self, ticks_per_sample: int = 1, floor: float = -math.inf) -> None:
         if ticks_per_sample < 1:
             raise ValueError(f"ticks_per_sample must be >= 1, got {ticks_per_sample!r}")
         self.every = int(ticks_per_sample)
+        self.floor = float(floor)
         self.reset()
 
     def reset(self) -> None:
@@ -41,13 +75,20 @@ class SampleRepeats:
     def update(self, reading: float) -> int:
         """One unit tick's reading; the count after it."""
         if self._k % self.every == 0:
-            if math.isfinite(reading) and reading == self._last:
+            if math.isfinite(reading) and reading > self.floor and reading == self._last:
                 self.count += 1
             else:
                 self.count = 0
             self._last = reading
         self._k += 1
         return self.count
+
+    @classmethod
+    def of(cls, params: PlantParams, tick_s: float) -> SampleRepeats:
+        """For the sensor of ``params`` on a unit ticking every ``tick_s``; the floor at
+        ``FLOOR_SIGMAS`` of its noise."""
+        every = max(1, round(1.0 / (params.sensor.pressure_rate_hz * tick_s)))
+        return cls(every, FLOOR_SIGMAS * sensor_sigma_mpa(params))
 
 
 class ValveDriveCheck:
@@ -61,6 +102,7 @@ class ValveDriveCheck:
     docs/model.md §7, and switches the coil on from there). Done at the unit, tick
     by tick, the check does not depend on when a command crossed the bus. ``count``
     is the number of such ticks since ``reset``; a healthy driver never makes one.
+    ``value`` is the count, or ``nan`` while no feedback has been seen.
     """
 
     def __init__(self, carrier_ticks: int) -> None:
@@ -72,6 +114,7 @@ class ValveDriveCheck:
     def reset(self) -> None:
         """No tick seen, no disagreement."""
         self.count = 0
+        self.known = False      # whether the driver's feedback has been seen
         self._dark = 0          # ticks commanded on in a row without the coil on
 
     def update(self, commanded: float, drive: float) -> int:
@@ -79,6 +122,7 @@ class ValveDriveCheck:
         if not math.isfinite(drive):
             self._dark = 0
             return self.count
+        self.known = True
         if commanded <= 0.0:
             self._dark = 0
             if drive > 0.0:
@@ -91,8 +135,13 @@ class ValveDriveCheck:
                 self.count += 1                     # never on through a carrier period
         return self.count
 
+    @property
+    def value(self) -> float:
+        """The count, or ``nan`` while the driver's feedback is unknown."""
+        return float(self.count) if self.known else math.nan
+
     @classmethod
-    def of(cls, params: PlantParams) -> ValveDriveCheck:
-        """For the unit's valve carrier (``valve.pwm_frequency_hz``) and tick."""
-        return cls(max(1, round(1.0 / (params.valve.pwm_frequency_hz
-                                       * params.solver.plant_dt_s))))
+    def of(cls, params: PlantParams, tick_s: float) -> ValveDriveCheck:
+        """For the valve carrier of ``params`` (``valve.pwm_frequency_hz``) on a unit
+        ticking every ``tick_s``."""
+        return cls(max(1, round(1.0 / (params.valve.pwm_frequency_hz * tick_s))))
