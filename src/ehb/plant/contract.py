@@ -60,9 +60,14 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from ehb.params import PlantParams
+from ehb.plant.layout import Output
 from ehb.plant.model import Plant
 from ehb.plant.sensors import PressureSensor
 from ehb.plant.trace import PlantTrace
+
+
+#: the trace columns ``SensedPlant.step`` reads, as plain indices (a tick's hot path)
+_IM, _PVAL = int(Output.IM), int(Output.PVAL)
 
 
 class PlantReading(NamedTuple):
@@ -157,9 +162,9 @@ class SensedPlant:
         self.plant.advance_into(motor_pwm, valve_pwm, 1, self._tick, 0)
         self.k += 1
         y = self.plant.pressure_mpa
-        current = float(self._tick.motor_current_a[0])
-        m = self.plant.params.motor
-        coil_w = m.supply_voltage_v * self.plant.params.valve.coil_current_a
-        drive = float(self._tick.valve_power_w[0]) / coil_w if coil_w > 0.0 else math.nan
-        return PlantReading(self.sensor.sample(y, self.k), y, current, m.supply_voltage_v,
-                            drive)
+        row = self._tick._raw[0]               # this tick's outputs (no column copies)
+        params = self.plant.params
+        supply = params.motor.supply_voltage_v
+        coil_w = supply * params.valve.coil_current_a
+        drive = float(row[_PVAL]) / coil_w if coil_w > 0.0 else math.nan
+        return PlantReading(self.sensor.sample(y, self.k), y, float(row[_IM]), supply, drive)
