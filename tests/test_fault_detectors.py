@@ -83,22 +83,27 @@ def test_repeat_probability_and_the_units_count_threshold() -> None:
     # (the former cap of p1 at 0.5 gave 25 samples, a false alarm in 3 % of periods)
     low = p.replace(sensor={"pressure_noise_mpa": 0.002})
     st_low = MonitorSettings.derive(low, models.motor_model, models.valve_model, rms, rms_w)
-    assert st_low.n_stuck_samples == 0 or (
-        equal_run_probability(st_low.n_stuck_samples, 0.002, res) < per_sample)
+    k_low = st_low.n_stuck_samples
+    assert k_low > 25
+    assert equal_run_probability(k_low, 0.002, res) < per_sample
+    assert equal_run_probability(k_low - 1, 0.002, res) >= per_sample
 
 
 def test_a_dropout_in_the_slow_release_is_found_by_the_units_count_within_a_period(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """The sensor gives no new sample from 1.5 s for 50 ms while the pressure falls
-    slowly: the unit's count reaches 8 samples by unit tick 1507, so the control sample
-    of 1.51 s finds it. Without the count, the stuck check on the control samples needs
-    7 of them (60 ms, longer than the dropout) and nothing else fires."""
+    slowly: the unit's count reaches 8 repeats (9 equal samples) by unit tick 1508, so
+    the control sample of 1.51 s finds it. Where the unit does not report the count,
+    the stuck check on the control samples needs 8 of them (70 ms, longer than the
+    dropout) and nothing else fires."""
+    from ehb.faults import FaultyPlant
+
     m = make_maneuver("pedal-slow-release", 1.7)
     run = run_case(Fault("sensor-dropout", 1.5), m)
     assert run.detector == "stuck"
     assert run.t_detect_s == pytest.approx(1.51)
     assert run.t_safe_s == pytest.approx(1.51)
-    monkeypatch.setattr(SampleRepeats, "update", lambda self, reading: 0)
+    monkeypatch.setattr(FaultyPlant, "repeats_count", lambda self: math.nan)
     assert run_case(Fault("sensor-dropout", 1.5), m).t_detect_s is None
 
 
@@ -243,6 +248,8 @@ def test_valve_drive_check_counts_only_what_a_healthy_driver_never_does() -> Non
     c.update(0.0, 0.4)
     assert c.count == 2                    # on while commanded off
     c.reset()
+    c.update(0.0, math.nan)
+    assert not c.known and math.isnan(c.value)         # no feedback seen yet
     for _ in range(15):
         c.update(0.3, 0.0)
     c.update(0.3, math.nan)                # no feedback this tick: the dark run restarts
@@ -269,12 +276,13 @@ def test_a_healthy_sensor_at_rest_builds_no_repeat_count() -> None:
     assert max(raw.update(float(v)) for v in y[:20_000]) >= 8
 
 
-def test_the_units_checks_stay_off_where_it_does_not_know_the_hardware() -> None:
-    """A user's plant (a float reading, its own 200 Hz sample-and-hold) and the library
-    plant at a 0.5 ms tick behind the bench's unit, the unit's parameters left at their
-    default: the unit counts repeats only for a sensor it knows, and sizes its valve check
-    from its own tick; nothing fires (before: a false stuck at 0.88 s, and a false
-    valve-drive at 4.56 s of ``track``)."""
+def test_the_units_checks_need_the_hardware_they_judge() -> None:
+    """A user's plant (a float reading, its own 200 Hz sample-and-hold) behind the bench's
+    unit: the unit does not know its sensor, so it reports no count (NaN) and nothing
+    fires (before: a false stuck at 0.88 s). The library plant at a 0.5 ms tick, the
+    unit's parameters left at their default: the unit sizes its valve check from its
+    own tick and the plant's carrier; the check runs (count 0) and nothing fires
+    (before: a false valve-drive at 4.56 s of ``track``)."""
     import math as _m
 
     from ehb.plant import SensedPlant
@@ -300,3 +308,20 @@ def test_the_units_checks_stay_off_where_it_does_not_know_the_hardware() -> None
     sup = supervised(None, PlantParams())
     run_lockstep(make_maneuver("track", 6.0), sup, PlantParams(), plant=SensedPlant(fast, 0))
     assert sup.detection is None and sup.drive_source() == 0.0
+
+
+def test_a_detection_before_the_fault_is_a_false_alarm_not_a_fast_one() -> None:
+    """A case whose detection comes before its fault keeps its negative detection time,
+    is not counted as detected in time, and the targets list it (a false alarm in a
+    fault run must not read as a fast detection)."""
+    from ehb.faults.matrix import CaseRun, case_row, targets
+
+    m = make_maneuver("step", 0.6)
+    nominal = run_case(None, m).result
+    run = run_case(Fault("sensor-nan", 0.405), m)
+    early = CaseRun(run.result, run.fault, run.t_observable_s, 0.2, "rate", 0.2, 0.3)
+    row = case_row(early, nominal)
+    assert row["detection_time_s"] == pytest.approx(0.2 - run.t_observable_s)
+    t = targets([row], 0)
+    assert t["detected_in_time"] == 0 and t["detected_before_fault"] and not t["all_met"]
+    assert targets([case_row(run, nominal)], 0)["detected_in_time"] == 1

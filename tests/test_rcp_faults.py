@@ -226,7 +226,7 @@ def test_a_plant_that_reports_no_current_gives_no_current_alarm() -> None:
 def test_a_sensor_dropout_is_found_from_the_units_count_in_its_supply_frame() -> None:
     # no new pressure sample from unit tick 1500 (1.5 s of the slow release): the unit
     # counts its samples that repeat the one before; the supply frame of tick 1510
-    # carries the count up to the reading of tick 1509 (10 >= 7 repeats, 8 samples), the
+    # carries the count up to the reading of tick 1509 (10 >= 8 repeats, 9 samples), the
     # controller's tick at 1510 finds it, and its safe-state command acts at tick 1511
     params = PlantParams()
     m = make_maneuver("pedal-slow-release", 1.7)

@@ -60,6 +60,9 @@ def table(out: dict[str, Any]) -> str:
     lines.append(f"observable cases detected within {t['detect_within_s'] * 1e3:g} ms: "
                  f"{t['detected_in_time']} of {t['observable_cases']}")
     lines.append(f"late or missed: {', '.join(t['late_or_missed']) or 'none'}")
+    if t.get("detected_before_fault"):
+        lines.append(f"detected before the fault (false alarms): "
+                     f"{', '.join(t['detected_before_fault'])}")
     reasons: dict[str, list[str]] = {}
     for c in out["cases"]:
         if c.get("late_reason"):

@@ -290,18 +290,20 @@ BELOW_FALLBACK_TOL_MPA = 0.1
 def targets(cases: list[dict[str, Any]], false_alarms: int) -> dict[str, Any]:
     """Which targets hold: every detectable case detected in time, safe in time, no false alarm."""
     detectable = [c for c in cases if c["t_observable_s"] is not None]
+    early = [c["fault"] + " " + c["maneuver"] for c in cases
+             if c["t_detect_s"] is not None and c["t_detect_s"] < c["t_fault_s"] - 1e-9]
     late = [c["fault"] + " " + c["maneuver"] for c in detectable
             if c["detection_time_s"] is None or c["detection_time_s"] > DETECT_WITHIN_S + 1e-9]
+    in_time = len(detectable) - len(late) - len([c for c in detectable if
+                                                 c["fault"] + " " + c["maneuver"] in early])
     slow = [c["fault"] + " " + c["maneuver"] for c in detectable
             if c["detected"] and (c["safe_time_s"] is None
                                   or c["safe_time_s"] > SAFE_WITHIN_S + 1e-9)]
     short = [c["fault"] + " " + c["maneuver"] for c in cases
              if c.get("below_fallback_mpa", 0.0) > BELOW_FALLBACK_TOL_MPA]
-    early = [c["fault"] + " " + c["maneuver"] for c in cases
-             if c["t_detect_s"] is not None and c["t_detect_s"] < c["t_fault_s"] - 1e-9]
     return {"detect_within_s": DETECT_WITHIN_S, "safe_within_s": SAFE_WITHIN_S,
             "observable_cases": len(detectable),
-            "detected_in_time": len(detectable) - len(late), "late_or_missed": late,
+            "detected_in_time": in_time, "late_or_missed": late,
             "not_safe_in_time": slow, "false_alarms": false_alarms,
             "below_fallback": short, "below_fallback_tol_mpa": BELOW_FALLBACK_TOL_MPA,
             "detected_before_fault": early,

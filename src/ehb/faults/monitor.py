@@ -41,16 +41,18 @@ the parameters and the identification, never tuned on the faults):
 * **rate**: ``|y(k) - y(k-1)|`` above the fastest change the hydraulics allow
   in one period (pump at the motor's no-load speed into the compliances;
   valve 6 fully open, eq 39) plus ``6 sqrt(2) sigma`` of sensor noise;
-* **stuck**: ``n_stuck`` equal readings in a row above ``3 sigma``, ``n_stuck``
-  the least number that ``n`` readings of a healthy sensor land in one
-  quantisation step with a probability below ``1e-6`` (``sum_j P_j^n``, the
-  noise's mass ``P_j`` in step ``j``: 8 readings, 70 ms, on the default
-  sensor); and, where the unit reports it, the unit's own count of samples in
-  a row above ``3 sigma`` that repeat the one before, at the sensor's rate
+* **stuck**: where the unit reports it, the unit's own count of samples in a
+  row above ``3 sigma`` that repeat the one before, at the sensor's rate
   (``ehb.rcp.unit_checks.SampleRepeats``, ten samples per period here),
-  reaching ``n_stuck_samples - 1``, sized so with the budget shared among a
-  period's samples (9 equal samples, 9 ms): a frozen or lost sensor is found
-  at the first or second control sample after it freezes;
+  reaching ``n_stuck_samples - 1``: ``n_stuck_samples`` is the least number
+  that ``n`` readings of a healthy sensor land in one quantisation step with a
+  probability below ``1e-6`` shared among a period's samples (``sum_j P_j^n``,
+  the noise's mass ``P_j`` in step ``j``: 9 samples, 9 ms, on the default
+  sensor), so a frozen or lost sensor is found at the first or second control
+  sample after it freezes. Where the unit does not report it: ``n_stuck``
+  equal control samples in a row above ``3 sigma``, sized the same way for
+  ``1e-6`` per sample on the coarser of the sensor's step and the bench bus's
+  (8 samples, 70 ms), times the samples a slower sensor holds;
 * **residual** (eq 17): ``r = y(k) - yhat(k)``, the one-step prediction of the
   pressurising model from the measured past and the applied, linearised motor
   inputs, while valve 6 has been closed for ``valve_quiet + na`` periods (its
@@ -290,12 +292,13 @@ class Supervisor:
         if y - y1 > rise + margin or y1 - y > fall + margin:
             return "rate"
         self._same = self._same + 1 if (y == y1 and 3.0 * s.noise_mpa < y) else 0
-        if s.n_stuck and self._same >= s.n_stuck - 1:
-            return "stuck"
-        if self.repeats_source is not None and s.n_stuck_samples and 3.0 * s.noise_mpa < y:
-            repeats = self.repeats_source()
-            if math.isfinite(repeats) and repeats >= s.n_stuck_samples - 1:
+        repeats = self.repeats_source() if self.repeats_source is not None else math.nan
+        if math.isfinite(repeats):
+            # the unit counts its raw samples at the sensor's rate: that count decides
+            if s.n_stuck_samples and 3.0 * s.noise_mpa < y and repeats >= s.n_stuck_samples - 1:
                 return "stuck"
+        elif s.n_stuck and self._same >= s.n_stuck - 1:
+            return "stuck"
         if abs(r) > s.residual_mpa:
             return "residual"
         last = self._r[-s.window:]

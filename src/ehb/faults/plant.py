@@ -114,13 +114,12 @@ class FaultyPlant:
         self.watchdog_ticks = int(watchdog_periods) * self.n_ctrl
         self.fallback_after_ticks = round(fallback_after_s / self.dt_s)
         self.seed = seed
-        self.params: PlantParams = (plant.params if isinstance(plant, SensedPlant)
-                                    else PlantParams())
+        known = known_params(plant)
+        self.params: PlantParams = known if known is not None else PlantParams()
         self._healthy = self.params
         # the unit's own checks, where it knows the sensor and the valve carrier (the
         # library plant): its count of repeated pressure samples and its check of valve
         # 6's driver against its commands (``ehb.rcp.unit_checks``)
-        known = known_params(plant)
         #: what the unit knows of the hardware it watches (``known_params``): the
         #: library plant's parameters, or None around any other plant
         self.unit_params: PlantParams | None = known

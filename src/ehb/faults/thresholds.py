@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import erf
 
 from ehb.lti import ARXModel
 from ehb.params import PlantParams
@@ -18,40 +19,59 @@ STUCK_FALSE_ALARM = 1e-6
 #: the supply detector: below this fraction of the supply the models were identified at
 #: (9.6 V on a 12 V unit), the motor no longer is the one eq 17 describes
 UNDERVOLTAGE_FRACTION = 0.8
+#: the step of a reading on the bench's bus (``UnitStatus.WheelPressure``, 0.001 MPa): the
+#: supervisor's own stuck check counts equal readings of at least that step
+READING_STEP_MPA = 0.001
 #: control periods in the window residual and the release check (the 30 ms target)
 WINDOW = 3
 
 
-def equal_run_probability(n: int, noise_mpa: float, resolution_mpa: float,
-                          offset_steps: int = 16) -> float:
-    """The probability that ``n`` independent readings of one pressure all land in the
-    same quantisation step: ``sum_j P_j^n``, ``P_j`` the Gaussian noise's mass in step
-    ``j``; the largest over ``offset_steps`` positions of the pressure within a step."""
+#: where the sensor's step is this small against its noise, the sum over steps is an
+#: integral: ``sum_j P_j^n = r^(n-1) / ((2 pi)^((n-1)/2) sqrt(n))``, ``r = res/sigma``
+#: (its relative error is about ``n r^2 / 24``)
+FINE_STEP = 0.02
+
+
+def equal_run_probabilities(noise_mpa: float, resolution_mpa: float, n_max: int = 200,
+                            offset_steps: int = 16) -> np.ndarray:
+    """``p[n]``, n = 0..n_max: the probability that ``n`` independent readings of one
+    pressure all land in the same quantisation step, ``sum_j P_j^n`` (``P_j`` the
+    Gaussian noise's mass in step ``j``), the largest over ``offset_steps`` positions
+    of the pressure within a step."""
+    n = np.arange(n_max + 1, dtype=float)
     if noise_mpa <= 0.0:
-        return 1.0
+        return np.ones_like(n)                      # a reading that never moves
     if resolution_mpa <= 0.0:
-        return 0.0 if n > 1 else 1.0
-    span = math.ceil(10.0 * noise_mpa / resolution_mpa) + 1
-    worst = 0.0
-    for i in range(offset_steps):
-        mu = resolution_mpa * i / offset_steps
-        total = 0.0
-        for j in range(-span, span + 1):
-            lo = ((j - 0.5) * resolution_mpa - mu) / (noise_mpa * math.sqrt(2.0))
-            hi = ((j + 0.5) * resolution_mpa - mu) / (noise_mpa * math.sqrt(2.0))
-            total += (0.5 * (math.erf(hi) - math.erf(lo))) ** n
-        worst = max(worst, total)
-    return worst
+        return np.where(n > 1, 0.0, 1.0)            # no two readings alike
+    r = resolution_mpa / noise_mpa
+    if r < FINE_STEP:
+        m = np.maximum(n, 1.0)
+        return np.where(n < 2, 1.0, r ** (m - 1) / ((2 * math.pi) ** ((m - 1) / 2) * np.sqrt(m)))
+    span = math.ceil(10.0 / r) + 1
+    j = np.arange(-span, span + 1)[None, :]
+    mu = (np.arange(offset_steps) / offset_steps)[:, None]     # in steps
+    z = resolution_mpa / (noise_mpa * math.sqrt(2.0))
+    P = 0.5 * (erf((j + 0.5 - mu) * z) - erf((j - 0.5 - mu) * z))
+    out = np.ones_like(n)
+    Pn = P.copy()
+    for k in range(2, n_max + 1):
+        Pn *= P
+        out[k] = float(Pn.sum(axis=1).max())
+    return out
+
+
+def equal_run_probability(n: int, noise_mpa: float, resolution_mpa: float) -> float:
+    """``equal_run_probabilities(...)[n]``."""
+    return float(equal_run_probabilities(noise_mpa, resolution_mpa, max(n, 2))[n])
 
 
 def least_equal_run(noise_mpa: float, resolution_mpa: float, budget: float,
                     n_max: int = 200) -> int:
-    """The least ``n`` with ``equal_run_probability(n) < budget``; 0 if none up to
+    """The least ``n`` >= 2 with ``equal_run_probability(n) < budget``; 0 if none up to
     ``n_max`` (a sensor that hardly moves between steps: no stuck check)."""
-    for n in range(2, n_max + 1):
-        if equal_run_probability(n, noise_mpa, resolution_mpa) < budget:
-            return n
-    return 0
+    p = equal_run_probabilities(noise_mpa, resolution_mpa, n_max)
+    hit = np.nonzero(p[2:] < budget)[0]
+    return int(hit[0]) + 2 if hit.size else 0
 
 
 @dataclass(frozen=True)
@@ -169,8 +189,13 @@ class MonitorSettings:
         # off); the unit's count has one chance per sample, so the control period's
         # budget is shared among its samples
         per_period = max(1.0, s.pressure_rate_hz * motor_model.ts_s)
-        n_stuck = least_equal_run(s.pressure_noise_mpa, s.pressure_resolution_mpa,
-                                  STUCK_FALSE_ALARM)
+        # the control samples: what crosses the bench's bus is rounded to its step too,
+        # and a sensor slower than the control period is seen several times per sample
+        held = max(1, round(1.0 / (s.pressure_rate_hz * motor_model.ts_s)))
+        n_run = least_equal_run(s.pressure_noise_mpa,
+                                max(s.pressure_resolution_mpa, READING_STEP_MPA),
+                                STUCK_FALSE_ALARM)
+        n_stuck = 0 if n_run == 0 else 1 + (n_run - 1) * held
         n_stuck_samples = least_equal_run(s.pressure_noise_mpa, s.pressure_resolution_mpa,
                                           STUCK_FALSE_ALARM / per_period)
         # mechanical time constant Jm / (kf + Cemf^2/Rm)     (eq 1, docs/model.md §2)

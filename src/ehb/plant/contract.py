@@ -65,7 +65,6 @@ from ehb.plant.model import Plant
 from ehb.plant.sensors import PressureSensor
 from ehb.plant.trace import PlantTrace
 
-
 #: the trace columns ``SensedPlant.step`` reads, as plain indices (a tick's hot path)
 _IM, _PVAL = int(Output.IM), int(Output.PVAL)
 
@@ -166,5 +165,5 @@ class SensedPlant:
         params = self.plant.params
         supply = params.motor.supply_voltage_v
         coil_w = supply * params.valve.coil_current_a
-        drive = float(row[_PVAL]) / coil_w if coil_w > 0.0 else math.nan
+        drive = min(float(row[_PVAL]) / coil_w, 1.0) if coil_w > 0.0 else math.nan
         return PlantReading(self.sensor.sample(y, self.k), y, float(row[_IM]), supply, drive)
