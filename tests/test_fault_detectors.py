@@ -140,7 +140,7 @@ def test_the_turning_check_tolerates_the_winding_data_it_states(r_scale: float,
     sup = supervised(None, nominal)
     plant = FaultyPlant(SensedPlant(p, 0), [], pedal_force_n=driver_force(m))
     sup.attach_unit(current_source=lambda: plant.last_reading.motor_current_a,
-                    repeats_source=lambda: plant.repeats.count)
+                    repeats_source=plant.repeats_count)
     simulate(m, sup, p, seed=0, plant=plant)
     assert sup.detection is None
 

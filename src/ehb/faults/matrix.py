@@ -294,8 +294,7 @@ def targets(cases: list[dict[str, Any]], false_alarms: int) -> dict[str, Any]:
              if c["t_detect_s"] is not None and c["t_detect_s"] < c["t_fault_s"] - 1e-9]
     late = [c["fault"] + " " + c["maneuver"] for c in detectable
             if c["detection_time_s"] is None or c["detection_time_s"] > DETECT_WITHIN_S + 1e-9]
-    in_time = len(detectable) - len(late) - len([c for c in detectable if
-                                                 c["fault"] + " " + c["maneuver"] in early])
+    in_time = sum(1 for c in detectable if c["fault"] + " " + c["maneuver"] not in late + early)
     slow = [c["fault"] + " " + c["maneuver"] for c in detectable
             if c["detected"] and (c["safe_time_s"] is None
                                   or c["safe_time_s"] > SAFE_WITHIN_S + 1e-9)]

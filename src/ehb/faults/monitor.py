@@ -270,7 +270,8 @@ class Supervisor:
     # -- the detectors -------------------------------------------------------
     def _check(self, y: float) -> str | None:
         s = self.settings
-        if self.supply_source is not None and self.supply_source() < s.undervoltage_v:
+        supply = self.supply_source() if self.supply_source is not None else math.nan
+        if supply < s.undervoltage_v:                    # (a nan supply: not reported)
             self._r.append(math.nan)
             return "supply"
         if not math.isfinite(y) or y < 0.0 or y >= s.full_scale_mpa:
@@ -312,7 +313,6 @@ class Supervisor:
         if self._rises_unpumped(y):
             return "rise"
         if self.current_source is not None:
-            supply = self.supply_source() if self.supply_source is not None else math.nan
             return self._current.check(self.current_source(), self._vm, self._y, supply)
         return None
 

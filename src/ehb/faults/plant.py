@@ -50,7 +50,7 @@ from ehb.faults.fallback import MasterCylinder
 from ehb.faults.spec import KINDS, Fault
 from ehb.params import PlantParams
 from ehb.plant import PlantLike, PlantReading, SensedPlant, as_reading
-from ehb.rcp.unit_checks import SampleRepeats, ValveDriveCheck, known_params
+from ehb.rcp.unit_checks import UnitChecks, known_params
 
 #: how long a ``sensor-noise`` burst lasts (s)
 NOISE_BURST_S = 0.1
@@ -117,14 +117,11 @@ class FaultyPlant:
         known = known_params(plant)
         self.params: PlantParams = known if known is not None else PlantParams()
         self._healthy = self.params
-        # the unit's own checks, where it knows the sensor and the valve carrier (the
-        # library plant): its count of repeated pressure samples and its check of valve
-        # 6's driver against its commands (``ehb.rcp.unit_checks``)
         #: what the unit knows of the hardware it watches (``known_params``): the
         #: library plant's parameters, or None around any other plant
         self.unit_params: PlantParams | None = known
-        self.repeats = None if known is None else SampleRepeats.of(known, self.dt_s)
-        self.valve_check = None if known is None else ValveDriveCheck.of(known, self.dt_s)
+        #: the unit's own checks on that hardware (``ehb.rcp.unit_checks``)
+        self.unit_checks = UnitChecks(self, self.dt_s)
         self.reset()
 
     # -- contract -----------------------------------------------------------
@@ -136,10 +133,7 @@ class FaultyPlant:
         if self.twin is not None:
             self.twin.reset(pressure_mpa)
         self._rng = np.random.default_rng(self.seed)
-        if self.repeats is not None:
-            self.repeats.reset()
-        if self.valve_check is not None:
-            self.valve_check.reset()
+        self.unit_checks.reset()
         self.k = 0
         self._physics: tuple[str, ...] = ()
         self._last_out = float(pressure_mpa)
@@ -184,10 +178,7 @@ class FaultyPlant:
             y_meas, y_true = self._fallback(t, y_meas, y_true)
             current, drive = 0.0, 0.0                  # every valve de-energised
         y_meas = self._reading(t, active, y_meas)
-        if self.repeats is not None:
-            self.repeats.update(y_meas)
-        if self.valve_check is not None:
-            self.valve_check.update(self._unit_valve, drive)
+        self.unit_checks.update(y_meas, self._unit_valve, drive)
         self.k += 1
         self._observe(t, motor_pwm, valve_pwm, y_meas, current, supply, drive)
         self._last_out = y_meas
@@ -330,12 +321,12 @@ class FaultyPlant:
     def repeats_count(self) -> float:
         """The unit's count of repeated pressure samples; ``nan`` where it cannot count
         (a plant whose sensor it does not know)."""
-        return math.nan if self.repeats is None else float(self.repeats.count)
+        return self.unit_checks.repeats_count()
 
     def valve_faults(self) -> float:
         """The unit's count of ticks at which valve 6's driver contradicted its command;
         ``nan`` where the plant gives no driver feedback or its carrier is not known."""
-        return math.nan if self.valve_check is None else self.valve_check.value
+        return self.unit_checks.valve_faults()
 
     def describe(self) -> str:
         """The injected faults, one line."""

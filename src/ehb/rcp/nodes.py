@@ -87,7 +87,7 @@ from ehb.rcp.protocol import (
     decode,
 )
 from ehb.rcp.safety import UnitSafety
-from ehb.rcp.unit_checks import SampleRepeats, ValveDriveCheck, known_params
+from ehb.rcp.unit_checks import UnitChecks
 from ehb.sim.maneuvers import Maneuver
 from ehb.ticks import whole_multiple
 
@@ -116,9 +116,7 @@ class UnitNode(_Node):
         self.supply_every = max(1, round(control_period_s / self.dt_s))
         # the unit's own checks, where it knows its sensor and valve carrier (the
         # library plant, also inside a FaultyPlant): ``ehb.rcp.unit_checks``
-        known = known_params(self.plant)
-        self._repeats = None if known is None else SampleRepeats.of(known, self.dt_s)
-        self._valve_check = None if known is None else ValveDriveCheck.of(known, self.dt_s)
+        self._checks = UnitChecks(self.plant, self.dt_s)
         self.lost_from_tick = (None if commands_lost_from_s is None
                                else math.ceil(round(commands_lost_from_s / self.dt_s, 9)))
         self.pedal = pedal
@@ -139,9 +137,7 @@ class UnitNode(_Node):
         self._supply_tx = E2EProtector("UnitSupply")
         self._checker = E2EChecker(CTRL_ID)
         self._reading = PlantReading(self.p0, self.p0, 0.0, self._supply0)
-        for check in (self._repeats, self._valve_check):
-            if check is not None:
-                check.reset()
+        self._checks.reset()
         self._um = self._uv = 0.0
         self._angle = 0.0
         self.report = NodeReport()
@@ -192,10 +188,10 @@ class UnitNode(_Node):
         rep.frames_sent += 1
         if k % self.supply_every == 0:
             supply = r.supply_v if math.isfinite(r.supply_v) else NO_SUPPLY_V
-            repeats = (NO_REPEATS if self._repeats is None
-                       else min(self._repeats.count, NO_REPEATS - 1))
-            checked = (NO_VALVE_CHECK if self._valve_check is None or not self._valve_check.known
-                       else min(self._valve_check.count, NO_VALVE_CHECK - 1))
+            n_rep, n_valve = self._checks.repeats_count(), self._checks.valve_faults()
+            repeats = NO_REPEATS if math.isnan(n_rep) else int(min(n_rep, NO_REPEATS - 1))
+            checked = (NO_VALVE_CHECK if math.isnan(n_valve)
+                       else int(min(n_valve, NO_VALVE_CHECK - 1)))
             self.bus.send(self._supply_tx.frame(
                 SupplyVoltage=supply, PressureRepeats=repeats, ValveDriveFaults=checked))
             rep.frames_sent += 1
@@ -207,10 +203,7 @@ class UnitNode(_Node):
             self.log.add(t, *row)
         # 3. the plant, one tick; the unit sees every sample of its sensor
         self._reading = as_reading(self.plant.step(am, av))
-        if self._repeats is not None:
-            self._repeats.update(self._reading.pressure_mpa)
-        if self._valve_check is not None:
-            self._valve_check.update(av, self._reading.valve_drive)
+        self._checks.update(self._reading.pressure_mpa, av, self._reading.valve_drive)
 
 
 class ControllerNode(_Node):

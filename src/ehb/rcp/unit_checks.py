@@ -145,3 +145,40 @@ class ValveDriveCheck:
         """For the valve carrier of ``params`` (``valve.pwm_frequency_hz``) on a unit
         ticking every ``tick_s``."""
         return cls(max(1, round(1.0 / (params.valve.pwm_frequency_hz * tick_s))))
+
+
+class UnitChecks:
+    """Both of the unit's checks for the hardware behind ``plant``, on a unit ticking
+    every ``tick_s``; both off (their counts ``nan``) where the unit does not know that
+    hardware (``known_params`` is None). The bench's unit and ``FaultyPlant`` each run
+    one, fed every tick with the reading, the valve duty the unit commanded and the
+    driver's feedback."""
+
+    def __init__(self, plant: Any, tick_s: float) -> None:
+        self.params = known_params(plant)
+        p = self.params
+        self.repeats = None if p is None else SampleRepeats.of(p, tick_s)
+        self.valve = None if p is None else ValveDriveCheck.of(p, tick_s)
+
+    def reset(self) -> None:
+        """No tick seen."""
+        if self.repeats is not None:
+            self.repeats.reset()
+        if self.valve is not None:
+            self.valve.reset()
+
+    def update(self, reading: float, valve_commanded: float, valve_drive: float) -> None:
+        """One unit tick: the pressure reading, the valve duty commanded, the feedback."""
+        if self.repeats is not None:
+            self.repeats.update(reading)
+        if self.valve is not None:
+            self.valve.update(valve_commanded, valve_drive)
+
+    def repeats_count(self) -> float:
+        """The count of repeated pressure samples; ``nan`` where the sensor is unknown."""
+        return math.nan if self.repeats is None else float(self.repeats.count)
+
+    def valve_faults(self) -> float:
+        """The count of ticks valve 6's driver contradicted its command; ``nan`` where the
+        carrier is unknown or no feedback has been seen."""
+        return math.nan if self.valve is None else self.valve.value
