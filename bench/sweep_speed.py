@@ -33,10 +33,10 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numba
 import numpy as np
 
 from ehb.control.compiled import pack_controller
+from ehb.jit import njit_cached
 from ehb.params import PlantParams
 from ehb.plant import Plant, PlantTrace
 from ehb.plant.embed import kernel, kernel_arrays
@@ -48,12 +48,16 @@ from ehb.sim.maneuvers import make_maneuver
 _advance = kernel()
 
 
-@numba.njit(cache=True, _nrt=False)                # as the compiled loop
-def _replay(P: Any, X: Any, bufq: Any, bufx: Any, out: Any, um: Any, uv: Any, n: int,
-            n_ctrl: int) -> None:  # pragma: no cover - jit
+def _replay_py(P: Any, X: Any, bufq: Any, bufx: Any, out: Any, um: Any, uv: Any, n: int,
+               n_ctrl: int) -> None:  # pragma: no cover - jit
     """The plant kernel over recorded commands, one call per control period."""
     for k in range(0, n, n_ctrl):
         _advance(P, X, bufq, bufx, um[k], uv[k], min(n_ctrl, n - k), out, k + 1)
+
+
+# as the compiled loop; recompiled when the kernel's source changes (numba's own
+# cache would keep the kernel it was first compiled with)
+_replay = njit_cached(_replay_py, depends=("ehb.plant.kernel", "ehb.plant.embed"), _nrt=False)
 
 
 def _timed(fn: Callable[[], object]) -> tuple[float, float]:

@@ -149,3 +149,53 @@ def test_energy_in_covers_hydraulic_work(params: PlantParams) -> None:
     y, ph = chunk.pressure_mpa[-1] * 1e6, chunk.hose_pressure_mpa[-1] * 1e6
     hand = 0.5 * C * y ** 2 + 0.5 * params.line.hose_compliance_m3_per_pa * ph ** 2
     assert plant.stored_energy_j() == pytest.approx(hand)
+
+
+@settings(max_examples=200, deadline=None)
+@given(w=st.floats(0.0, 400.0), V=st.floats(0.0, 14.0), load=st.floats(0.0, 0.5),
+       two_q=st.booleans())
+def test_motor_step_by_reciprocals_is_eq1_by_division(w: float, V: float, load: float,
+                                                     two_q: bool) -> None:
+    # Reference: eq 1's semi-implicit Euler step written out with the divisions
+    # (docs/model.md §2); the kernel multiplies by reciprocals worked out once
+    # (motor_constants, docs/model.md §8), so the two agree to rounding.
+    m = PlantParams().motor
+    Rm, Ce, kf, Tc, Tb, Jm, h = (m.resistance_ohm, m.emf_constant_vs, m.viscous_friction_nms,
+                                 m.coulomb_friction_nm, m.breakaway_torque_nm, m.inertia_kgm2,
+                                 2.5e-4)
+    if two_q or V > Ce * w:
+        w_ref = (Jm * w + h * (Ce * V / Rm - Tc - load)) / (Jm + h * (kf + Ce * Ce / Rm))
+    else:
+        w_ref = (Jm * w - h * (Tc + load)) / (Jm + h * kf)
+    w_ref = max(w_ref, 0.0)
+    i_ref = (V - Ce * w_ref) / Rm
+    if not two_q:
+        i_ref = max(i_ref, 0.0)
+    got_w, _, got_i = K.motor(w, False, load, K.motor_constants(V, Rm, Ce, kf, Tc, Tb, Jm, h),
+                              two_q)
+    assert got_w == pytest.approx(w_ref, rel=1e-13, abs=1e-12)
+    assert got_i == pytest.approx(i_ref, rel=1e-13, abs=1e-11)
+
+
+@settings(max_examples=200, deadline=None)
+@given(pH=st.floats(0.0, 2.0e7), y=st.floats(0.0, 2.0e7), q=st.floats(0.0, 5e-6),
+       x=st.floats(0.0, 1.0), theta=st.floats(0.3, 1.0), soft=st.booleans())
+def test_hydraulic_step_solves_the_backward_euler_system(pH: float, y: float, q: float,
+                                                         x: float, theta: float,
+                                                         soft: bool) -> None:
+    # Reference: numpy.linalg.solve on the backward-Euler 2x2 system of eqs 4, 5 and
+    # 7 (docs/model.md §8), the orifice's conductance with Python's pow.
+    p = PlantParams()
+    h = p.substep_s
+    Ch, Rh = p.line.hose_compliance_m3_per_pa, p.line.hose_resistance_pa_s_per_m3
+    Cw_lin = p.wheel.volume_m3 / p.wheel.bulk_modulus_pa
+    Vsoft, psoft, klw = 2e-7, 1.5e6, p.wheel.leak_m3_per_s_pa
+    Kv = p.valve.discharge_coeff * p.valve.orifice_area_m2
+    Cw = Cw_lin + (Vsoft / psoft * np.exp(-y / psoft) if soft else 0.0)
+    g = Kv * x * max(pH, 1.0) ** (theta - 1.0) if x > 0.0 else 0.0
+    c = 1.0 / Rh
+    A = np.array([[Ch / h + c + g, -c], [-c, Cw / h + c + klw]])
+    ref = np.linalg.solve(A, [Ch / h * pH + q, Cw / h * y])
+    got = K.hydraulics(pH, y, q, x, Ch / h, c, klw, 1.0 / h, Cw_lin, soft, Vsoft, 1.0 / psoft,
+                       Kv, theta)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-6)

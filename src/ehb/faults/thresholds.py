@@ -12,7 +12,7 @@ from scipy.special import erf
 
 from ehb.lti import ARXModel
 from ehb.params import PlantParams
-from ehb.plant import motor_step
+from ehb.plant import motor_constants, motor_step
 
 #: per-sample false-alarm probability the stuck detector is sized for
 STUCK_FALSE_ALARM = 1e-6
@@ -110,14 +110,14 @@ class MotorData:
         R, ce = self.resistance_ohm, self.emf_constant_vs
         v = duty * (self.supply_voltage_v if supply_v is None else supply_v)
         load = self.load_nm_per_mpa * max(pressure_mpa, 0.0)
-        damping = self.viscous_friction_nms + ce * ce / R
+        constants = motor_constants(v, R, ce, self.viscous_friction_nms,
+                                    self.coulomb_friction_nm, self.breakaway_torque_nm,
+                                    self.inertia_kgm2, self.tick_s)
+        two_q = self.drive_quadrants == 2
         stuck = w <= 0.0
         current = 0.0
         for _ in range(self.ticks_per_period):
-            w, stuck, current = motor_step(
-                w, stuck, v, load, R, ce, self.viscous_friction_nms, damping,
-                self.coulomb_friction_nm, self.breakaway_torque_nm, self.inertia_kgm2,
-                self.tick_s, self.drive_quadrants == 2)
+            w, stuck, current = motor_step(w, stuck, load, constants, two_q)
         return w, current
 
     def near_breakaway(self, duty: float, pressure_mpa: float) -> bool:

@@ -45,10 +45,12 @@ from ehb.plant.layout import Output, Param, State
 
 
 @jitable
-def pump_node(pH: float, w: float, D: float, kpl: float, RT: float) -> tuple[float, float]:
-    """Pump outlet pressure ``pTi`` and delivery ``q`` at speed ``w`` (eqs 2-3)."""
+def pump_node(pH: float, w: float, D: float, kpl: float, RTD: float,
+              inv_node: float) -> tuple[float, float]:
+    """Pump outlet pressure ``pTi`` and delivery ``q`` at speed ``w`` (eqs 2-3);
+    ``RTD = RT*D``, ``inv_node = 1/(1 + RT*kleak)``."""
     # pTi = pH + RT*q,  q = D*w - kleak*pTi   (eq 2-3, pump node of no volume)
-    pTi = (pH + RT * D * w) / (1.0 + RT * kpl)
+    pTi = (pH + RTD * w) * inv_node
     q = D * w - kpl * pTi
     if q < 0.0:                # outlet check valve closed
         q = 0.0
@@ -57,26 +59,43 @@ def pump_node(pH: float, w: float, D: float, kpl: float, RT: float) -> tuple[flo
 
 
 @jitable
-def motor(w: float, stuck: bool, V: float, Tload: float, Rm: float, Ce: float, kf: float,
-          bm: float, Tc: float, Tb: float, Jm: float, h: float,
+def motor_constants(V: float, Rm: float, Ce: float, kf: float, Tc: float, Tb: float,
+                    Jm: float, h: float) -> tuple[float, float, float, float, float, float,
+                                                   float, float, float, float]:
+    """What :func:`motor` needs at armature voltage ``V`` and substep ``h``, worked
+    out once per call: ``(V, Ce, Tc, Tb, Jm, h, drive, inv_on, inv_off, inv_R)`` with
+    ``drive = Ce*V/Rm - Tc``, ``inv_on = 1/(Jm + h*(kf + Ce^2/Rm))`` (conducting:
+    viscous and back-EMF damping), ``inv_off = 1/(Jm + h*kf)`` (coasting),
+    ``inv_R = 1/Rm``: the substeps multiply by them rather than divide
+    (docs/model.md §8)."""
+    inv_R = 1.0 / Rm
+    bm = kf + Ce * Ce * inv_R
+    return (V, Ce, Tc, Tb, Jm, h, Ce * V * inv_R - Tc, 1.0 / (Jm + h * bm),
+            1.0 / (Jm + h * kf), inv_R)
+
+
+@jitable
+def motor(w: float, stuck: bool, Tload: float,
+          m: tuple[float, float, float, float, float, float, float, float, float, float],
           two_q: bool) -> tuple[float, bool, float]:
-    """One substep of the motor (eq 1): new speed, whether it sticks, current."""
+    """One substep of the motor (eq 1) at the constants ``m`` of
+    :func:`motor_constants`: new speed, whether it sticks, current."""
+    V, Ce, Tc, Tb, Jm, h, drive, inv_on, inv_off, inv_R = m
     if stuck:
-        Im_stall = V / Rm
-        if Ce * Im_stall > Tb + Tload:
+        if Ce * (V * inv_R) > Tb + Tload:      # stall torque beats breakaway + load
             stuck = False
     if stuck:
         w = 0.0
     else:
         if two_q or V > Ce * w:
             # Jm dw/dt = Cemf*(V - Cemf*w)/Rm - kfric*w - Tc - Tload   (eq 1)
-            w = (Jm * w + h * (Ce * V / Rm - Tc - Tload)) / (Jm + h * bm)
+            w = (Jm * w + h * (drive - Tload)) * inv_on
         else:
-            w = (Jm * w - h * (Tc + Tload)) / (Jm + h * kf)
+            w = (Jm * w - h * (Tc + Tload)) * inv_off
         if w <= 0.0:
             w = 0.0
             stuck = True
-    Im = (V - Ce * w) / Rm
+    Im = (V - Ce * w) * inv_R
     if Im < 0.0 and not two_q:
         Im = 0.0
     return w, stuck, Im
@@ -97,14 +116,16 @@ def delay_line(buf: Any, pos: int, n: int, value: float) -> tuple[float, int]:
 
 @jitable
 def valve_coil(i: float, duty: float, kc: int, uv: float, Tv: float, h: float,
-               tauc: float, Eh: float, n_period: int) -> tuple[float, float, int, float]:
+               inv_h: float, tauc: float, Eh: float,
+               n_period: int) -> tuple[float, float, int, float]:
     """One substep of valve 6's carrier and coil: current, latched duty, carrier
-    position, and the fraction ``on`` of the substep the coil was switched on."""
+    position, and the fraction ``on`` of the substep the coil was switched on
+    (``inv_h = 1/h``)."""
     if kc == 0:
         duty = uv              # latched at the period start
     if uv == 0.0:
         duty = 0.0             # switching off needs no wait
-    on = (duty * Tv - kc * h) / h
+    on = (duty * Tv - kc * h) * inv_h
     if on >= 1.0:
         i = 1.0 + (i - 1.0) * Eh
         on = 1.0
@@ -138,21 +159,23 @@ def armature(x: float, engaged: bool, i: float, ipull: float, idrop: float, h: f
 
 @jitable
 def hydraulics(pH: float, y: float, q_in: float, x_eff: float, a: float, c: float,
-               klw: float, h: float, Cw_lin: float, pv_nl: bool, Vsoft: float, psoft: float,
-               Kv: float, theta: float) -> tuple[float, float]:
-    """Hose node and wheel cylinder (eqs 4, 5, 7), one backward Euler substep."""
+               klw: float, inv_h: float, Cw_lin: float, pv_nl: bool, Vsoft: float,
+               inv_psoft: float, Kv: float, theta: float) -> tuple[float, float]:
+    """Hose node and wheel cylinder (eqs 4, 5, 7), one backward Euler substep
+    (``inv_h = 1/h``, ``inv_psoft = 1/psoft``)."""
     Cw = Cw_lin
     if pv_nl:
-        Cw += Vsoft / psoft * math.exp(-y / psoft)
-    # orifice Q = Cv*av*x*pH^theta as conductance g*pH   (eq 6)
-    g = Kv * x_eff * max(pH, 1.0) ** (theta - 1.0) if x_eff > 0.0 else 0.0
-    b = Cw / h
+        Cw += Vsoft * inv_psoft * math.exp(-y * inv_psoft)
+    # orifice Q = Cv*av*x*pH^theta as conductance g*pH   (eq 6); pH^(theta-1) as
+    # exp((theta-1) ln pH): within a few ulp of pow, at half its cost (docs/model.md §8)
+    g = Kv * x_eff * math.exp((theta - 1.0) * math.log(max(pH, 1.0))) if x_eff > 0.0 else 0.0
+    b = Cw * inv_h
     A11 = a + c + g
     A22 = b + c + klw
     r1 = a * pH + q_in
     r2 = b * y
-    det = A11 * A22 - c * c
-    return (r1 * A22 + c * r2) / det, (A11 * r2 + c * r1) / det
+    inv_det = 1.0 / (A11 * A22 - c * c)
+    return (r1 * A22 + c * r2) * inv_det, (A11 * r2 + c * r1) * inv_det
 
 
 @jitable
@@ -186,7 +209,7 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
     klw = P[Param.KLW]
     pv_nl = P[Param.PVNL] > 0.5
     Vsoft = P[Param.VSOFT]
-    psoft = P[Param.PSOFT]
+    inv_psoft = 1.0 / P[Param.PSOFT]
     Kv = P[Param.KV]
     theta = P[Param.THETA]
     tauc = P[Param.TAUC]
@@ -203,11 +226,15 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
     two_q = P[Param.QUAD] > 1.5       # half-bridge: the current may reverse (eq 1)
 
     Tv = n_period * h
+    inv_h = 1.0 / h
     Eh = math.exp(-h / tauc)
     c = 1.0 / P[Param.RH]
-    a = P[Param.CH] / h
+    a = P[Param.CH] * inv_h
     V = Vs * um                       # PWM-averaged armature voltage (20 kHz class carrier)
-    bm = kf + Ce * Ce / Rm            # viscous + back-EMF damping while conducting
+    mc = motor_constants(V, Rm, Ce, kf, Tc, Tb, Jm, h)
+    RTD = RT * D
+    inv_node = 1.0 / (1.0 + RT * kpl)
+    kload = D / eta                   # Tload = D*pTi/eta_mech   (eq 2)
 
     w = X[State.W]
     pH = X[State.PH]
@@ -231,9 +258,9 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
         sum_qp = 0.0
         for _ in range(n_sub):
             # motor and pump (eqs 1-2)
-            pTi, q = pump_node(pH, w, D, kpl, RT)
-            Tload = D * pTi / eta       # Tload = D*pTi/eta_mech   (eq 2)
-            w, stuck, Im = motor(w, stuck, V, Tload, Rm, Ce, kf, bm, Tc, Tb, Jm, h, two_q)
+            pTi, q = pump_node(pH, w, D, kpl, RTD, inv_node)
+            Tload = kload * pTi         # Tload = D*pTi/eta_mech   (eq 2)
+            w, stuck, Im = motor(w, stuck, Tload, mc, two_q)
             q = D * w - kpl * pTi       # the delivery at the new speed
             if q < 0.0:
                 q = 0.0
@@ -245,14 +272,14 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
             # tube and pad-gap delay (eqs 3, 5)
             q_arr, iq = delay_line(bufq, iq, ndq, q)
             # valve 6: carrier, coil, armature (eq 6); the tube delays its effect
-            i, duty, kc, on = valve_coil(i, duty, kc, uv, Tv, h, tauc, Eh, n_period)
+            i, duty, kc, on = valve_coil(i, duty, kc, uv, Tv, h, inv_h, tauc, Eh, n_period)
             sum_pv += Pcoil * on
             Eval += Pcoil * on * h
             x, engaged = armature(x, engaged, i, ipull, idrop, h, topen, tclose)
             x_eff, ix = delay_line(bufx, ix, ndx, x)
             # hose node and wheel cylinder (eqs 4, 5, 7), backward Euler
-            pH, y = hydraulics(pH, y, q_arr, x_eff, a, c, klw, h, Cw_lin, pv_nl, Vsoft, psoft,
-                               Kv, theta)
+            pH, y = hydraulics(pH, y, q_arr, x_eff, a, c, klw, inv_h, Cw_lin, pv_nl, Vsoft,
+                               inv_psoft, Kv, theta)
         write_outputs(out, row0 + k, y, pH, w, x, sum_im / n_sub, sum_pm / n_sub,
                       sum_pv / n_sub, sum_qp / n_sub)
 
