@@ -50,6 +50,8 @@ def test_round_trip_is_exact_to_the_bit(tmp_path: Path, stages, model_file) -> N
         assert (sm.fit_data, sm.method) == (res.fit_data, res.method)
         assert sm.n_records == len(res.records)
         assert list(sm.fit_records) == res.validation
+        assert sm.coast == res.coast            # the coast gain's floats, exactly
+    assert back.pressurize is not None and back.pressurize.coast is not None
     assert models_toml(back) == path.read_text()            # writing it again changes nothing
 
 
@@ -91,6 +93,8 @@ def test_every_truncation_is_an_error(tmp_path: Path, model_file) -> None:
     ('fit_data = "validation"', "fit_data = 3", "pressurize.fit_data"),
     ('source = "virtual', 'sauce = "virtual', "provenance.sauce"),
     ('stages = ["pressurize", "depressurize"]', 'stages = ["pressurize"]', "stages"),
+    ("gain = 0.", "gain = -0.", "pressurize.coast.gain"),
+    ("stops = ", "stops = -", "pressurize.coast.stops"),
 ])
 def test_a_mismatched_field_is_named(tmp_path: Path, model_file, old: str, new: str,
                                      field: str) -> None:

@@ -2,8 +2,8 @@
 
     ehb simulate --maneuver NAME | --reference FILE.csv [--controller NAME] [--models FILE.toml
                  [--design FILE.toml]] [--params FILE] [--np N --nu N --gamma G]
-                 [--preview | --predict] [--brake-assist] [--vehicle] [--fault KIND@T_S]
-                 [--plant-fmu FILE.fmu] [--json] [--out DIR]
+                 [--preview | --predict] [--coast-stop] [--brake-assist] [--vehicle]
+                 [--fault KIND@T_S] [--plant-fmu FILE.fmu] [--json] [--out DIR]
 
 :func:`run_one` is the run behind it (``ehb.sim.batch`` and the tests compare
 against it).
@@ -62,7 +62,8 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             faults: Sequence[str] = (),
             plant: PlantLike | None = None,
             valve_gpc: GPCSettings | None = None,
-            predict: bool | PredictionSettings = False) -> tuple[SimResult, dict[str, object]]:
+            predict: bool | PredictionSettings = False,
+            coast_stop: bool = False) -> tuple[SimResult, dict[str, object]]:
     """Simulate one controller through one maneuver; the result and its metrics.
 
     ``faults`` (``KIND@T_S[:ARG]`` specs, docs/faults.md) run the plant with those faults.
@@ -72,7 +73,8 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
     instead of an identification of ``params``' plant; ``valve_gpc`` (from a
     controller file, with ``motor_gpc``) the valve channel's settings;
     ``predict`` (``--predict``, or a controller file's settings) has the GPCs
-    predict the reference from its rate. Step maneuvers also
+    predict the reference from its rate; ``coast_stop`` (``--coast-stop``) adds the
+    coast stop (``ehb.control.coast``) to a GPC. Step maneuvers also
     report ``t90_optimal_s``: the t90 of the full-motor run on the same plant
     (the physical limit).
     """
@@ -86,12 +88,13 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
         controller = controller_from_models(controller_name, models, dead_zone=dead_zone,
                                             motor_gpc=motor_gpc,
                                             preview=maneuver.reference if preview else None,
-                                            valve_gpc=valve_gpc, prediction=prediction)
+                                            valve_gpc=valve_gpc, prediction=prediction,
+                                            coast_stop=coast_stop)
     else:
         controller = make_controller(controller_name, params, dead_zone=dead_zone,
                                      motor_gpc=motor_gpc,
                                      preview=maneuver.reference if preview else None,
-                                     prediction=prediction)
+                                     prediction=prediction, coast_stop=coast_stop)
     if brake_assist:
         if maneuver.pedal is None:
             raise ValueError("--brake-assist needs a pedal maneuver (pedal-...): it acts on "
@@ -164,7 +167,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                       motor_gpc, args.preview, args.brake_assist,
                                       models, args.fault or (), plant=plant_fmu,
                                       valve_gpc=valve_gpc,
-                                      predict=_prediction_arg(args.predict, design))
+                                      predict=_prediction_arg(args.predict, design),
+                                      coast_stop=args.coast_stop)
         if args.vehicle:
             from ehb.sim.stopping import vehicle_metrics
             from ehb.vehicle import VehicleParams
@@ -223,6 +227,10 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     sim.add_argument("--predict", action="store_true",
                      help="GPCs predict the reference from its own recent rate (no preview; "
                           "docs/model.md, reference prediction)")
+    sim.add_argument("--coast-stop", action="store_true",
+                     help="GPCs end a step's rise early, where the pressure still on its way "
+                          "lands on the reference (the coast gain comes from the bench record "
+                          "or the model file's [pressurize.coast]; docs/model.md, coast stop)")
     sim.add_argument("--brake-assist", action="store_true",
                      help="add brake assist (eq 24) to the controller; pedal maneuvers only")
     sim.add_argument("--vehicle", action="store_true",

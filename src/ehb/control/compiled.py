@@ -213,6 +213,9 @@ def pack_controller(controller: object) -> CompiledController:
     if type(controller) is not MotorValveController:
         raise ValueError(f"the compiled loop runs MotorValveController only, not "
                          f"{type(controller).__name__}; run it through ehb.sim.simulate")
+    if controller.coast_stop is not None:
+        raise ValueError("the coast stop (ehb.control.coast) has no compiled twin; run the "
+                         "controller through ehb.sim.simulate")
     mcf, mm, mtt = _pack_channel(controller.motor)
     vcf, vm, vtt = _pack_channel(controller.valve)
     sup = controller.supervisor

@@ -12,6 +12,7 @@ command is held. An inactive channel is reset and outputs zero.
 from __future__ import annotations
 
 from ehb.control.base import ChannelController, PedalInput, PwmCommand
+from ehb.control.coast import CoastStop
 from ehb.control.prediction import PredictionSettings, ReferenceRate
 from ehb.control.supervisor import HOLD, MOTOR, VALVE, ErrorDeadZone
 from ehb.maps import InputMap
@@ -49,7 +50,8 @@ class MotorValveController:
     def __init__(self, motor: ChannelController, valve: ChannelController,
                  supervisor: ErrorDeadZone, motor_map: InputMap, valve_map: InputMap,
                  name: str = "controller", motor_idle_at_dead_zone: bool = False,
-                 prediction: PredictionSettings | None = None) -> None:
+                 prediction: PredictionSettings | None = None,
+                 coast_stop: CoastStop | None = None) -> None:
         self.motor = motor
         self.valve = valve
         self.supervisor = supervisor
@@ -61,6 +63,10 @@ class MotorValveController:
         self.dt_s = motor.dt_s
         self.valve_every = whole_multiple(valve.dt_s, motor.dt_s, "valve channel period")
         self.prediction = prediction
+        self.coast_stop = coast_stop
+        if coast_stop is not None and coast_stop.dt_s != motor.dt_s:
+            raise ValueError(f"the coast stop's model runs every {coast_stop.dt_s} s, the "
+                             f"motor channel every {motor.dt_s} s: they must match")
         self._rate = ReferenceRate(prediction, motor.dt_s) if prediction is not None else None
         # the channels that take the reference's rate (the GPC), found once
         self._rate_channels = tuple(ch for ch in (motor, valve) if hasattr(ch, "reference_rate"))
@@ -79,6 +85,8 @@ class MotorValveController:
         self._asked = HOLD
         if self._rate is not None:
             self._rate.reset()
+        if self.coast_stop is not None:
+            self.coast_stop.reset()
 
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
              pedal: PedalInput | None = None) -> PwmCommand:
@@ -101,6 +109,15 @@ class MotorValveController:
                 mode = self.mode if self.mode != MOTOR and self.mode != VALVE else HOLD
         else:
             self._asks, self._asked = 0, HOLD
+        cs = self.coast_stop
+        if cs is not None:
+            cs.observe(pressure_mpa, pressure_ref_mpa)
+            if mode == MOTOR and cs.holds_motor(pressure_ref_mpa, pressure_mpa, False):
+                mode = HOLD                     # the coast carries it the rest of the way
+            elif mode == HOLD and cs.tops_up(pressure_ref_mpa, pressure_mpa):
+                mode = MOTOR                    # the coast ended short: the channel finishes
+            elif mode != MOTOR:
+                cs.released(mode == VALVE)
         if mode == MOTOR:
             um = self.motor.step(t_s, pressure_ref_mpa, pressure_mpa)
         else:
@@ -119,4 +136,6 @@ class MotorValveController:
         vm = self.motor_map.inverse_scalar(um)
         if mode == MOTOR and um <= 0.0:
             vm = self._v_idle
+        if cs is not None:
+            cs.applied(vm)
         return PwmCommand(vm, self.valve_map.inverse_scalar(self._uv))

@@ -229,10 +229,11 @@ class DesignResult:
         """The best candidate's prediction (``--predict``: the searched horizon and lead)."""
         return self.best.prediction
 
-    def controller(self) -> MotorValveController:
-        """``gpc-dz`` on the models with the chosen settings (and the prediction, if any)."""
+    def controller(self, coast_stop: bool = False) -> MotorValveController:
+        """``gpc-dz`` on the models with the chosen settings (and the prediction, if
+        any); ``coast_stop`` adds the coast stop (``ehb.control.coast``)."""
         return gpc_from_models(self.models, dead_zone=True, motor=self.motor, valve=self.valve,
-                               prediction=self.chosen_prediction)
+                               prediction=self.chosen_prediction, coast_stop=coast_stop)
 
 
 class _Evaluator:

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from ehb.ident.arx import ARXModel, fit_percent
+from ehb.ident.coast import CoastGain, coast_gain
 from ehb.ident.data import DataError, Dataset
 from ehb.ident.estimators import RLS, StackedRecords, batch_ls
 from ehb.ident.hammerstein import estimate_motor_map, estimate_valve_map
@@ -87,6 +88,9 @@ class StageResult:
     #: each tail tried (s) -> the fit (%) of its model on the longest-tail validation
     #: records (None: one tail given)
     tail_fits: dict[float, float] | None = None
+    #: the pressurising stage's coast gain on the record's motor stops
+    #: (``ehb.ident.coast``; None: too few stops in the record, or the release stage)
+    coast: CoastGain | None = None
 
     def simulate(self, u: np.ndarray, y0: float = 0.0) -> np.ndarray:
         """The model's free-run pressure for input ``u`` (from rest at ``y0`` for the
@@ -124,6 +128,10 @@ class StageResult:
             out["tail_s"] = self.tail_s
             out["tail_fit_percent"] = (None if self.tail_fits is None else
                                        {f"{k:g}": v for k, v in self.tail_fits.items()})
+            c = self.coast
+            out["coast"] = (None if c is None else
+                            {"gain": c.gain, "stops": c.stops, "ratio_min": c.ratio_min,
+                             "ratio_max": c.ratio_max})
         return out
 
 
@@ -265,7 +273,7 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
         u_all = np.asarray(fmap(ds.motor_pwm))
     args = (ds, u_all, fmap, na, nb, delay, max_delay, method, output_map)
     if tail_s is not None:
-        return _pressurize_with_tail(*args, tail_s)
+        return _with_coast(_pressurize_with_tail(*args, tail_s), ds)
     results = [_pressurize_with_tail(*args, t) for t in PRESSURIZE_TAILS_S]
     # judged on the validation records with the longest tail: the rise, and after the stop
     longest = results[-1]
@@ -277,7 +285,12 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
     for t, r in zip(PRESSURIZE_TAILS_S[1:], results[1:], strict=True):
         if fits[t] >= max(fits[best.tail_s], fits[PRESSURIZE_TAILS_S[0]] + TAIL_MIN_GAIN):
             best = r
-    return replace(best, tail_fits=fits)
+    return _with_coast(replace(best, tail_fits=fits), ds)
+
+
+def _with_coast(stage: StageResult, ds: Dataset) -> StageResult:
+    """``stage`` with its coast gain on the (resampled) record ``ds``."""
+    return replace(stage, coast=coast_gain(ds, stage.model, stage.input_map, stage.output_map))
 
 
 def _pressurize_with_tail(ds: Dataset, u_all: np.ndarray, fmap: InputMap | None, na: int,

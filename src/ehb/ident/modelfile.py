@@ -9,6 +9,9 @@ A model file holds one or both identified stages (docs/model.md §11-12):
 * ``[pressurize.output_map]`` (when identification took one, docs/model.md §26):
   the Wiener map ``z = g(y) = y + a psi (1 - exp(-y/psi))``; eq 17 is then in
   ``z``. Without the table the stage is linear in ``y``, as in the paper;
+* ``[pressurize.coast]`` (when the record held enough motor stops, docs/model.md
+  §28): the coast gain ``gain`` of ``ehb.ident.coast`` and the ``stops`` and
+  per-stop ratios (``ratio_min``, ``ratio_max``) it rests on;
 
 each with its fit, the records it was estimated and judged on and the
 estimator, and one ``[provenance]`` table: the record's file name, its sha256,
@@ -31,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ehb import __version__
+from ehb.ident.coast import CoastGain
 from ehb.ident.data import Dataset
 from ehb.ident.identify import DEPRESSURIZE_TS_S, METHODS, PRESSURIZE_TS_S, StageResult
 from ehb.io import write_text
@@ -95,6 +99,9 @@ class StageModel:
     tail_s : float
         How long the pressurising records ran on after the motor stopped (s;
         docs/model.md §27); 0: the paper's records.
+    coast : CoastGain or None
+        The pressurising stage's coast gain (docs/model.md §28); ``None``: not
+        measured.
     """
 
     stage: str
@@ -108,12 +115,13 @@ class StageModel:
     output_map: OutputMap | None = None
     fit_percent_linear: float | None = None
     tail_s: float = 0.0
+    coast: CoastGain | None = None
 
     @classmethod
     def from_result(cls, res: StageResult) -> StageModel:
         return cls(res.stage, res.model, res.input_map, res.fit_percent, res.fit_data,
                    len(res.records), tuple(int(i) for i in res.validation), res.method,
-                   res.output_map, res.fit_percent_linear, res.tail_s)
+                   res.output_map, res.fit_percent_linear, res.tail_s, res.coast)
 
 
 @dataclass(frozen=True)
@@ -207,6 +215,15 @@ def _stage_toml(sm: StageModel) -> list[str]:
         if sm.fit_percent_linear is not None:
             lines.append(f"fit_percent_linear = {_f(sm.fit_percent_linear)}  # the fit "
                          "without the map, %")
+    c = sm.coast
+    if c is not None:
+        lines += ["", f"[{sm.stage}.coast]",
+                  "# how far the pressure rose after the record's motor stops, against the",
+                  "# model's free response (ehb.control.coast); docs/model.md §28",
+                  f"gain = {_f(c.gain)}  # measured coast / the model's (least squares)",
+                  f"stops = {c.stops}  # motor stops it is measured on",
+                  f"ratio_min = {_f(c.ratio_min)}  # the smallest ratio of one stop",
+                  f"ratio_max = {_f(c.ratio_max)}  # the largest"]
     return lines
 
 
@@ -247,7 +264,8 @@ def model_file_from_results(results: list[StageResult], provenance: Provenance) 
 # ---------------------------------------------------------------- reading
 
 _STAGE_KEYS = {"a", "b", "delay_samples", "ts_s", "fit_percent", "fit_data", "n_records",
-               "fit_records", "method", "linear_input", "input_map", "output_map", "tail_s"}
+               "fit_records", "method", "linear_input", "input_map", "output_map", "tail_s",
+               "coast"}
 
 
 def _read_stage(r: Reader, stage: str) -> StageModel:
@@ -313,8 +331,21 @@ def _read_stage(r: Reader, stage: str) -> StageModel:
         tail = r.number("tail_s")
         if not 0.0 <= tail <= 5.0:
             raise r.fail("tail_s", f"must lie in [0, 5] s, got {tail!r}")
+    coast = None
+    if "coast" in r.table:
+        if stage != "pressurize":
+            raise r.fail("coast", "belongs to the pressurising stage only")
+        cr = r.sub("coast")
+        cr.unknown({"gain", "stops", "ratio_min", "ratio_max"})
+        gain = cr.number("gain")
+        if not 0.0 < gain <= 3.0:
+            raise cr.fail("gain", f"must lie in (0, 3], got {gain!r}")
+        lo, hi = cr.number("ratio_min"), cr.number("ratio_max")
+        if not lo <= hi:
+            raise cr.fail("ratio_min", f"= {lo!r} is above ratio_max = {hi!r}")
+        coast = CoastGain(gain, cr.integer("stops", lo=1), lo, hi)
     return StageModel(stage, model, fmap, r.number("fit_percent"), fit_data, n, fit_records,
-                      method, omap, fit_linear, tail)
+                      method, omap, fit_linear, tail, coast)
 
 
 def load_models(path: str | Path) -> ModelFile:

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ehb.control.base import Controller
+from ehb.control.coast import CoastSettings, CoastStop
 from ehb.control.gpc import GPC, GPCSettings
 from ehb.control.pid import MotorPID, PIDSettings, ValvePI
 from ehb.control.prediction import PredictionSettings
@@ -78,6 +79,8 @@ class PlantModels:
     ``motor_output_map`` is the pressurising stage's Wiener output map
     (``ehb.maps.OutputMap``, docs/model.md §26): ``motor_model`` is then in
     ``z = g(y)``; ``None`` for the paper's stage, linear in the pressure.
+    ``motor_coast_gain`` is that stage's coast gain (``ehb.ident.coast``,
+    docs/model.md §28), what the coast stop needs; ``None``: not measured.
     """
 
     motor_model: ARXModel
@@ -85,6 +88,7 @@ class PlantModels:
     valve_model: ARXModel
     valve_map: InputMap
     motor_output_map: OutputMap | None = None
+    motor_coast_gain: float | None = None
 
     @classmethod
     def from_stages(cls, pressurize: StageResult, depressurize: StageResult) -> PlantModels:
@@ -93,7 +97,8 @@ class PlantModels:
         if pressurize.input_map is None or depressurize.input_map is None:
             raise ValueError("the GPC needs both input maps: identify without linear_input")
         return cls(pressurize.model, pressurize.input_map, depressurize.model,
-                   depressurize.input_map, pressurize.output_map)
+                   depressurize.input_map, pressurize.output_map,
+                   None if pressurize.coast is None else pressurize.coast.gain)
 
 
 @lru_cache(maxsize=8)
@@ -136,23 +141,29 @@ def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
 def gpc(params: PlantParams, dead_zone: bool = False, self_tuning: bool = False,
         motor: GPCSettings | None = None, valve: GPCSettings | None = None,
         preview: Callable[[np.ndarray], np.ndarray] | None = None,
-        prediction: PredictionSettings | None = None) -> MotorValveController:
-    """The GPC pair on the models identified on ``params``, optionally self-tuning."""
+        prediction: PredictionSettings | None = None,
+        coast_stop: bool = False) -> MotorValveController:
+    """The GPC pair on the models identified on ``params``, optionally self-tuning
+    (``coast_stop``: with the coast stop, ``ehb.control.coast``)."""
     return gpc_from_models(identified_models(params), dead_zone, self_tuning, motor, valve,
-                           preview, prediction)
+                           preview, prediction, coast_stop)
 
 
 def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: bool = False,
                     motor: GPCSettings | None = None, valve: GPCSettings | None = None,
                     preview: Callable[[np.ndarray], np.ndarray] | None = None,
-                    prediction: PredictionSettings | None = None) -> MotorValveController:
+                    prediction: PredictionSettings | None = None,
+                    coast_stop: bool | CoastSettings = False) -> MotorValveController:
     """The GPC pair on given models: those identified on any plant (``run_bench``
     with ``plant=``, or a real bench's record), optionally self-tuning.
 
     ``motor``/``valve`` override the channels' settings (default ``MOTOR_GPC``,
     ``VALVE_GPC``); ``preview`` gives both the future reference; ``prediction``
     predicts it from its own rate instead (``ehb.control.prediction``, no
-    preview; the name gets ``+pred``).
+    preview; the name gets ``+pred``). ``coast_stop`` (``True`` or its
+    ``CoastSettings``) ends a step's rise early where the pressure on its way
+    lands on the reference (``ehb.control.coast``; the models need their coast
+    gain; the name gets ``+stop``).
     """
     if preview is not None and prediction is not None:
         raise ValueError("give the GPC either the future reference (preview) or its "
@@ -173,9 +184,24 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     name = ("st" if self_tuning else "") + "gpc" + ("-dz" if dead_zone else "")
     if prediction is not None:
         name += "+pred"
+    stop = None
+    if coast_stop is not False:
+        stop = coast_stop_of(models, coast_stop if coast_stop is not True else None)
+        name += "+stop"
     return MotorValveController(motor_ch, valve_ch, DEAD_ZONE if dead_zone else NO_DEAD_ZONE,
                                 models.motor_map, models.valve_map, name=name,
-                                motor_idle_at_dead_zone=True, prediction=prediction)
+                                motor_idle_at_dead_zone=True, prediction=prediction,
+                                coast_stop=stop)
+
+
+def coast_stop_of(models: PlantModels, settings: CoastSettings | None = None) -> CoastStop:
+    """The coast stop (``ehb.control.coast``) on ``models``' pressurising stage."""
+    if models.motor_coast_gain is None:
+        raise ValueError("the models have no coast gain, which the coast stop needs: "
+                         "identify a record with motor stops followed by a rest with valve 6 "
+                         "closed (the bench plan's runs to 8 MPa have them)")
+    return CoastStop(models.motor_model, models.motor_map, models.motor_coast_gain,
+                     models.motor_output_map, settings)
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
@@ -191,22 +217,28 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
 def make_controller(name: str, params: PlantParams, dead_zone: bool = False,
                     motor_gpc: GPCSettings | None = None,
                     preview: Callable[[np.ndarray], np.ndarray] | None = None,
-                    prediction: PredictionSettings | None = None) -> Controller:
+                    prediction: PredictionSettings | None = None,
+                    coast_stop: bool = False) -> Controller:
     """Build a controller by CLI name; ``dead_zone`` turns ``pid`` into ``pid-dz``.
 
     ``motor_gpc`` overrides the motor GPC's settings (``--np``, ``--nu``,
     ``--gamma``); ``preview`` gives GPCs the future reference; ``prediction``
-    (``--predict``) has them predict it from its own rate.
+    (``--predict``) has them predict it from its own rate; ``coast_stop``
+    (``--coast-stop``) adds the coast stop (``ehb.control.coast``).
     """
     if dead_zone and not name.endswith("-dz"):
         name = f"{name}-dz"
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     if not name.startswith(("gpc", "stgpc")):
-        if motor_gpc is not None or preview is not None or prediction is not None:
-            raise ValueError(f"--np/--nu/--gamma/--preview/--predict apply to the GPC "
-                             f"controllers, not {name}")
+        if (motor_gpc is not None or preview is not None or prediction is not None
+                or coast_stop):
+            raise ValueError(f"--np/--nu/--gamma/--preview/--predict/--coast-stop apply to "
+                             f"the GPC controllers, not {name}")
         return CONTROLLERS[name](params)
+    extra: dict[str, object] = {}
     if prediction is not None:
-        return CONTROLLERS[name](params, motor=motor_gpc, preview=preview, prediction=prediction)
-    return CONTROLLERS[name](params, motor=motor_gpc, preview=preview)
+        extra["prediction"] = prediction
+    if coast_stop:
+        extra["coast_stop"] = True
+    return CONTROLLERS[name](params, motor=motor_gpc, preview=preview, **extra)

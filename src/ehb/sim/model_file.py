@@ -49,7 +49,8 @@ def plant_models(mf: ModelFile, path: str | Path = "model file") -> PlantModels:
         found[stage] = (sm.model, sm.input_map)
     (pm, pmap), (dm, dmap) = found["pressurize"], found["depressurize"]
     press = mf.stages["pressurize"]
-    return PlantModels(pm, pmap, dm, dmap, press.output_map)
+    return PlantModels(pm, pmap, dm, dmap, press.output_map,
+                       None if press.coast is None else press.coast.gain)
 
 
 def load_plant_models(path: str | Path) -> PlantModels:
@@ -61,12 +62,14 @@ def controller_from_models(name: str, models: PlantModels, dead_zone: bool = Fal
                            motor_gpc: GPCSettings | None = None,
                            preview: Callable[[np.ndarray], np.ndarray] | None = None,
                            valve_gpc: GPCSettings | None = None,
-                           prediction: PredictionSettings | None = None) -> MotorValveController:
+                           prediction: PredictionSettings | None = None,
+                           coast_stop: bool = False) -> MotorValveController:
     """The named GPC controller on ``models``; ``dead_zone`` turns ``gpc`` into ``gpc-dz``.
 
     The settings are those :func:`ehb.sim.controllers.make_controller` uses
     (``motor_gpc`` overrides the motor channel's, ``--np/--nu/--gamma`` or a
-    controller file's; ``valve_gpc`` the valve channel's, a controller file's).
+    controller file's; ``valve_gpc`` the valve channel's, a controller file's;
+    ``coast_stop`` adds the coast stop, which needs the file's ``[pressurize.coast]``).
     """
     if dead_zone and not name.endswith("-dz"):
         name = f"{name}-dz"
@@ -75,4 +78,5 @@ def controller_from_models(name: str, models: PlantModels, dead_zone: bool = Fal
                          f"{name!r} does not use identified models")
     dz, st = MODEL_CONTROLLERS[name]
     return gpc_from_models(models, dead_zone=dz, self_tuning=st, motor=motor_gpc,
-                           valve=valve_gpc, preview=preview, prediction=prediction)
+                           valve=valve_gpc, preview=preview, prediction=prediction,
+                           coast_stop=coast_stop)

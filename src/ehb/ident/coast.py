@@ -1,0 +1,94 @@
+"""The coast gain: how far the pressure really rises after the motor stops, against the model.
+
+The bench record's plan ends each pressurising run to 8 MPa with a rest: the
+motor stops and valve 6 stays closed, and the pressure goes on rising (the
+flow already in the brake tube, the motor's run-down). At each such stop
+:func:`coast_gain` compares
+
+* the measured coast, ``c_m``: the highest 5-sample mean of the pressure in
+  the ``settle_s`` after the stop, minus the pressure at the stop, with
+* the model's coast, ``c_p``: the free response of the identified
+  pressurising stage with zero input from the stop on
+  (``ehb.control.coast.free_response_peak``), its highest value minus the
+  pressure at the stop, from the record's own past inputs and pressures, as the
+  controller sees them at that step,
+
+and returns the least-squares ratio ``kappa = sum(c_m c_p) / sum(c_p^2)``.
+``ehb.control.coast.CoastStop`` scales the model's coast by it. Stops whose
+model coast is below ``min_coast_mpa`` (nothing to scale) are left out; fewer
+than ``min_stops`` stops give no gain.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ehb.control.coast import free_response_peak
+from ehb.ident.data import Dataset
+from ehb.lti import ARXModel
+from ehb.maps import InputMap, OutputMap
+
+
+@dataclass(frozen=True)
+class CoastGain:
+    """The coast gain and what it rests on.
+
+    Attributes
+    ----------
+    gain : float
+        ``kappa``: the measured coast over the model's (least squares).
+    stops : int
+        How many motor stops it is measured on.
+    ratio_min, ratio_max : float
+        The smallest and largest ratio ``c_m / c_p`` of one stop.
+    """
+
+    gain: float
+    stops: int
+    ratio_min: float
+    ratio_max: float
+
+
+def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
+               output_map: OutputMap | None = None, settle_s: float = 0.3,
+               horizon_s: float = 0.6, min_coast_mpa: float = 0.2,
+               min_stops: int = 3) -> CoastGain | None:
+    """The coast gain of ``model`` on the record ``ds`` (module notes); ``None``
+    when the record holds fewer than ``min_stops`` usable stops.
+
+    ``ds`` is sampled at the model's interval (``Dataset.resample``);
+    ``input_map`` ``None`` takes the PWM column as the linearised input.
+    """
+    if abs(ds.dt_s - model.ts_s) > 1e-9 * model.ts_s:
+        raise ValueError(f"the record is sampled every {ds.dt_s} s, the model every "
+                         f"{model.ts_s} s: resample it first (Dataset.resample)")
+    um, uv, y = ds.motor_pwm, ds.valve_pwm, ds.pressure
+    u = um if input_map is None else np.asarray(input_map(um), dtype=float)
+    z = y if output_map is None else np.asarray(output_map(y), dtype=float)
+    settle = max(5, round(settle_s / model.ts_s))
+    horizon = max(1, round(horizon_s / model.ts_s))
+    past = max(model.na, model.nb + model.delay_samples) + 1
+    smooth = np.convolve(y, np.ones(5) / 5.0, mode="valid")   # smooth[i]: mean of y[i:i+5]
+    measured, predicted = [], []
+    for k in np.flatnonzero((um[1:] == 0.0) & (um[:-1] > 0.0)) + 1:
+        if k < past or k + settle > y.size:
+            continue
+        if np.any(um[k:k + settle] != 0.0) or np.any(uv[k - past:k + settle] != 0.0):
+            continue                    # the motor restarts, or the valve acts
+        peak_z = free_response_peak(model.a.tolist(), model.b.tolist(), model.delay_samples,
+                                    z[k - past:k + 1].tolist(), u[k - past:k].tolist(),
+                                    horizon)
+        peak = peak_z if output_map is None else float(output_map.inverse(np.array([peak_z]))[0])
+        c_p = peak - y[k]
+        if c_p < min_coast_mpa:
+            continue
+        measured.append(float(np.max(smooth[k:k + settle - 4])) - y[k])
+        predicted.append(c_p)
+    if len(predicted) < min_stops:
+        return None
+    cm, cp = np.array(measured), np.array(predicted)
+    ratio = cm / cp
+    return CoastGain(float(cm @ cp / (cp @ cp)), int(cp.size), float(ratio.min()),
+                     float(ratio.max()))

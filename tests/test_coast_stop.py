@@ -1,0 +1,163 @@
+"""The coast stop (ehb.control.coast) and its coast gain (ehb.ident.coast).
+
+References: the free response is checked against ``scipy.signal.lfilter`` run
+over the whole input (the ARX of eq 17 as a transfer function, docs/model.md
+§11); the coast gain by known-parameter recovery on a record whose coasts are a
+known multiple of the model's; the controller against the same GPC pair
+without it on the default plant (docs/model.md §28).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from ehb.cli import main
+from ehb.control.coast import CoastSettings, CoastStop, free_response_peak
+from ehb.control.compiled import pack_controller
+from ehb.ident.coast import coast_gain
+from ehb.ident.data import Dataset
+from ehb.lti import ARXModel
+from ehb.maps import InputMap, OutputMap
+from ehb.params import PlantParams
+from ehb.sim.controllers import PlantModels, gpc_from_models, identified_models
+from ehb.sim.loop import simulate
+from ehb.sim.maneuvers import make_maneuver
+from ehb.sim.metrics import compute_metrics
+
+#: a stable second-order model with a dead time, as eq 17 (poles 0.95 and 0.8)
+MODEL = ARXModel(np.array([-1.75, 0.76]), np.array([0.04, 0.03]), 4, 0.01)
+
+
+def _full_response(u: np.ndarray, model: ARXModel = MODEL) -> np.ndarray:
+    return lfilter(model.B_full(), model.A(), u)
+
+
+def test_free_response_peak_is_lfilters_response_to_zero_input() -> None:
+    rng = np.random.default_rng(3)
+    for j in (10, 25, 40):
+        u = np.zeros(j + 80)
+        u[:j] = rng.uniform(0.0, 1.0, j)                # past inputs, then zeros
+        z = _full_response(u)
+        got = free_response_peak(MODEL.a.tolist(), MODEL.b.tolist(), MODEL.delay_samples,
+                                 z[:j + 1].tolist(), u[:j].tolist(), 60)
+        want = max(z[j], float(np.max(z[j + 1:j + 61])))
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
+def _record_with_coasts(kappa: float, n_stops: int = 5) -> Dataset:
+    """Rises by the model at full input, each stop followed by a rest at which the
+    pressure lands at kappa times the model's coast and holds (the check valves)."""
+    y_parts, u_parts = [np.zeros(20)], [np.zeros(20)]
+    for _ in range(n_stops):
+        u_on = np.r_[np.zeros(10), np.ones(30)]
+        z = _full_response(np.r_[u_on, np.zeros(80)])
+        k = u_on.size                                   # the first step with u = 0
+        peak = max(z[k], float(np.max(z[k + 1:k + 61])))
+        land = z[k] + kappa * (peak - z[k])
+        y_parts.append(np.r_[z[:k + 1], np.full(59, land)])
+        u_parts.append(np.r_[u_on, np.zeros(60)])
+    y, u = np.concatenate(y_parts), np.concatenate(u_parts)
+    t = 0.01 * np.arange(y.size)
+    return Dataset(t, u, np.zeros_like(u), y)
+
+
+@pytest.mark.parametrize("kappa", [0.6, 0.85, 1.0, 1.2])
+def test_coast_gain_recovers_a_known_gain(kappa: float) -> None:
+    got = coast_gain(_record_with_coasts(kappa), MODEL, None)
+    assert got is not None and got.stops == 5
+    assert got.gain == pytest.approx(kappa, rel=1e-9)
+    assert got.ratio_min == pytest.approx(kappa, rel=1e-9)
+
+
+def test_coast_gain_needs_stops_and_the_models_rate() -> None:
+    assert coast_gain(_record_with_coasts(0.8, n_stops=2), MODEL, None) is None
+    ds = _record_with_coasts(0.8)
+    with pytest.raises(ValueError, match="resample it first"):
+        coast_gain(Dataset(ds.t * 2, ds.motor_pwm, ds.valve_pwm, ds.pressure), MODEL, None)
+
+
+def test_the_output_map_is_undone_for_the_end_pressure() -> None:
+    g = OutputMap(2.0, 1.0)
+    cs = CoastStop(MODEL, InputMap.dead_zone(0.0), 1.0, g)
+    cs.observe(3.0, 5.0)
+    cs.applied(0.0)
+    cs.observe(3.0, 5.0)
+    # no input in flight and z at rest: the free response (poles inside the unit
+    # circle) only falls, so the end is the present pressure, mapped back from z
+    assert cs.end_pressure_mpa() == pytest.approx(3.0, rel=1e-12)
+    # an input in flight: observe, decide, apply, as the controller does; the end
+    # in z through g^-1, against lfilter's response to the pulse on the rest state
+    cs.applied(1.0)                  # u(1) = 1 after z(1); then z(2) is observed
+    cs.observe(3.0, 5.0)
+    z0 = float(g(np.array([3.0]))[0])
+    u = np.r_[0.0, 1.0, np.zeros(70)]
+    zr = z0 * np.ones(u.size)
+    a1, a2 = MODEL.a
+    for k in range(3, u.size):       # the rest state's own free response, u = 0
+        zr[k] = -a1 * zr[k - 1] - a2 * zr[k - 2]
+    z = zr + _full_response(u)
+    want = float(g.inverse(np.array([max(z[2], float(np.max(z[3:63])))]))[0])
+    assert cs.end_pressure_mpa() == pytest.approx(want, rel=1e-12)
+
+
+def test_default_plant_step_lands_without_overshoot() -> None:
+    # the same GPC pair with and without the coast stop (docs/model.md §28); the
+    # default plant's model coasts a little high (gain about 0.91)
+    models = identified_models(PlantParams())
+    assert models.motor_coast_gain is not None and 0.8 < models.motor_coast_gain < 1.0
+    for target in (2.0, 5.0):
+        man = make_maneuver("step", None, target)
+        base = compute_metrics(simulate(man, gpc_from_models(models, dead_zone=True)), man)
+        run = simulate(man, gpc_from_models(models, dead_zone=True, coast_stop=True))
+        stop = compute_metrics(run, man)
+        assert base.overshoot_pct > 1.0 and stop.overshoot_pct < 0.2
+        # topped up to within the aim (2 %) and the noise, not left in eq 40's 5 % band
+        assert run.pressure[-1] == pytest.approx(target, abs=0.02 * target + 0.03)
+        assert stop.t90_s == pytest.approx(base.t90_s, abs=0.005)
+        assert stop.motor_starts <= base.motor_starts + 1
+
+
+def test_a_moving_reference_never_engages_it() -> None:
+    models = identified_models(PlantParams())
+    man = make_maneuver("ramp")
+    a = simulate(man, gpc_from_models(models, dead_zone=True))
+    b = simulate(man, gpc_from_models(models, dead_zone=True, coast_stop=True))
+    # the ramp moves until its hold: no stop before it, the same commands
+    hold = np.flatnonzero(np.abs(np.diff(a.pressure_ref)) > 0)[-1] * a.dt_s
+    early = a.t < hold
+    np.testing.assert_array_equal(a.motor_pwm[early], b.motor_pwm[early])
+
+
+def test_it_needs_a_coast_gain_and_has_no_compiled_twin() -> None:
+    m = identified_models(PlantParams())
+    bare = PlantModels(m.motor_model, m.motor_map, m.valve_model, m.valve_map)
+    with pytest.raises(ValueError, match="no coast gain"):
+        gpc_from_models(bare, dead_zone=True, coast_stop=True)
+    ctrl = gpc_from_models(m, dead_zone=True, coast_stop=CoastSettings(aim=0.05))
+    assert ctrl.name == "gpc-dz+stop" and ctrl.coast_stop is not None
+    assert ctrl.coast_stop.settings.aim == 0.05
+    with pytest.raises(ValueError, match="no compiled twin"):
+        pack_controller(ctrl)
+
+
+@pytest.mark.parametrize("field,value", [("aim", -0.1), ("engage", 2.0), ("horizon_s", 0.0),
+                                         ("restart", float("nan"))])
+def test_bad_settings_are_named(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=f"coast stop {field} must lie in"):
+        CoastSettings(**{field: value})
+    with pytest.raises(ValueError, match="coast gain must lie in"):
+        CoastStop(MODEL, InputMap.dead_zone(0.0), 0.0)
+
+
+def test_simulate_coast_stop_flag(capsys) -> None:
+    assert main(["simulate", "--maneuver", "step", "--target", "5", "--controller", "gpc-dz",
+                 "--coast-stop", "--json"]) == 0
+    import json
+
+    got = json.loads(capsys.readouterr().out)
+    assert got["overshoot_pct"] < 0.2                # gpc-dz alone: 2.3 % (docs/model.md §28)
+    assert main(["simulate", "--maneuver", "step", "--controller", "pid-dz",
+                 "--coast-stop"]) == 2
+    assert "apply to the GPC controllers, not pid-dz" in capsys.readouterr().err
