@@ -1,4 +1,4 @@
-"""The family benchmark: the whole chain on held-out plant variants, six controllers.
+"""The family benchmark: the whole chain on held-out plant variants, seven controllers.
 
 For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
 (evaluation seeds only: no variant of the ``"design"`` split is ever run here)
@@ -9,7 +9,7 @@ For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
    -> ``PlantModels.from_stages``);
 3. the design on those models (``ehb.design.design(models).controller()``);
 4. the runs: every maneuver of :func:`~ehb.experiments.family_maneuvers.maneuver_set`
-   with six controllers on the variant's physical plant, sensor noise seed
+   with seven controllers on the variant's physical plant, sensor noise seed
    ``RUN_SEED_OFFSET + i`` (never the bench record's noise):
 
    * ``gpc-dz (designed)``: step 3's controller;
@@ -19,6 +19,7 @@ For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
      (``ehb.control.coast``): a step's rise ends early, where the pressure on
      its way lands on the reference, with the coast gain identified on the
      variant's bench record (``ehb.ident.coast``);
+   * ``gpc-dz+pred+stop (designed)``: the predicting pair with the coast stop;
    * ``gpc-dz (shipped)``: ``gpc_from_models(identified_models(PlantParams()),
      dead_zone=True)``, designed on the nominal plant and run on the variant;
    * ``pid-dz``: ``ehb.sim.controllers.pid(params, dead_zone=True)``;
@@ -71,7 +72,10 @@ SHIPPED = "gpc-dz (shipped)"
 PREDICTING = "gpc-dz+pred (designed)"
 #: the designed pair with the coast stop (``ehb.control.coast``)
 STOPPING = "gpc-dz+stop (designed)"
-CONTROLLERS = (DESIGNED, PREDICTING, STOPPING, SHIPPED, "pid-dz", "relay")
+#: the predicting pair with the coast stop: prediction for ramps and sines, the stop for steps
+BOTH = "gpc-dz+pred+stop (designed)"
+DESIGNS = (DESIGNED, PREDICTING, STOPPING, BOTH)
+CONTROLLERS = (*DESIGNS, SHIPPED, "pid-dz", "relay")
 
 
 @dataclass(frozen=True)
@@ -118,16 +122,17 @@ def designed_controller(models: PlantModels) -> Controller:
     return design(models).controller()
 
 
-def designed_controllers(models: PlantModels) -> tuple[Controller, Controller, Controller]:
-    """``ehb design``'s pair on ``models``: as designed, with reference prediction
-    (designed again with it), and as designed with the coast stop."""
+def designed_controllers(models: PlantModels) -> tuple[Controller, ...]:
+    """``ehb design``'s pair on ``models``, as :data:`DESIGNS` names them: as
+    designed, with reference prediction (designed again with it), each of the
+    two with the coast stop."""
     from ehb.control.prediction import PredictionSettings
     from ehb.design import design
 
     designed = design(models)
-    return (designed.controller(),
-            design(models, prediction=PredictionSettings()).controller(),
-            designed.controller(coast_stop=True))
+    predicting = design(models, prediction=PredictionSettings())
+    return (designed.controller(), predicting.controller(),
+            designed.controller(coast_stop=True), predicting.controller(coast_stop=True))
 
 
 def _simulate(fm: FamilyManeuver, controller: Controller, params: PlantParams, plant: Plant,
@@ -151,14 +156,13 @@ def _controllers(params: PlantParams, models: PlantModels | None, wanted: Sequen
                  errors: dict[str, str]) -> dict[str, Controller]:
     """The ``wanted`` controllers built for ``params``; a failure is recorded in ``errors``."""
     out: dict[str, Controller] = {}
-    designs = (DESIGNED, PREDICTING, STOPPING)
-    if any(name in wanted for name in designs) and models is not None:
+    if any(name in wanted for name in DESIGNS) and models is not None:
         try:
-            for name, ctrl in zip(designs, designed_controllers(models), strict=True):
+            for name, ctrl in zip(DESIGNS, designed_controllers(models), strict=True):
                 if name in wanted:
                     out[name] = ctrl
         except Exception as exc:  # noqa: BLE001 - recorded, the other controllers go on
-            for name in designs:
+            for name in DESIGNS:
                 if name in wanted:
                     errors[name] = f"design failed: {_error_text(exc)}"
     if SHIPPED in wanted:
@@ -207,13 +211,13 @@ def run_variant(index: int, family: str = FAMILY,
     mans = tuple(maneuvers) if maneuvers is not None else maneuver_set()
     errors: dict[str, str] = {}
     models: PlantModels | None = None
-    if any(name in controllers for name in (DESIGNED, PREDICTING, STOPPING)):
+    if any(name in controllers for name in DESIGNS):
         try:
             ds = run_bench(params, BenchSettings(seed=index))              # the bench
             models = PlantModels.from_stages(identify_pressurize(ds),      # identification
                                              identify_depressurize(ds))
         except Exception as exc:  # noqa: BLE001 - recorded; the fixed controllers go on
-            for name in (DESIGNED, PREDICTING, STOPPING):
+            for name in DESIGNS:
                 if name in controllers:
                     errors[name] = f"identification failed: {_error_text(exc)}"
     built = _controllers(params, models, controllers, errors)              # the design
