@@ -67,7 +67,7 @@ def _values(runs: list[VariantRun], name: str, keys: tuple[str, ...], metric: st
 def plot_family(runs: list[VariantRun]) -> Any:
     """Per panel (:data:`PANELS`) and controller, every variant's value and their median."""
     names = [c for c in CONTROLLERS if any(c in r.metrics for r in runs)]
-    fig, axes = plt.subplots(len(PANELS), 1, figsize=(9, 2.4 * len(PANELS)), sharex=True)
+    fig, axes = plt.subplots(len(PANELS), 1, figsize=(10, 2.4 * len(PANELS)), sharex=True)
     rng = np.random.default_rng(0)                 # horizontal jitter of the dots only
     for ax, (title, keys, metric) in zip(np.atleast_1d(axes), PANELS, strict=True):
         for j, name in enumerate(names):
@@ -80,7 +80,8 @@ def plot_family(runs: list[VariantRun]) -> Any:
         ax.set_title(title, fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
     ax.set_xticks(range(len(names)))
-    ax.set_xticklabels(names, fontsize=8)
+    # "gpc-dz+pred+stop (designed)": the name over its kind, so seven labels fit side by side
+    ax.set_xticklabels([n.replace(" (", "\n(") for n in names], fontsize=8)
     fig.suptitle(f"{len(runs)} held-out variants of '{FAMILY}' ({SPLIT} split): each dot a "
                  "run, the bar the median", fontsize=10)
     fig.tight_layout()
