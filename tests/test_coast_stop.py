@@ -138,17 +138,29 @@ def test_it_needs_a_coast_gain_and_has_no_compiled_twin() -> None:
     ctrl = gpc_from_models(m, dead_zone=True, coast_stop=CoastSettings(aim=0.05))
     assert ctrl.name == "gpc-dz+stop" and ctrl.coast_stop is not None
     assert ctrl.coast_stop.settings.aim == 0.05
+    # a dead zone that does not latch the motor would end the top-up after one step
+    from ehb.control.split import MotorValveController
+    from ehb.control.supervisor import ErrorDeadZone
+
+    with pytest.raises(ValueError, match="latch_motor"):
+        MotorValveController(ctrl.motor, ctrl.valve, ErrorDeadZone(), ctrl.motor_map,
+                             ctrl.valve_map, coast_stop=ctrl.coast_stop)
     with pytest.raises(ValueError, match="no compiled twin"):
         pack_controller(ctrl)
 
 
-@pytest.mark.parametrize("field,value", [("aim", -0.1), ("engage", 2.0), ("horizon_s", 0.0),
-                                         ("restart", float("nan"))])
+@pytest.mark.parametrize("field,value", [("aim", -0.1), ("engage", 2.0), ("steady_s", -1.0),
+                                         ("steady_mpa", float("nan"))])
 def test_bad_settings_are_named(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=f"coast stop {field} must lie in"):
         CoastSettings(**{field: value})
+
+
+def test_bad_gain_and_aim_above_engage_are_refused() -> None:
     with pytest.raises(ValueError, match="coast gain must lie in"):
         CoastStop(MODEL, InputMap.dead_zone(0.0), 0.0)
+    with pytest.raises(ValueError, match="engage .* must be more than aim"):
+        CoastSettings(aim=0.1, engage=0.1)
 
 
 def test_simulate_coast_stop_flag(capsys) -> None:
@@ -161,3 +173,116 @@ def test_simulate_coast_stop_flag(capsys) -> None:
     assert main(["simulate", "--maneuver", "step", "--controller", "pid-dz",
                  "--coast-stop"]) == 2
     assert "apply to the GPC controllers, not pid-dz" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- the controller's rules
+# (docs/model.md §28), on the default plant; a quiet sensor where the rule is the point
+
+def _quiet() -> PlantParams:
+    return PlantParams().replace(sensor={"pressure_noise_mpa": 0.0})
+
+
+def _starts(pwm: np.ndarray) -> np.ndarray:
+    on = pwm > 0.0
+    return np.flatnonzero(on[1:] & ~on[:-1]) + 1
+
+
+def test_the_motor_stays_off_through_the_coast() -> None:
+    # after the stop, no restart until the pressure already on its way has come
+    # (no 10 ms blip and a channel reset instead of a coast): at least the model's
+    # dead time plus its input order
+    models = identified_models(PlantParams())
+    wait = models.motor_model.delay_samples + models.motor_model.nb
+    for seed in range(4):
+        for target in (2.0, 5.0):
+            man = make_maneuver("step", None, target)
+            r = simulate(man, gpc_from_models(models, dead_zone=True, coast_stop=True),
+                         seed=seed)
+            ctrl_pwm = r.motor_pwm[::10]                 # one value per control step
+            on = ctrl_pwm > 0.0
+            stop = int(np.flatnonzero(on[:-1] & ~on[1:])[0]) + 1
+            assert not np.any(on[stop:stop + wait]), (seed, target)
+
+
+def test_a_coast_that_ends_short_is_topped_up() -> None:
+    # a quiet sensor: the coast of the default plant ends inside eq 40's 5 % band
+    # (the model's coast, scaled, lands 2-3 % short); the top-up starts the motor
+    # once more and ends within the aim
+    models = identified_models(PlantParams())
+    for target in (2.0, 5.0):
+        man = make_maneuver("step", None, target)
+        r = simulate(man, gpc_from_models(models, dead_zone=True, coast_stop=True),
+                     _quiet())
+        assert len(_starts(r.motor_pwm)) == 2
+        assert r.pressure[-1] >= 0.98 * target - 0.01
+        assert compute_metrics(r, man).overshoot_pct < 0.5
+
+
+def test_every_new_step_gets_its_own_stop() -> None:
+    # a pulse train to the same level and a step while the motor is still on: each
+    # rise to a steady reference is stopped on its own coast
+    from ehb.sim.maneuvers import Maneuver
+
+    models = identified_models(PlantParams())
+    t = np.array([0.0, 0.1, 0.101, 1.5, 1.501, 3.1, 3.101, 4.5, 4.501])   # jumps in 1 ms
+    pulses = Maneuver("pulses", t, np.array([0, 0, 5, 5, 0, 0, 5, 5, 0.0]), 6.0,
+                      "0-5-0-5 MPa")
+    base = simulate(pulses, gpc_from_models(models, dead_zone=True), _quiet())
+    stop = simulate(pulses, gpc_from_models(models, dead_zone=True, coast_stop=True),
+                    _quiet())
+    for t0, t1 in ((0.1, 1.5), (3.1, 4.5)):         # both pulses: each its own stop
+        w = (base.t >= t0) & (base.t < t1)
+        assert stop.pressure[w].max() < min(base.pressure[w].max(), 5.0 + 0.005)
+    stairs = Maneuver("stairs", np.array([0.0, 0.1, 0.101, 0.3, 0.301]),
+                      np.array([0.0, 0.0, 4.0, 4.0, 8.0]), 2.5,
+                      "4 MPa, then 8 MPa while the motor still runs")
+    base = simulate(stairs, gpc_from_models(models, dead_zone=True), _quiet())
+    stop = simulate(stairs, gpc_from_models(models, dead_zone=True, coast_stop=True),
+                    _quiet())
+    assert stop.pressure.max() < min(base.pressure.max(), 8.0 + 0.01)
+
+
+def test_no_dead_zone_and_nan_readings() -> None:
+    models = identified_models(PlantParams())
+    man = make_maneuver("step", None, 5.0)
+    r = simulate(man, gpc_from_models(models, dead_zone=False, coast_stop=True), _quiet())
+    assert r.pressure[-1] == pytest.approx(5.0, abs=0.1)   # topped up, not left short
+    cs = CoastStop(models.motor_model, models.motor_map, 1.0)
+    for _ in range(12):
+        cs.observe(3.0, 5.0)
+        cs.applied(1.0)
+    cs.observe(float("nan"), 5.0)       # a lost reading: nothing is decided on it
+    assert not cs.holds_motor(5.0, float("nan"))
+    cs.observe(3.0, 0.0)
+    assert not cs.holds_motor(0.0, 3.0)  # a 0 MPa reference is never stopped for
+
+
+def test_coast_gain_leaves_out_stops_it_cannot_judge() -> None:
+    ds = _record_with_coasts(0.8)
+    uv = ds.valve_pwm.copy()
+    k = int(np.flatnonzero((ds.motor_pwm[1:] == 0) & (ds.motor_pwm[:-1] > 0))[0]) + 1
+    uv[k + 5] = 0.5                      # the valve acts in the first stop's rest
+    got = coast_gain(Dataset(ds.t, ds.motor_pwm, uv, ds.pressure), MODEL, None)
+    assert got is not None and got.stops == 4
+    um = ds.motor_pwm.copy()
+    um[k + 3] = 0.3                      # the motor starts again in the first rest
+    got = coast_gain(Dataset(ds.t, um, ds.valve_pwm, ds.pressure), MODEL, None)
+    assert got is not None and got.stops == 4
+    # a record whose pressure falls after every stop: no gain in (0, 3]
+    flat = ds.pressure.copy()
+    for j in np.flatnonzero((ds.motor_pwm[1:] == 0) & (ds.motor_pwm[:-1] > 0)) + 1:
+        flat[j + 1:j + 60] = flat[j] - 0.5
+    assert coast_gain(Dataset(ds.t, ds.motor_pwm, ds.valve_pwm, flat), MODEL, None) is None
+
+
+def test_a_design_without_coast_gain_fails_alone() -> None:
+    # the family benchmark builds each design on its own: models without a coast
+    # gain lose the coast-stop column only
+    from ehb.experiments.family import DESIGNED, STOPPING, designed_controllers
+
+    m = identified_models(PlantParams())
+    bare = PlantModels(m.motor_model, m.motor_map, m.valve_model, m.valve_map)
+    got = designed_controllers(bare, (DESIGNED, STOPPING))
+    assert set(got) == {DESIGNED, STOPPING}
+    assert not isinstance(got[DESIGNED], str)
+    assert isinstance(got[STOPPING], str) and "no coast gain" in got[STOPPING]

@@ -95,6 +95,7 @@ def test_every_truncation_is_an_error(tmp_path: Path, model_file) -> None:
     ('stages = ["pressurize", "depressurize"]', 'stages = ["pressurize"]', "stages"),
     ("gain = 0.", "gain = -0.", "pressurize.coast.gain"),
     ("stops = ", "stops = -", "pressurize.coast.stops"),
+    ("ratio_min = 0.", "ratio_min = 2.", "pressurize.coast.gain"),   # outside its ratios
 ])
 def test_a_mismatched_field_is_named(tmp_path: Path, model_file, old: str, new: str,
                                      field: str) -> None:

@@ -10,7 +10,7 @@ reaches the reference overshoots by that much.
 :class:`CoastStop` predicts where the pressure would end if the motor stopped
 now, from the identified pressurising model (eq 17, through its input map and
 output map): the model's free response with zero input from this step on,
-its highest value over ``horizon_s``,
+its highest value over ``HORIZON_S`` (0.6 s),
 
     y_stop = y + kappa * (max_k y_free(k) - y),
 
@@ -40,13 +40,15 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from ehb.lti import ARXModel
-from ehb.maps import InputMap, OutputMap
+from ehb.maps import InputMap, OutputMap, output_y
+
+#: how far ahead the free response is run to find its highest value (s); the coast
+#: gain is measured with the same horizon (``ehb.ident.coast``)
+HORIZON_S = 0.6
 
 
 @dataclass(frozen=True)
@@ -57,46 +59,48 @@ class CoastSettings:
     ----------
     aim : float
         The stop aims at ``(1 - aim) * yr``: a little short, since a coast
-        that ends short is topped up while one that ends long is overshoot.
+        that ends short is topped up while one that ends long is overshoot;
+        a coast that ends more than ``aim`` short is topped up.
     engage : float
         Only rises that start with an error of at least this share of the
-        reference are stopped early (a step, not a small correction).
-    restart : float
-        After a stop the motor may start again only when the pressure would
-        end (its coast included) this share of the reference below it (a real
-        deficit).
-    horizon_s : float
-        How far the free response is run to find its highest value.
+        reference are stopped early (a step, not a small correction); more
+        than ``aim``.
+    step_mpa : float
+        A step: the reference jumps by at least this and ``engage`` of itself
+        in one control step (a 40 MPa/s ramp moves 0.4 MPa in 10 ms).
     steady_s, steady_mpa : float
         The reference counts as steady when it moved less than
-        ``max(steady_mpa, 0.01 yr)`` over the last ``steady_s``.
+        ``max(steady_mpa, 0.01 yr)`` over the last ``steady_s``; references
+        up to ``steady_mpa`` are never stopped for.
     """
 
     aim: float = 0.02
     engage: float = 0.1
-    restart: float = 0.05
-    horizon_s: float = 0.6
+    step_mpa: float = 0.5
     steady_s: float = 0.1
     steady_mpa: float = 0.02
 
     def __post_init__(self) -> None:
-        for name, lo, hi in (("aim", 0.0, 0.5), ("engage", 0.0, 1.0), ("restart", 0.0, 1.0),
-                             ("horizon_s", 0.01, 10.0), ("steady_s", 0.0, 10.0),
-                             ("steady_mpa", 0.0, 10.0)):
+        for name, lo, hi in (("aim", 0.0, 0.5), ("engage", 0.0, 1.0), ("step_mpa", 0.0, 50.0),
+                             ("steady_s", 0.0, 10.0), ("steady_mpa", 0.0, 10.0)):
             value = getattr(self, name)
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"coast stop {name} must lie in [{lo}, {hi}], got {value!r}")
+        if not self.engage > self.aim:
+            raise ValueError(f"coast stop engage ({self.engage!r}) must be more than aim "
+                             f"({self.aim!r}): a rise that starts inside the aim would be "
+                             "stopped at once")
 
 
 def free_response_peak(a: Sequence[float], b: Sequence[float], delay: int,
-                       z_past: Sequence[float], u_past: Sequence[float], n: int) -> float:
+                       z_past: Iterable[float], u_past: Iterable[float], n: int) -> float:
     """Highest value of ``A(q) z(k) = B(q) u(k-1-d)`` over the next ``n`` steps with
     ``u = 0`` from now on: ``z_past`` ends with the present output ``z(j)``,
     ``u_past`` with the input of the step just taken, ``u(j-1)`` (oldest first);
     the present ``z(j)`` if the response never rises above it."""
     na, nb = len(a), len(b)
-    z = list(z_past[-na:])
-    u = list(u_past[-(nb + delay):]) if nb + delay > 0 else []
+    z = list(z_past)[-na:]
+    u = list(u_past)[-(nb + delay):] if nb + delay > 0 else []
     u = [0.0] * (nb + delay - len(u)) + u
     best = z[-1]
     for _ in range(n):
@@ -123,11 +127,16 @@ class CoastStop:
     motor_map : InputMap
         Its Hammerstein input map ``u = f(v)``.
     gain : float
-        The coast gain ``kappa`` (``ehb.ident.coast.coast_gain``), > 0.
+        The coast gain ``kappa`` (``ehb.ident.coast.coast_gain``), in (0, 3].
     output_map : OutputMap, optional
         The stage's Wiener output map (``None``: linear in the pressure).
     settings : CoastSettings
         When it acts.
+
+    Each control step: :meth:`observe` the reading and the reference, then
+    :meth:`holds_motor` (the supervisor asks for the motor) or
+    :meth:`tops_up` (it holds) or :meth:`released` (the valve acts), then
+    :meth:`applied` with the motor PWM applied.
     """
 
     def __init__(self, model: ARXModel, motor_map: InputMap, gain: float,
@@ -143,7 +152,7 @@ class CoastStop:
         self.dt_s = model.ts_s
         self._a = [float(x) for x in model.a]
         self._b = [float(x) for x in model.b]
-        self._n = max(1, round(self.settings.horizon_s / self.dt_s))
+        self._n = max(1, round(HORIZON_S / self.dt_s))
         self._steady_n = max(1, round(self.settings.steady_s / self.dt_s))
         self.reset()
 
@@ -153,84 +162,121 @@ class CoastStop:
         self._z: deque[float] = deque([0.0] * max(na, 1), maxlen=max(na, 1))
         self._u: deque[float] = deque([0.0] * max(nb + d, 1), maxlen=max(nb + d, 1))
         self._refs: deque[float] = deque(maxlen=self._steady_n + 1)
+        self._y = 0.0
         self.stopped = False        # the motor is held off after a stop
-        self._e0 = 0.0              # the error the present rise started with
+        self._e0 = math.nan         # the error the present rise started with
         self._was_on = False
-        self._stopped_at = math.nan  # the reference of the last stop
+        self._spent = False         # this steady reference has had its stop
+        self._topping = False       # the channel tops up a coast that ended short
+        self._valid = False         # the last reading was a number
+        self._since_stop = 0        # control steps since the stop
+        self._armed = False         # a step, or a rise from rest: a stop may come
+        self._ref = math.nan        # the last valid reference
 
     def observe(self, pressure_mpa: float, pressure_ref_mpa: float) -> None:
-        """This step's measured pressure and reference (before deciding)."""
-        y = pressure_mpa
-        z = y if self.output_map is None else float(self.output_map(np.array([y]))[0])
-        self._z.append(z)
-        self._refs.append(pressure_ref_mpa)
+        """This step's measured pressure and reference (before deciding). A reading
+        or reference that is not a number is left out and makes the reference
+        count as moving (nothing is decided on it)."""
+        y, ref = pressure_mpa, pressure_ref_mpa
+        self._valid = math.isfinite(y) and math.isfinite(ref)
+        jump = False
+        if not self._valid:
+            self._refs.clear()
+        else:
+            self._y = y
+            self._z.append(y if self.output_map is None else self.output_map.scalar(y))
+            self._refs.append(ref)
+            # a step: the reference jumps by step_mpa and the engage share in one step
+            move = abs(ref - self._ref)
+            jump = (move >= self.settings.step_mpa
+                    and move >= self.settings.engage * max(ref, self._ref))
+            self._ref = ref
+        self._since_stop += 1
+        if jump:
+            self._armed = True          # its error is taken at the first steady step
+            self._e0 = math.nan
+        if not self._steady(ref):
+            if not jump and not math.isnan(self._e0):
+                self._armed = False     # moving after its step was judged: a ramp
+            self._spent = False         # a new reference may have its own stop
+            self.stopped = self._topping = False
 
     def applied(self, motor_pwm: float) -> None:
         """The motor PWM applied this step (after the decision)."""
-        self._u.append(float(self.motor_map(motor_pwm)))
-        self._was_on = motor_pwm > 0.0
+        u = float(self.motor_map(motor_pwm))
+        self._u.append(u)
+        self._was_on = u > 0.0
 
     def end_pressure_mpa(self) -> float:
         """Where the pressure would end if the motor stopped now: ``y_stop`` (MPa)."""
         peak_z = free_response_peak(self._a, self._b, self.model.delay_samples,
-                                    list(self._z), list(self._u), self._n)
-        peak = peak_z if self.output_map is None else float(
-            self.output_map.inverse(np.array([peak_z]))[0])
-        y = self._z[-1] if self.output_map is None else float(
-            self.output_map.inverse(np.array([self._z[-1]]))[0])
-        return y + self.gain * (peak - y)
+                                    self._z, self._u, self._n)
+        g = self.output_map
+        peak = peak_z if g is None else output_y(g.a, g.psi_mpa, peak_z)
+        return self._y + self.gain * (peak - self._y)
 
     def _steady(self, ref: float) -> bool:
-        if len(self._refs) <= self._steady_n:
+        if not self._valid or len(self._refs) <= self._steady_n:
             return False
         moved = max(self._refs) - min(self._refs)
         return moved < max(self.settings.steady_mpa, 0.01 * ref)
 
-    def holds_motor(self, pressure_ref_mpa: float, pressure_mpa: float,
-                    valve_active: bool) -> bool:
-        """Whether the motor must stay off this step although the channel would run it.
+    def _coast_over(self, ref: float) -> bool:
+        # the last input applied reaches the output d + nb steps later (eq 17): no
+        # coast is over before that, whatever a noisy reading suggests
+        m = self.model
+        if self._since_stop < m.delay_samples + m.nb:
+            return False
+        return self.end_pressure_mpa() - self._y < 0.005 * ref
 
-        Call on the steps where the supervisor asks for the motor, after
-        :meth:`observe`.
-        """
+    def holds_motor(self, pressure_ref_mpa: float, pressure_mpa: float) -> bool:
+        """Whether the motor must stay off this step although the supervisor asks
+        for it. Call after :meth:`observe`."""
         s = self.settings
         ref, y = pressure_ref_mpa, pressure_mpa
-        if self.stopped:
-            # start again on a real deficit: where the pressure now ends, the coast
-            # included, lies `restart` below the reference
-            if (valve_active or not self._steady(ref)
-                    or self.end_pressure_mpa() < (1.0 - s.restart) * ref):
-                self.stopped = False
-                self._e0 = ref - y
-            else:
-                return True
-        if not self._was_on:
-            self._e0 = ref - y                 # a rise starts here
-        if self._e0 < s.engage * ref or not self._steady(ref):
+        if not self._steady(ref) or ref <= s.steady_mpa:
             return False
-        if abs(ref - self._stopped_at) < max(s.steady_mpa, 0.01 * ref):
-            return False                       # one stop per reference: the rest is the channel's
+        if self.stopped:
+            # off until the coast is over; then it ended short (the channel tops up)
+            if self._coast_over(ref) and self.end_pressure_mpa() < (1.0 - s.aim) * ref:
+                self.stopped = False
+                self._topping = True
+                return False
+            return True
+        if self._topping:
+            # the top-up ends within half the aim: the latched channel would otherwise
+            # hold the motor against the pressure for the last percent
+            if y >= (1.0 - 0.5 * s.aim) * ref:
+                self._topping = False
+                return True
+            return False
+        if not self._was_on:
+            self._armed, self._e0 = True, ref - y       # a rise from rest starts here
+        elif self._armed and math.isnan(self._e0):
+            self._e0 = ref - y                 # the first steady step after a step
+        if not self._armed or self._spent or self._e0 < s.engage * ref:
+            return False
         if self.end_pressure_mpa() >= (1.0 - s.aim) * ref:
             self.stopped = True
-            self._stopped_at = ref
+            self._spent = True
+            self._since_stop = 0
             return True
         return False
-
-    def released(self, valve_active: bool) -> None:
-        """A step where the supervisor did not ask for the motor."""
-        if valve_active:
-            self.stopped = False
 
     def tops_up(self, pressure_ref_mpa: float, pressure_mpa: float) -> bool:
         """Whether to start the motor although the supervisor holds: after a stop,
         once the coast is over and it ended more than ``aim`` short (inside eq 40's
-        band, where the supervisor would leave it)."""
-        if not self.stopped or not self._steady(pressure_ref_mpa):
+        band, where the supervisor would leave it). Call after :meth:`observe`."""
+        ref = pressure_ref_mpa
+        if not self.stopped or not self._steady(ref):
             return False
-        end = self.end_pressure_mpa()
-        s = self.settings
-        if end - pressure_mpa < 0.005 * pressure_ref_mpa and end < (1.0 - s.aim) * pressure_ref_mpa:
+        if self._coast_over(ref) and self.end_pressure_mpa() < (1.0 - self.settings.aim) * ref:
             self.stopped = False
-            self._e0 = pressure_ref_mpa - pressure_mpa
+            self._topping = True
             return True
         return False
+
+    def released(self) -> None:
+        """The valve acts: the stop is over (eq 40 lets the valve act only well
+        above the reference)."""
+        self.stopped = self._topping = False

@@ -67,6 +67,10 @@ class MotorValveController:
         if coast_stop is not None and coast_stop.dt_s != motor.dt_s:
             raise ValueError(f"the coast stop's model runs every {coast_stop.dt_s} s, the "
                              f"motor channel every {motor.dt_s} s: they must match")
+        if (coast_stop is not None and supervisor.km > 0.0 and not supervisor.latch_motor):
+            raise ValueError("the coast stop tops up a coast that ended short by starting the "
+                             "motor once; a dead zone without latch_motor would stop it again "
+                             "after one step: use latch_motor=True (as gpc-dz) or no dead zone")
         self._rate = ReferenceRate(prediction, motor.dt_s) if prediction is not None else None
         # the channels that take the reference's rate (the GPC), found once
         self._rate_channels = tuple(ch for ch in (motor, valve) if hasattr(ch, "reference_rate"))
@@ -112,12 +116,12 @@ class MotorValveController:
         cs = self.coast_stop
         if cs is not None:
             cs.observe(pressure_mpa, pressure_ref_mpa)
-            if mode == MOTOR and cs.holds_motor(pressure_ref_mpa, pressure_mpa, False):
+            if mode == MOTOR and cs.holds_motor(pressure_ref_mpa, pressure_mpa):
                 mode = HOLD                     # the coast carries it the rest of the way
             elif mode == HOLD and cs.tops_up(pressure_ref_mpa, pressure_mpa):
                 mode = MOTOR                    # the coast ended short: the channel finishes
-            elif mode != MOTOR:
-                cs.released(mode == VALVE)
+            elif mode == VALVE:
+                cs.released()
         if mode == MOTOR:
             um = self.motor.step(t_s, pressure_ref_mpa, pressure_mpa)
         else:

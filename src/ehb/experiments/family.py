@@ -122,17 +122,29 @@ def designed_controller(models: PlantModels) -> Controller:
     return design(models).controller()
 
 
-def designed_controllers(models: PlantModels) -> tuple[Controller, ...]:
-    """``ehb design``'s pair on ``models``, as :data:`DESIGNS` names them: as
-    designed, with reference prediction (designed again with it), each of the
-    two with the coast stop."""
+def designed_controllers(models: PlantModels,
+                         wanted: Sequence[str] = DESIGNS) -> dict[str, Controller | str]:
+    """``ehb design``'s pairs on ``models`` that ``wanted`` names (of :data:`DESIGNS`):
+    as designed, with reference prediction (designed again with it), each of the
+    two with the coast stop. Each is built on its own: one that cannot be (no
+    coast gain in the models, say) is its error text, the others are built."""
     from ehb.control.prediction import PredictionSettings
-    from ehb.design import design
+    from ehb.design import DesignResult, design
 
-    designed = design(models)
-    predicting = design(models, prediction=PredictionSettings())
-    return (designed.controller(), predicting.controller(),
-            designed.controller(coast_stop=True), predicting.controller(coast_stop=True))
+    out: dict[str, Controller | str] = {}
+    searches: dict[bool, DesignResult] = {}
+    for name in DESIGNS:
+        if name not in wanted:
+            continue
+        predicting, stop = name in (PREDICTING, BOTH), name in (STOPPING, BOTH)
+        try:
+            if predicting not in searches:
+                searches[predicting] = design(
+                    models, prediction=PredictionSettings() if predicting else None)
+            out[name] = searches[predicting].controller(coast_stop=stop)
+        except Exception as exc:  # noqa: BLE001 - recorded, the other designs go on
+            out[name] = f"design failed: {_error_text(exc)}"
+    return out
 
 
 def _simulate(fm: FamilyManeuver, controller: Controller, params: PlantParams, plant: Plant,
@@ -157,14 +169,11 @@ def _controllers(params: PlantParams, models: PlantModels | None, wanted: Sequen
     """The ``wanted`` controllers built for ``params``; a failure is recorded in ``errors``."""
     out: dict[str, Controller] = {}
     if any(name in wanted for name in DESIGNS) and models is not None:
-        try:
-            for name, ctrl in zip(DESIGNS, designed_controllers(models), strict=True):
-                if name in wanted:
-                    out[name] = ctrl
-        except Exception as exc:  # noqa: BLE001 - recorded, the other controllers go on
-            for name in DESIGNS:
-                if name in wanted:
-                    errors[name] = f"design failed: {_error_text(exc)}"
+        for name, built in designed_controllers(models, wanted).items():
+            if isinstance(built, str):
+                errors[name] = built
+            else:
+                out[name] = built
     if SHIPPED in wanted:
         try:
             out[SHIPPED] = gpc_from_models(identified_models(PlantParams()), dead_zone=True)

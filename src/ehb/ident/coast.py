@@ -15,8 +15,10 @@ flow already in the brake tube, the motor's run-down). At each such stop
 
 and returns the least-squares ratio ``kappa = sum(c_m c_p) / sum(c_p^2)``.
 ``ehb.control.coast.CoastStop`` scales the model's coast by it. Stops whose
-model coast is below ``min_coast_mpa`` (nothing to scale) are left out; fewer
-than ``min_stops`` stops give no gain.
+model coast is below ``min_coast_mpa`` (nothing to scale), where the motor
+starts again or the valve acts within ``settle_s`` are left out; fewer than
+``min_stops`` stops, or a ratio outside (0, 3] (the coast stop's range: a
+model that does not hold the coast at all), give no gain.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehb.control.coast import free_response_peak
+from ehb.control.coast import HORIZON_S, free_response_peak
 from ehb.ident.data import Dataset
 from ehb.lti import ARXModel
 from ehb.maps import InputMap, OutputMap
@@ -53,8 +55,7 @@ class CoastGain:
 
 def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
                output_map: OutputMap | None = None, settle_s: float = 0.3,
-               horizon_s: float = 0.6, min_coast_mpa: float = 0.2,
-               min_stops: int = 3) -> CoastGain | None:
+               min_coast_mpa: float = 0.2, min_stops: int = 3) -> CoastGain | None:
     """The coast gain of ``model`` on the record ``ds`` (module notes); ``None``
     when the record holds fewer than ``min_stops`` usable stops.
 
@@ -68,7 +69,7 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
     u = um if input_map is None else np.asarray(input_map(um), dtype=float)
     z = y if output_map is None else np.asarray(output_map(y), dtype=float)
     settle = max(5, round(settle_s / model.ts_s))
-    horizon = max(1, round(horizon_s / model.ts_s))
+    horizon = max(1, round(HORIZON_S / model.ts_s))     # as the coast stop's
     past = max(model.na, model.nb + model.delay_samples) + 1
     smooth = np.convolve(y, np.ones(5) / 5.0, mode="valid")   # smooth[i]: mean of y[i:i+5]
     measured, predicted = [], []
@@ -90,5 +91,7 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
         return None
     cm, cp = np.array(measured), np.array(predicted)
     ratio = cm / cp
-    return CoastGain(float(cm @ cp / (cp @ cp)), int(cp.size), float(ratio.min()),
-                     float(ratio.max()))
+    gain = float(cm @ cp / (cp @ cp))
+    if not 0.0 < gain <= 3.0:
+        return None
+    return CoastGain(gain, int(cp.size), float(ratio.min()), float(ratio.max()))

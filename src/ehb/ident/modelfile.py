@@ -341,8 +341,10 @@ def _read_stage(r: Reader, stage: str) -> StageModel:
         if not 0.0 < gain <= 3.0:
             raise cr.fail("gain", f"must lie in (0, 3], got {gain!r}")
         lo, hi = cr.number("ratio_min"), cr.number("ratio_max")
-        if not lo <= hi:
-            raise cr.fail("ratio_min", f"= {lo!r} is above ratio_max = {hi!r}")
+        tol = 1e-9 * max(1.0, abs(gain))
+        if not lo - tol <= gain <= hi + tol:
+            # the least-squares gain is a weighted mean of the stops' ratios
+            raise cr.fail("gain", f"= {gain!r} lies outside its stops' ratios [{lo!r}, {hi!r}]")
         coast = CoastGain(gain, cr.integer("stops", lo=1), lo, hi)
     return StageModel(stage, model, fmap, r.number("fit_percent"), fit_data, n, fit_records,
                       method, omap, fit_linear, tail, coast)
