@@ -286,3 +286,17 @@ def test_a_design_without_coast_gain_fails_alone() -> None:
     assert set(got) == {DESIGNED, STOPPING}
     assert not isinstance(got[DESIGNED], str)
     assert isinstance(got[STOPPING], str) and "no coast gain" in got[STOPPING]
+
+
+def test_the_bench_runs_it(capsys) -> None:
+    # the same controller on the two-node bench, in lockstep (the same run every
+    # time): gpc-dz's 8 MPa step overshoots 1.8 % there, with the coast stop not
+    import json
+
+    got = {}
+    for flag in ([], ["--coast-stop"]):
+        assert main(["rcp", "run", "--lockstep", "--controller", "gpc-dz", "--maneuver", "step",
+                     "--duration", "1.5", "--json", *flag]) == 0
+        got[bool(flag)] = json.loads(capsys.readouterr().out)
+    assert got[False]["overshoot_pct"] > 1.0 and got[True]["overshoot_pct"] < 0.2
+    assert got[True]["t90_s"] == pytest.approx(got[False]["t90_s"], abs=0.005)

@@ -27,6 +27,7 @@ from pathlib import Path
 from ehb.cli_common import (
     RCP_PLANT_RUN_S,
     UsageError,
+    add_coast_stop_arg,
     add_model_args,
     delay_arg,
     load_params,
@@ -278,6 +279,7 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                     help=f"the controller (with --models: {DEFAULT_MODEL_CONTROLLER} unless "
                          "named)")
     add_model_args(rc)
+    add_coast_stop_arg(rc)
     rc.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     _add_supervise_arg(rc)
@@ -294,6 +296,7 @@ def _add_rcp(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     rr.add_argument("--controller", default="gpc-dz", choices=list(CONTROLLERS),
                     help="(default: %(default)s)")
     add_model_args(rr, models_more=" instead of on the simulated plant")
+    add_coast_stop_arg(rr)
     rr.add_argument("--maneuver", default="step", choices=MAN_CHOICES,
                     help="(default: %(default)s)")
     rr.add_argument("--brake-assist", action="store_true", help="wrap the controller in eq 24")

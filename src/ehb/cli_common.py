@@ -91,6 +91,14 @@ def gpc_settings_args(args: argparse.Namespace, design: ControllerDesign | None
     return motor, design.valve if design is not None else None
 
 
+def add_coast_stop_arg(p: argparse.ArgumentParser) -> None:
+    """``--coast-stop``: the GPC ends a step's rise early (``ehb.control.coast``)."""
+    p.add_argument("--coast-stop", action="store_true",
+                   help="GPCs end a step's rise early, where the pressure still on its way "
+                        "lands on the reference (the coast gain comes from the bench record "
+                        "or the model file's [pressurize.coast]; docs/model.md, coast stop)")
+
+
 def add_model_args(parser: argparse.ArgumentParser, models_more: str = "",
                    design_more: str = "") -> None:
     """``--models FILE.toml`` and ``--design FILE.toml`` (read by :func:`load_models_arg`,

@@ -39,16 +39,19 @@ def _rcp_maneuver(args: argparse.Namespace) -> Maneuver:
 
 
 def _controller(args: argparse.Namespace, params: PlantParams) -> Controller:
-    """``--controller NAME``, on the models of ``--models FILE.toml`` when given."""
+    """``--controller NAME``, on the models of ``--models FILE.toml`` when given, with
+    the coast stop for ``--coast-stop``."""
     models = load_models_arg(args.models)
     design = load_design_arg(args.design, args.models)
     motor_gpc, valve_gpc = gpc_settings_args(args, design)
+    coast_stop = bool(getattr(args, "coast_stop", False))
     try:
         if models is None:
-            return make_controller(args.controller, params)
+            return make_controller(args.controller, params, coast_stop=coast_stop)
         return controller_from_models(args.controller or DEFAULT_MODEL_CONTROLLER, models,
                                       motor_gpc=motor_gpc, valve_gpc=valve_gpc,
-                                      prediction=design.prediction if design else None)
+                                      prediction=design.prediction if design else None,
+                                      coast_stop=coast_stop)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 

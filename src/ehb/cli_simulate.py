@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 from ehb.cli_common import (
     UsageError,
+    add_coast_stop_arg,
     add_model_args,
     gpc_settings_args,
     load_design_arg,
@@ -227,10 +228,7 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     sim.add_argument("--predict", action="store_true",
                      help="GPCs predict the reference from its own recent rate (no preview; "
                           "docs/model.md, reference prediction)")
-    sim.add_argument("--coast-stop", action="store_true",
-                     help="GPCs end a step's rise early, where the pressure still on its way "
-                          "lands on the reference (the coast gain comes from the bench record "
-                          "or the model file's [pressurize.coast]; docs/model.md, coast stop)")
+    add_coast_stop_arg(sim)
     sim.add_argument("--brake-assist", action="store_true",
                      help="add brake assist (eq 24) to the controller; pedal maneuvers only")
     sim.add_argument("--vehicle", action="store_true",
