@@ -109,6 +109,17 @@ def test_stacked_records_are_stack_records() -> None:
         assert _bits(Phi) == _bits(Phi_ref) and _bits(Y) == _bits(Y_ref)
     with pytest.raises(ValueError, match="too short"):
         stacked.regressors(2, 2, 20)
+    # other outputs on the same records (an output map's z): the cached input
+    # columns and rows give stack_records' matrices of the new records, bit for bit
+    outs = [np.exp(0.1 * y) for _, y in recs]
+    other = stacked.with_outputs(outs)
+    new = [(u, z) for (u, _), z in zip(recs, outs, strict=True)]
+    for na, nb, d in [(2, 2, 0), (2, 2, 12), (3, 1, 2), (0, 2, 1)]:
+        Phi, Y = other.regressors(na, nb, d)
+        Phi_ref, Y_ref = stack_records(new, na, nb, d)
+        assert _bits(Phi) == _bits(Phi_ref) and _bits(Y) == _bits(Y_ref)
+    with pytest.raises(ValueError, match="one output per record"):
+        stacked.with_outputs(outs[:2])
 
 
 def _find_steps_scan(cmd: np.ndarray, other: np.ndarray, n_window: int

@@ -223,17 +223,16 @@ def _estimate(Phi: np.ndarray, Y: np.ndarray, method: str) -> np.ndarray:
     raise ValueError(f"unknown estimation method {method!r}; use 'ls' or 'rls'")
 
 
-def _fit_pressurize(est: list[tuple[np.ndarray, np.ndarray]],
-                    val: list[tuple[np.ndarray, np.ndarray]], na: int, nb: int,
-                    delays: list[int], method: str, g: OutputMap | None
+def _fit_pressurize(est: StackedRecords, val: list[tuple[np.ndarray, np.ndarray]], na: int,
+                    nb: int, delays: list[int], method: str, g: OutputMap | None
                     ) -> tuple[ARXModel, dict[int, float], float]:
-    """The ARX model on ``z = g(y)`` (``y`` for ``g = None``), its one-step RMS error
-    per delay (in ``z``) and the fit (%) of the pressure on ``val``."""
-    if g is not None:
-        est = [(u, g(y)) for u, y in est]
+    """The ARX model on ``z = g(y)`` (``y`` for ``g = None``) of the estimation
+    records ``est`` (joined once, in ``y``), its one-step RMS error per delay (in
+    ``z``) and the fit (%) of the pressure on ``val``."""
+    # each delay's rows by indexing; every map shares the records' input columns
+    stacked = est if g is None else est.with_outputs([g(y) for _, y in est.records])
     errors: dict[int, float] = {}
     thetas: dict[int, np.ndarray] = {}
-    stacked = StackedRecords(est)       # joined once; each delay's rows by indexing
     for d in delays:
         Phi, Y = stacked.regressors(na, nb, d)
         th = _estimate(Phi, Y, method)
@@ -308,7 +307,8 @@ def _pressurize_with_tail(ds: Dataset, u_all: np.ndarray, fmap: InputMap | None,
     est = [recs[i] for i in est_i]
     val = [recs[i] for i in val_i]
     delays = [delay] if delay is not None else list(range(max_delay + 1))
-    model, errors, fit = _fit_pressurize(est, val, na, nb, delays, method, None)
+    joined = StackedRecords(est)
+    model, errors, fit = _fit_pressurize(joined, val, na, nb, delays, method, None)
     chosen: OutputMap | None = None
     fit_linear: float | None = None
     if output_map:
@@ -316,7 +316,7 @@ def _pressurize_with_tail(ds: Dataset, u_all: np.ndarray, fmap: InputMap | None,
                                                                              errors)
         for a, psi in OUTPUT_MAP_GRID:
             g = OutputMap(a, psi)
-            m_g, e_g, f_g = _fit_pressurize(est, val, na, nb, delays, method, g)
+            m_g, e_g, f_g = _fit_pressurize(joined, val, na, nb, delays, method, g)
             if f_g > best[0]:
                 best = (f_g, g, m_g, e_g)
         if best[1] is not None and best[0] >= fit + OUTPUT_MAP_MIN_GAIN:
