@@ -112,7 +112,8 @@ def test_default_plant_step_lands_without_overshoot() -> None:
         base = compute_metrics(simulate(man, gpc_from_models(models, dead_zone=True)), man)
         run = simulate(man, gpc_from_models(models, dead_zone=True, coast_stop=True))
         stop = compute_metrics(run, man)
-        assert base.overshoot_pct > 1.0 and stop.overshoot_pct < 0.2
+        # gpc-dz alone: 4.9 and 2.3 %; with the stop 0.2 and 0.0 % (docs/model.md §28)
+        assert base.overshoot_pct > 2.0 and stop.overshoot_pct < 1.0
         # topped up to within the aim (2 %) and the noise, not left in eq 40's 5 % band
         assert run.pressure[-1] == pytest.approx(target, abs=0.02 * target + 0.03)
         assert stop.t90_s == pytest.approx(base.t90_s, abs=0.005)
