@@ -49,6 +49,8 @@ from ehb.maps import InputMap, OutputMap, output_y
 #: how far ahead the free response is run to find its highest value (s); the coast
 #: gain is measured with the same horizon (``ehb.ident.coast``)
 HORIZON_S = 0.6
+#: the coast gain's range: above it the model does not hold the coast at all
+MAX_GAIN = 3.0
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,16 @@ def free_response_peak(a: Sequence[float], b: Sequence[float], delay: int,
     return best
 
 
+def peak_pressure_mpa(a: Sequence[float], b: Sequence[float], delay: int,
+                      output_map: OutputMap | None, z_past: Iterable[float],
+                      u_past: Iterable[float], n: int) -> float:
+    """:func:`free_response_peak` in the pressure: through ``g^-1`` of the output map
+    (``None``: the model is linear in the pressure)."""
+    peak_z = free_response_peak(a, b, delay, z_past, u_past, n)
+    g = output_map
+    return peak_z if g is None else output_y(g.a, g.psi_mpa, peak_z)
+
+
 class CoastStop:
     """The pressure a stop now would end at, and when to stop (module notes).
 
@@ -142,8 +154,8 @@ class CoastStop:
     def __init__(self, model: ARXModel, motor_map: InputMap, gain: float,
                  output_map: OutputMap | None = None,
                  settings: CoastSettings | None = None) -> None:
-        if not (math.isfinite(gain) and 0.0 < gain <= 3.0):
-            raise ValueError(f"coast gain must lie in (0, 3], got {gain!r}")
+        if not (math.isfinite(gain) and 0.0 < gain <= MAX_GAIN):
+            raise ValueError(f"coast gain must lie in (0, {MAX_GAIN:g}], got {gain!r}")
         self.model = model
         self.motor_map = motor_map
         self.gain = float(gain)
@@ -165,7 +177,6 @@ class CoastStop:
         self._y = 0.0
         self.stopped = False        # the motor is held off after a stop
         self._e0 = math.nan         # the error the present rise started with
-        self._was_on = False
         self._spent = False         # this steady reference has had its stop
         self._topping = False       # the channel tops up a coast that ended short
         self._valid = False         # the last reading was a number
@@ -203,16 +214,12 @@ class CoastStop:
 
     def applied(self, motor_pwm: float) -> None:
         """The motor PWM applied this step (after the decision)."""
-        u = float(self.motor_map(motor_pwm))
-        self._u.append(u)
-        self._was_on = u > 0.0
+        self._u.append(float(self.motor_map(motor_pwm)))
 
     def end_pressure_mpa(self) -> float:
         """Where the pressure would end if the motor stopped now: ``y_stop`` (MPa)."""
-        peak_z = free_response_peak(self._a, self._b, self.model.delay_samples,
-                                    self._z, self._u, self._n)
-        g = self.output_map
-        peak = peak_z if g is None else output_y(g.a, g.psi_mpa, peak_z)
+        peak = peak_pressure_mpa(self._a, self._b, self.model.delay_samples, self.output_map,
+                                 self._z, self._u, self._n)
         return self._y + self.gain * (peak - self._y)
 
     def _steady(self, ref: float) -> bool:
@@ -221,13 +228,20 @@ class CoastStop:
         moved = max(self._refs) - min(self._refs)
         return moved < max(self.settings.steady_mpa, 0.01 * ref)
 
-    def _coast_over(self, ref: float) -> bool:
+    def _ended_short(self, ref: float) -> bool:
+        """After a stop: the coast is over and ended more than ``aim`` short; the stop
+        then gives way to the channel's top-up."""
         # the last input applied reaches the output d + nb steps later (eq 17): no
         # coast is over before that, whatever a noisy reading suggests
         m = self.model
         if self._since_stop < m.delay_samples + m.nb:
             return False
-        return self.end_pressure_mpa() - self._y < 0.005 * ref
+        end = self.end_pressure_mpa()
+        if end - self._y < 0.005 * ref and end < (1.0 - self.settings.aim) * ref:
+            self.stopped = False
+            self._topping = True
+            return True
+        return False
 
     def holds_motor(self, pressure_ref_mpa: float, pressure_mpa: float) -> bool:
         """Whether the motor must stay off this step although the supervisor asks
@@ -238,11 +252,7 @@ class CoastStop:
             return False
         if self.stopped:
             # off until the coast is over; then it ended short (the channel tops up)
-            if self._coast_over(ref) and self.end_pressure_mpa() < (1.0 - s.aim) * ref:
-                self.stopped = False
-                self._topping = True
-                return False
-            return True
+            return not self._ended_short(ref)
         if self._topping:
             # the top-up ends within half the aim: the latched channel would otherwise
             # hold the motor against the pressure for the last percent
@@ -250,7 +260,7 @@ class CoastStop:
                 self._topping = False
                 return True
             return False
-        if not self._was_on:
+        if not self._u[-1] > 0.0:              # the motor was off the step before
             self._armed, self._e0 = True, ref - y       # a rise from rest starts here
         elif self._armed and math.isnan(self._e0):
             self._e0 = ref - y                 # the first steady step after a step
@@ -268,13 +278,7 @@ class CoastStop:
         once the coast is over and it ended more than ``aim`` short (inside eq 40's
         band, where the supervisor would leave it). Call after :meth:`observe`."""
         ref = pressure_ref_mpa
-        if not self.stopped or not self._steady(ref):
-            return False
-        if self._coast_over(ref) and self.end_pressure_mpa() < (1.0 - self.settings.aim) * ref:
-            self.stopped = False
-            self._topping = True
-            return True
-        return False
+        return self.stopped and self._steady(ref) and self._ended_short(ref)
 
     def released(self) -> None:
         """The valve acts: the stop is over (eq 40 lets the valve act only well

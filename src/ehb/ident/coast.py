@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ehb.control.coast import HORIZON_S, free_response_peak
+from ehb.control.coast import HORIZON_S, MAX_GAIN, peak_pressure_mpa
 from ehb.ident.data import Dataset
 from ehb.lti import ARXModel
 from ehb.maps import InputMap, OutputMap
@@ -78,10 +78,9 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
             continue
         if np.any(um[k:k + settle] != 0.0) or np.any(uv[k - past:k + settle] != 0.0):
             continue                    # the motor restarts, or the valve acts
-        peak_z = free_response_peak(model.a.tolist(), model.b.tolist(), model.delay_samples,
-                                    z[k - past:k + 1].tolist(), u[k - past:k].tolist(),
-                                    horizon)
-        peak = peak_z if output_map is None else float(output_map.inverse(np.array([peak_z]))[0])
+        peak = peak_pressure_mpa(model.a.tolist(), model.b.tolist(), model.delay_samples,
+                                 output_map, z[k - past:k + 1].tolist(), u[k - past:k].tolist(),
+                                 horizon)
         c_p = peak - y[k]
         if c_p < min_coast_mpa:
             continue
@@ -92,6 +91,6 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
     cm, cp = np.array(measured), np.array(predicted)
     ratio = cm / cp
     gain = float(cm @ cp / (cp @ cp))
-    if not 0.0 < gain <= 3.0:
+    if not 0.0 < gain <= MAX_GAIN:
         return None
     return CoastGain(gain, int(cp.size), float(ratio.min()), float(ratio.max()))

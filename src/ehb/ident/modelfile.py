@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ehb import __version__
+from ehb.control.coast import MAX_GAIN
 from ehb.ident.coast import CoastGain
 from ehb.ident.data import Dataset
 from ehb.ident.identify import DEPRESSURIZE_TS_S, METHODS, PRESSURIZE_TS_S, StageResult
@@ -338,8 +339,8 @@ def _read_stage(r: Reader, stage: str) -> StageModel:
         cr = r.sub("coast")
         cr.unknown({"gain", "stops", "ratio_min", "ratio_max"})
         gain = cr.number("gain")
-        if not 0.0 < gain <= 3.0:
-            raise cr.fail("gain", f"must lie in (0, 3], got {gain!r}")
+        if not 0.0 < gain <= MAX_GAIN:
+            raise cr.fail("gain", f"must lie in (0, {MAX_GAIN:g}], got {gain!r}")
         lo, hi = cr.number("ratio_min"), cr.number("ratio_max")
         tol = 1e-9 * max(1.0, abs(gain))
         if not lo - tol <= gain <= hi + tol:
