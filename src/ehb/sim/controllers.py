@@ -236,9 +236,5 @@ def make_controller(name: str, params: PlantParams, dead_zone: bool = False,
             raise ValueError(f"--np/--nu/--gamma/--preview/--predict/--coast-stop apply to "
                              f"the GPC controllers, not {name}")
         return CONTROLLERS[name](params)
-    extra: dict[str, object] = {}
-    if prediction is not None:
-        extra["prediction"] = prediction
-    if coast_stop:
-        extra["coast_stop"] = True
-    return CONTROLLERS[name](params, motor=motor_gpc, preview=preview, **extra)
+    return CONTROLLERS[name](params, motor=motor_gpc, preview=preview, prediction=prediction,
+                             coast_stop=coast_stop)
