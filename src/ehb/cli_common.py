@@ -8,6 +8,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ehb.control.coast import CoastSettings
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN, GPCSettings
 from ehb.params import PlantParams
 from ehb.sim.controllers import PlantModels
@@ -92,11 +93,23 @@ def gpc_settings_args(args: argparse.Namespace, design: ControllerDesign | None
 
 
 def add_coast_stop_arg(p: argparse.ArgumentParser) -> None:
-    """``--coast-stop``: the GPC ends a step's rise early (``ehb.control.coast``)."""
+    """``--coast-stop`` and ``--full-rise`` (read by :func:`coast_stop_arg`): the GPC
+    ends a step's rise early (``ehb.control.coast``)."""
     p.add_argument("--coast-stop", action="store_true",
                    help="GPCs end a step's rise early, where the pressure still on its way "
                         "lands on the reference (the coast gain comes from the bench record "
                         "or the model file's [pressurize.coast]; docs/model.md, coast stop)")
+    p.add_argument("--full-rise", action="store_true",
+                   help="the coast stop with the motor at full PWM until the stop, its last "
+                        "step shortened to land the coast on the reference (implies "
+                        "--coast-stop)")
+
+
+def coast_stop_arg(args: argparse.Namespace) -> bool | CoastSettings:
+    """What ``--coast-stop``/``--full-rise`` ask for, as ``gpc_from_models`` takes it."""
+    if getattr(args, "full_rise", False):
+        return CoastSettings(full_rise=True)
+    return bool(getattr(args, "coast_stop", False))
 
 
 def add_model_args(parser: argparse.ArgumentParser, models_more: str = "",

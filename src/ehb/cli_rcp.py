@@ -12,6 +12,7 @@ from ehb.cli_common import (
     RCP_PLANT_RUN_S,
     UsageError,
     check_logs,
+    coast_stop_arg,
     gpc_settings_args,
     load_design_arg,
     load_models_arg,
@@ -40,11 +41,11 @@ def _rcp_maneuver(args: argparse.Namespace) -> Maneuver:
 
 def _controller(args: argparse.Namespace, params: PlantParams) -> Controller:
     """``--controller NAME``, on the models of ``--models FILE.toml`` when given, with
-    the coast stop for ``--coast-stop``."""
+    the coast stop for ``--coast-stop`` (``--full-rise``)."""
     models = load_models_arg(args.models)
     design = load_design_arg(args.design, args.models)
     motor_gpc, valve_gpc = gpc_settings_args(args, design)
-    coast_stop = bool(getattr(args, "coast_stop", False))
+    coast_stop = coast_stop_arg(args)
     try:
         if models is None:
             return make_controller(args.controller, params, coast_stop=coast_stop)

@@ -2,7 +2,7 @@
 
     ehb simulate --maneuver NAME | --reference FILE.csv [--controller NAME] [--models FILE.toml
                  [--design FILE.toml]] [--params FILE] [--np N --nu N --gamma G]
-                 [--preview | --predict] [--coast-stop] [--brake-assist] [--vehicle]
+                 [--preview | --predict] [--coast-stop] [--full-rise] [--brake-assist] [--vehicle]
                  [--fault KIND@T_S] [--plant-fmu FILE.fmu] [--json] [--out DIR]
 
 :func:`run_one` is the run behind it (``ehb.sim.batch`` and the tests compare
@@ -21,6 +21,7 @@ from ehb.cli_common import (
     UsageError,
     add_coast_stop_arg,
     add_model_args,
+    coast_stop_arg,
     gpc_settings_args,
     load_design_arg,
     load_models_arg,
@@ -35,6 +36,7 @@ from ehb.cli_common import (
     simulate_maneuver,
 )
 from ehb.control.base import Controller
+from ehb.control.coast import CoastSettings
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN, GPCSettings
 from ehb.control.prediction import PredictionSettings
 from ehb.io import jsonable, write_csv, write_json
@@ -64,7 +66,7 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             plant: PlantLike | None = None,
             valve_gpc: GPCSettings | None = None,
             predict: bool | PredictionSettings = False,
-            coast_stop: bool = False) -> tuple[SimResult, dict[str, object]]:
+            coast_stop: bool | CoastSettings = False) -> tuple[SimResult, dict[str, object]]:
     """Simulate one controller through one maneuver; the result and its metrics.
 
     ``faults`` (``KIND@T_S[:ARG]`` specs, docs/faults.md) run the plant with those faults.
@@ -74,7 +76,8 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
     instead of an identification of ``params``' plant; ``valve_gpc`` (from a
     controller file, with ``motor_gpc``) the valve channel's settings;
     ``predict`` (``--predict``, or a controller file's settings) has the GPCs
-    predict the reference from its rate; ``coast_stop`` (``--coast-stop``) adds the
+    predict the reference from its rate; ``coast_stop`` (``--coast-stop``, or its
+    settings for ``--full-rise``) adds the
     coast stop (``ehb.control.coast``) to a GPC. Step maneuvers also
     report ``t90_optimal_s``: the t90 of the full-motor run on the same plant
     (the physical limit).
@@ -169,7 +172,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                       models, args.fault or (), plant=plant_fmu,
                                       valve_gpc=valve_gpc,
                                       predict=_prediction_arg(args.predict, design),
-                                      coast_stop=args.coast_stop)
+                                      coast_stop=coast_stop_arg(args))
         if args.vehicle:
             from ehb.sim.stopping import vehicle_metrics
             from ehb.vehicle import VehicleParams

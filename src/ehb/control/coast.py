@@ -21,15 +21,29 @@ stop nor the run-down's dependence on the load, and on the ``wide`` family
 it predicts the coast 8-47 % too large.
 
 ``MotorValveController(coast_stop=...)`` applies it on an *approach*: the
-reference steady (it moved less than ``steady_mpa`` over ``steady_s``) and
-the rise started with an error of at least ``engage`` of the reference. When
-``y_stop`` reaches ``(1 - aim) * yr`` the motor stops, the controller holds
-and the motor channel is reset; the motor may start again only once the
-pressure would end ``restart`` (a fraction of the reference) below it, its
-coast included, or the reference moves, or the valve acts (eq 40); and a
-coast that ended more than ``aim`` short is topped up by the channel once it
-is over, even inside eq 40's band. One stop per reference: that top-up is
-the channel's own. Ramps, sines and a slowly pressed pedal never engage it.
+reference steady (it moved less than ``steady_mpa`` over ``steady_s``, or
+since its step) and the rise started with an error of at least ``engage`` of
+the reference. When ``y_stop`` reaches ``(1 - aim) * yr`` the motor stops,
+the controller holds and the motor channel is reset. The motor stays off
+until the coast is over (the model's dead time has passed and the predicted
+end is reached), or the reference moves, or the valve acts (eq 40); a coast
+that ended more than ``aim`` short is then topped up by the channel, even
+inside eq 40's band. One stop per step: that top-up is the channel's own.
+Ramps, sines and a slowly pressed pedal never engage it.
+
+With ``full_rise`` the approach runs the motor at full PWM instead of the
+channel's command (:meth:`CoastStop.rise_input`): for an input bounded to
+[0, 1] that can only push the pressure up, full input until one switch is the
+time-optimal rise. The last step before the stop gets the share of a full
+step that puts the predicted end on the aim, interpolated between "stop now"
+and "one more full step". In the model's coordinate ``z`` the free response is
+linear in this step's input and its peak, the highest of such responses, is
+convex in it, so the interpolation errs short, never long (in the pressure as
+well where the output map's inverse is convex, as a stiffening caliper's).
+Within a tenth of the aim below it (``LANDED``) the rise has landed and stops.
+A coast that ends short by more than ``engage`` gets one more full rise, with
+its own stop, before the channel's top-up: the channel, starting a motor at
+rest against the pressure, would take longer than the first rise did.
 
 Symbols: ``y`` measured pressure, ``yr`` reference (MPa), ``z = g(y)`` the
 output map's coordinate (``z = y`` without a map), ``u`` the linearised motor
@@ -51,6 +65,8 @@ from ehb.maps import InputMap, OutputMap, output_y
 HORIZON_S = 0.6
 #: the coast gain's range: above it the model does not hold the coast at all
 MAX_GAIN = 3.0
+#: a full rise has landed when its predicted end is within this share of the aim below it
+LANDED = 0.1
 
 
 @dataclass(frozen=True)
@@ -72,8 +88,13 @@ class CoastSettings:
         in one control step (a 40 MPa/s ramp moves 0.4 MPa in 10 ms).
     steady_s, steady_mpa : float
         The reference counts as steady when it moved less than
-        ``max(steady_mpa, 0.01 yr)`` over the last ``steady_s``; references
-        up to ``steady_mpa`` are never stopped for.
+        ``max(steady_mpa, 0.01 yr)`` over the last ``steady_s``, or since its
+        last step if that is more recent; references up to ``steady_mpa`` are
+        never stopped for.
+    full_rise : bool
+        Run the motor at full PWM until the stop (the time-optimal rise of a
+        one-sided input), its last step shortened so that the predicted coast
+        ends on the aim; ``False``: the motor channel drives the rise.
     """
 
     aim: float = 0.02
@@ -81,6 +102,7 @@ class CoastSettings:
     step_mpa: float = 0.5
     steady_s: float = 0.1
     steady_mpa: float = 0.02
+    full_rise: bool = False
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("aim", 0.0, 0.5), ("engage", 0.0, 1.0), ("step_mpa", 0.0, 50.0),
@@ -95,18 +117,19 @@ class CoastSettings:
 
 
 def free_response_peak(a: Sequence[float], b: Sequence[float], delay: int,
-                       z_past: Iterable[float], u_past: Iterable[float], n: int) -> float:
+                       z_past: Iterable[float], u_past: Iterable[float], n: int,
+                       u_now: float = 0.0) -> float:
     """Highest value of ``A(q) z(k) = B(q) u(k-1-d)`` over the next ``n`` steps with
-    ``u = 0`` from now on: ``z_past`` ends with the present output ``z(j)``,
-    ``u_past`` with the input of the step just taken, ``u(j-1)`` (oldest first);
-    the present ``z(j)`` if the response never rises above it."""
+    ``u(j) = u_now`` and ``u = 0`` after it: ``z_past`` ends with the present output
+    ``z(j)``, ``u_past`` with the input of the step just taken, ``u(j-1)`` (oldest
+    first); the present ``z(j)`` if the response never rises above it."""
     na, nb = len(a), len(b)
     z = list(z_past)[-na:]
     u = list(u_past)[-(nb + delay):] if nb + delay > 0 else []
     u = [0.0] * (nb + delay - len(u)) + u
     best = z[-1]
-    for _ in range(n):
-        u.append(0.0)                   # u(k-1) = 0 for the step k computed next
+    for k in range(n):
+        u.append(u_now if k == 0 else 0.0)  # u(k-1) for the step k computed next
         # z(k) = -a1 z(k-1) - ... + b1 u(k-1-d) + b2 u(k-2-d) + ...   (eq 17)
         zk = 0.0
         for i in range(na):
@@ -121,10 +144,10 @@ def free_response_peak(a: Sequence[float], b: Sequence[float], delay: int,
 
 def peak_pressure_mpa(a: Sequence[float], b: Sequence[float], delay: int,
                       output_map: OutputMap | None, z_past: Iterable[float],
-                      u_past: Iterable[float], n: int) -> float:
+                      u_past: Iterable[float], n: int, u_now: float = 0.0) -> float:
     """:func:`free_response_peak` in the pressure: through ``g^-1`` of the output map
     (``None``: the model is linear in the pressure)."""
-    peak_z = free_response_peak(a, b, delay, z_past, u_past, n)
+    peak_z = free_response_peak(a, b, delay, z_past, u_past, n, u_now)
     g = output_map
     return peak_z if g is None else output_y(g.a, g.psi_mpa, peak_z)
 
@@ -165,6 +188,7 @@ class CoastStop:
         self._a = [float(x) for x in model.a]
         self._b = [float(x) for x in model.b]
         self._n = max(1, round(HORIZON_S / self.dt_s))
+        self._u_full = float(motor_map(1.0))   # the linearised input at full PWM
         self._steady_n = max(1, round(self.settings.steady_s / self.dt_s))
         self.reset()
 
@@ -183,6 +207,9 @@ class CoastStop:
         self._since_stop = 0        # control steps since the stop
         self._armed = False         # a step, or a rise from rest: a stop may come
         self._ref = math.nan        # the last valid reference
+        self._since_jump = 1 << 30  # control steps since the reference's last step
+        self._again = False         # this step's rise had its second approach
+        self._short_steps = 0       # shortened steps of the full rise so far
 
     def observe(self, pressure_mpa: float, pressure_ref_mpa: float) -> None:
         """This step's measured pressure and reference (before deciding). A reading
@@ -203,30 +230,49 @@ class CoastStop:
                     and move >= self.settings.engage * max(ref, self._ref))
             self._ref = ref
         self._since_stop += 1
+        self._since_jump = 0 if jump else self._since_jump + 1
         if jump:
             self._armed = True          # its error is taken at the first steady step
             self._e0 = math.nan
+            self._spent = False         # the new reference has its own stop
+            self.stopped = self._topping = self._again = False
+            self._short_steps = 0
         if not self._steady(ref):
             if not jump and not math.isnan(self._e0):
                 self._armed = False     # moving after its step was judged: a ramp
             self._spent = False         # a new reference may have its own stop
-            self.stopped = self._topping = False
+            self.stopped = self._topping = self._again = False
+            self._short_steps = 0
 
     def applied(self, motor_pwm: float) -> None:
         """The motor PWM applied this step (after the decision)."""
         self._u.append(float(self.motor_map(motor_pwm)))
 
-    def end_pressure_mpa(self) -> float:
-        """Where the pressure would end if the motor stopped now: ``y_stop`` (MPa)."""
+    def end_pressure_mpa(self, u_now: float = 0.0) -> float:
+        """Where the pressure would end if the motor stopped now (``u_now`` 0:
+        ``y_stop``, MPa), or after one more step at the linearised input ``u_now``."""
         peak = peak_pressure_mpa(self._a, self._b, self.model.delay_samples, self.output_map,
-                                 self._z, self._u, self._n)
+                                 self._z, self._u, self._n, u_now)
         return self._y + self.gain * (peak - self._y)
 
     def _steady(self, ref: float) -> bool:
-        if not self._valid or len(self._refs) <= self._steady_n:
+        if not self._valid:
             return False
-        moved = max(self._refs) - min(self._refs)
+        if self._since_jump < self._steady_n:
+            # steady since its step: a step's rise may be stopped from the start
+            since = list(self._refs)[-(self._since_jump + 1):]
+            moved = max(since) - min(since)
+        elif len(self._refs) <= self._steady_n:
+            return False
+        else:
+            moved = max(self._refs) - min(self._refs)
         return moved < max(self.settings.steady_mpa, 0.01 * ref)
+
+    def _approach(self, ref: float) -> bool:
+        """A rise the stop is for (module notes), not yet stopped."""
+        s = self.settings
+        return (self._armed and not self._spent and not self.stopped and not self._topping
+                and self._e0 >= s.engage * ref)
 
     def _ended_short(self, ref: float) -> bool:
         """After a stop: the coast is over and ended more than ``aim`` short; the stop
@@ -237,9 +283,15 @@ class CoastStop:
         if self._since_stop < m.delay_samples + m.nb:
             return False
         end = self.end_pressure_mpa()
-        if end - self._y < 0.005 * ref and end < (1.0 - self.settings.aim) * ref:
+        s = self.settings
+        if end - self._y < 0.005 * ref and end < (1.0 - s.aim) * ref:
             self.stopped = False
-            self._topping = True
+            if s.full_rise and not self._again and end < (1.0 - s.engage) * ref:
+                # short by a step's worth: one more full rise, with its own stop
+                self._again = True
+                self._spent, self._armed, self._e0 = False, True, ref - self._y
+            else:
+                self._topping = True
             return True
         return False
 
@@ -264,14 +316,45 @@ class CoastStop:
             self._armed, self._e0 = True, ref - y       # a rise from rest starts here
         elif self._armed and math.isnan(self._e0):
             self._e0 = ref - y                 # the first steady step after a step
-        if not self._armed or self._spent or self._e0 < s.engage * ref:
+        if not self._approach(ref):
             return False
-        if self.end_pressure_mpa() >= (1.0 - s.aim) * ref:
+        aim = (1.0 - s.aim) * ref
+        if s.full_rise:
+            # the shortened last step lands a little short (rise_input): within a tenth
+            # of the aim it has landed, and no dribble of ever smaller shares follows
+            aim -= LANDED * s.aim * ref
+        # shortened steps for longer than the model's dead time and input order stop
+        # it too: a plant slower than its model would otherwise be fed share after
+        # share, the motor never off and the prediction held just short of the aim
+        m = self.model
+        if (self._short_steps > m.delay_samples + m.nb
+                or self.end_pressure_mpa() >= aim):
+            self._short_steps = 0
             self.stopped = True
             self._spent = True
             self._since_stop = 0
             return True
         return False
+
+    def rise_input(self, pressure_ref_mpa: float) -> float | None:
+        """With ``full_rise``, the linearised motor input of this step of an
+        approach: full PWM's, or on the last step before the stop the share of it
+        that makes the predicted coast end on the aim; ``None`` where the motor
+        channel drives. Call after :meth:`holds_motor` let the motor run."""
+        s = self.settings
+        ref = pressure_ref_mpa
+        if (not s.full_rise or not self._steady(ref) or ref <= s.steady_mpa
+                or not self._approach(ref)):
+            return None
+        aim = (1.0 - s.aim) * ref
+        end_full = self.end_pressure_mpa(self._u_full)
+        if end_full <= aim:
+            return self._u_full
+        end_off = self.end_pressure_mpa()    # below the aim: holds_motor did not stop
+        self._short_steps += 1
+        # the share between stopping now and one more full step: the peak is a
+        # maximum of responses linear in it, so convex, and this errs short
+        return self._u_full * max(0.0, min(1.0, (aim - end_off) / (end_full - end_off)))
 
     def tops_up(self, pressure_ref_mpa: float, pressure_mpa: float) -> bool:
         """Whether to start the motor although the supervisor holds: after a stop,

@@ -87,6 +87,7 @@ class MotorValveController:
         self.mode = 0
         self._asks = 0
         self._asked = HOLD
+        self._rising = False
         if self._rate is not None:
             self._rate.reset()
         if self.coast_stop is not None:
@@ -122,7 +123,12 @@ class MotorValveController:
                 mode = MOTOR                    # the coast ended short: the channel finishes
             elif mode == VALVE:
                 cs.released()
-        if mode == MOTOR:
+        u_rise = cs.rise_input(pressure_ref_mpa) if cs is not None and mode == MOTOR else None
+        if u_rise is not None:
+            if not self._rising:
+                self.motor.reset()              # the channel takes over afresh after it
+            um = u_rise                         # the stop's full-power rise
+        elif mode == MOTOR:
             um = self.motor.step(t_s, pressure_ref_mpa, pressure_mpa)
         else:
             if self.mode == MOTOR:
@@ -136,6 +142,7 @@ class MotorValveController:
                 self.valve.reset()
             self._uv = 0.0
         self.mode = mode
+        self._rising = u_rise is not None
         self._k += 1
         vm = self.motor_map.inverse_scalar(um)
         if mode == MOTOR and um <= 0.0:

@@ -32,6 +32,7 @@ from itertools import product
 
 import numpy as np
 
+from ehb.control.coast import CoastSettings
 from ehb.control.compiled import pack_controller
 from ehb.control.gpc import GPCSettings
 from ehb.control.prediction import PredictionSettings
@@ -229,9 +230,10 @@ class DesignResult:
         """The best candidate's prediction (``--predict``: the searched horizon and lead)."""
         return self.best.prediction
 
-    def controller(self, coast_stop: bool = False) -> MotorValveController:
+    def controller(self, coast_stop: bool | CoastSettings = False) -> MotorValveController:
         """``gpc-dz`` on the models with the chosen settings (and the prediction, if
-        any); ``coast_stop`` adds the coast stop (``ehb.control.coast``)."""
+        any); ``coast_stop`` adds the coast stop (``ehb.control.coast``; ``True`` or
+        its settings)."""
         return gpc_from_models(self.models, dead_zone=True, motor=self.motor, valve=self.valve,
                                prediction=self.chosen_prediction, coast_stop=coast_stop)
 

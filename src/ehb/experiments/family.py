@@ -1,4 +1,4 @@
-"""The family benchmark: the whole chain on held-out plant variants, seven controllers.
+"""The family benchmark: the whole chain on held-out plant variants, eight controllers.
 
 For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
 (evaluation seeds only: no variant of the ``"design"`` split is ever run here)
@@ -9,7 +9,7 @@ For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
    -> ``PlantModels.from_stages``);
 3. the design on those models (``ehb.design.design(models).controller()``);
 4. the runs: every maneuver of :func:`~ehb.experiments.family_maneuvers.maneuver_set`
-   with seven controllers on the variant's physical plant, sensor noise seed
+   with eight controllers on the variant's physical plant, sensor noise seed
    ``RUN_SEED_OFFSET + i`` (never the bench record's noise):
 
    * ``gpc-dz (designed)``: step 3's controller;
@@ -20,6 +20,9 @@ For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
      its way lands on the reference, with the coast gain identified on the
      variant's bench record (``ehb.ident.coast``);
    * ``gpc-dz+pred+stop (designed)``: the predicting pair with the coast stop;
+   * ``gpc-dz+pred+rise (designed)``: the same, the stop with its full-power
+     rise (``CoastSettings(full_rise=True)``, ``--full-rise``): full motor PWM
+     until the stop;
    * ``gpc-dz (shipped)``: ``gpc_from_models(identified_models(PlantParams()),
      dead_zone=True)``, designed on the nominal plant and run on the variant;
    * ``pid-dz``: ``ehb.sim.controllers.pid(params, dead_zone=True)``;
@@ -74,7 +77,9 @@ PREDICTING = "gpc-dz+pred (designed)"
 STOPPING = "gpc-dz+stop (designed)"
 #: the predicting pair with the coast stop: prediction for ramps and sines, the stop for steps
 BOTH = "gpc-dz+pred+stop (designed)"
-DESIGNS = (DESIGNED, PREDICTING, STOPPING, BOTH)
+#: the predicting pair with the coast stop's full-power rise (``--full-rise``)
+RISING = "gpc-dz+pred+rise (designed)"
+DESIGNS = (DESIGNED, PREDICTING, STOPPING, BOTH, RISING)
 CONTROLLERS = (*DESIGNS, SHIPPED, "pid-dz", "relay")
 
 
@@ -126,8 +131,10 @@ def designed_controllers(models: PlantModels,
                          wanted: Sequence[str] = DESIGNS) -> dict[str, Controller | str]:
     """``ehb design``'s pairs on ``models`` that ``wanted`` names (of :data:`DESIGNS`):
     as designed, with reference prediction (designed again with it), each of the
-    two with the coast stop. Each is built on its own: one that cannot be (no
+    two with the coast stop, and the predicting one with the stop's full-power
+    rise. Each is built on its own: one that cannot be (no
     coast gain in the models, say) is its error text, the others are built."""
+    from ehb.control.coast import CoastSettings
     from ehb.control.prediction import PredictionSettings
     from ehb.design import DesignResult, design
 
@@ -136,7 +143,9 @@ def designed_controllers(models: PlantModels,
     for name in DESIGNS:
         if name not in wanted:
             continue
-        predicting, stop = name in (PREDICTING, BOTH), name in (STOPPING, BOTH)
+        predicting = name in (PREDICTING, BOTH, RISING)
+        stop: bool | CoastSettings = (CoastSettings(full_rise=True) if name == RISING
+                                      else name in (STOPPING, BOTH))
         try:
             if predicting not in searches:
                 searches[predicting] = design(

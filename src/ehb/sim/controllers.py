@@ -142,9 +142,10 @@ def gpc(params: PlantParams, dead_zone: bool = False, self_tuning: bool = False,
         motor: GPCSettings | None = None, valve: GPCSettings | None = None,
         preview: Callable[[np.ndarray], np.ndarray] | None = None,
         prediction: PredictionSettings | None = None,
-        coast_stop: bool = False) -> MotorValveController:
+        coast_stop: bool | CoastSettings = False) -> MotorValveController:
     """The GPC pair on the models identified on ``params``, optionally self-tuning
-    (``coast_stop``: with the coast stop, ``ehb.control.coast``)."""
+    (``coast_stop``: with the coast stop, ``ehb.control.coast``, ``True`` or its
+    settings)."""
     return gpc_from_models(identified_models(params), dead_zone, self_tuning, motor, valve,
                            preview, prediction, coast_stop)
 
@@ -163,7 +164,8 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     preview; the name gets ``+pred``). ``coast_stop`` (``True`` or its
     ``CoastSettings``) ends a step's rise early where the pressure on its way
     lands on the reference (``ehb.control.coast``; the models need their coast
-    gain; the name gets ``+stop``).
+    gain; the name gets ``+stop``, or ``+rise`` with ``full_rise``: the motor at full
+    PWM until the stop).
     """
     if preview is not None and prediction is not None:
         raise ValueError("give the GPC either the future reference (preview) or its "
@@ -187,7 +189,7 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     stop = None
     if coast_stop is not False:
         stop = coast_stop_of(models, coast_stop if coast_stop is not True else None)
-        name += "+stop"
+        name += "+rise" if stop.settings.full_rise else "+stop"
     return MotorValveController(motor_ch, valve_ch, DEAD_ZONE if dead_zone else NO_DEAD_ZONE,
                                 models.motor_map, models.valve_map, name=name,
                                 motor_idle_at_dead_zone=True, prediction=prediction,
@@ -218,13 +220,14 @@ def make_controller(name: str, params: PlantParams, dead_zone: bool = False,
                     motor_gpc: GPCSettings | None = None,
                     preview: Callable[[np.ndarray], np.ndarray] | None = None,
                     prediction: PredictionSettings | None = None,
-                    coast_stop: bool = False) -> Controller:
+                    coast_stop: bool | CoastSettings = False) -> Controller:
     """Build a controller by CLI name; ``dead_zone`` turns ``pid`` into ``pid-dz``.
 
     ``motor_gpc`` overrides the motor GPC's settings (``--np``, ``--nu``,
     ``--gamma``); ``preview`` gives GPCs the future reference; ``prediction``
     (``--predict``) has them predict it from its own rate; ``coast_stop``
-    (``--coast-stop``) adds the coast stop (``ehb.control.coast``).
+    (``--coast-stop``, or its settings for ``--full-rise``) adds the coast stop
+    (``ehb.control.coast``).
     """
     if dead_zone and not name.endswith("-dz"):
         name = f"{name}-dz"
@@ -232,8 +235,9 @@ def make_controller(name: str, params: PlantParams, dead_zone: bool = False,
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
     if not name.startswith(("gpc", "stgpc")):
         if (motor_gpc is not None or preview is not None or prediction is not None
-                or coast_stop):
-            raise ValueError(f"--np/--nu/--gamma/--preview/--predict/--coast-stop apply to "
+                or coast_stop is not False):
+            raise ValueError(f"--np/--nu/--gamma/--preview/--predict/--coast-stop/--full-rise "
+                             f"apply to "
                              f"the GPC controllers, not {name}")
         return CONTROLLERS[name](params)
     return CONTROLLERS[name](params, motor=motor_gpc, preview=preview, prediction=prediction,

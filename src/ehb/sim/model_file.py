@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ehb.control.coast import CoastSettings
 from ehb.control.gpc import GPCSettings
 from ehb.control.prediction import PredictionSettings
 from ehb.control.split import MotorValveController
@@ -63,7 +64,7 @@ def controller_from_models(name: str, models: PlantModels, dead_zone: bool = Fal
                            preview: Callable[[np.ndarray], np.ndarray] | None = None,
                            valve_gpc: GPCSettings | None = None,
                            prediction: PredictionSettings | None = None,
-                           coast_stop: bool = False) -> MotorValveController:
+                           coast_stop: bool | CoastSettings = False) -> MotorValveController:
     """The named GPC controller on ``models``; ``dead_zone`` turns ``gpc`` into ``gpc-dz``.
 
     The settings are those :func:`ehb.sim.controllers.make_controller` uses
