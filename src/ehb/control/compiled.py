@@ -88,6 +88,7 @@ class Sp(IntEnum):
     WINDOW = 10
     LEAD = 11
     MAX_RATE = 12
+    ZERO = 13         # the sensor's zero, subtracted from every reading (MPa)
     # state (``ss``)
     K = 0
     UV = 1
@@ -105,7 +106,7 @@ class Sp(IntEnum):
 MAX_WINDOW = 15
 #: where the differences start in ``ss`` (a plain int for the compiled twins)
 R_DIFFS0 = int(Sp.R_DIFFS)
-N_SF = 13
+N_SF = 14
 N_SS = Sp.R_DIFFS + 2 * MAX_WINDOW      # the differences, then a scratch copy to sort
 
 
@@ -226,6 +227,7 @@ def pack_controller(controller: object) -> CompiledController:
     sf[Sp.CONFIRM] = sup.confirm
     sf[Sp.VALVE_EVERY] = controller.valve_every
     sf[Sp.V_IDLE] = controller._v_idle
+    sf[Sp.ZERO] = controller.sensor_zero_mpa
     pred = controller.prediction
     if pred is not None:
         if pred.window > MAX_WINDOW:  # pragma: no cover - PredictionSettings checks it

@@ -11,12 +11,18 @@ command is held. An inactive channel is reset and outputs zero.
 
 from __future__ import annotations
 
+import math
+
 from ehb.control.base import ChannelController, PedalInput, PwmCommand
 from ehb.control.coast import CoastStop
 from ehb.control.prediction import PredictionSettings, ReferenceRate
 from ehb.control.supervisor import HOLD, MOTOR, VALVE, ErrorDeadZone
 from ehb.maps import InputMap
 from ehb.ticks import whole_multiple
+
+#: the largest sensor zero error a controller takes (MPa): more is pressure in the
+#: wheels, not a zero error (``ehb.ident.zero``)
+MAX_ZERO_MPA = 0.3
 
 
 class MotorValveController:
@@ -45,13 +51,18 @@ class MotorValveController:
         the supervisor judges the error against it ``lead_s`` ahead, and
         channels with a ``reference_rate`` (the GPC) predict it as a ramp over
         their horizon. ``None``: the reference as given.
+    coast_stop : CoastStop, optional
+        End a step's rise early (``ehb.control.coast``).
+    sensor_zero_mpa : float
+        Subtracted from every reading before anything else sees it: the
+        pressure sensor's zero error (``ehb.ident.zero``, docs/model.md §29).
     """
 
     def __init__(self, motor: ChannelController, valve: ChannelController,
                  supervisor: ErrorDeadZone, motor_map: InputMap, valve_map: InputMap,
                  name: str = "controller", motor_idle_at_dead_zone: bool = False,
                  prediction: PredictionSettings | None = None,
-                 coast_stop: CoastStop | None = None) -> None:
+                 coast_stop: CoastStop | None = None, sensor_zero_mpa: float = 0.0) -> None:
         self.motor = motor
         self.valve = valve
         self.supervisor = supervisor
@@ -64,6 +75,10 @@ class MotorValveController:
         self.valve_every = whole_multiple(valve.dt_s, motor.dt_s, "valve channel period")
         self.prediction = prediction
         self.coast_stop = coast_stop
+        if not (math.isfinite(sensor_zero_mpa) and abs(sensor_zero_mpa) <= MAX_ZERO_MPA):
+            raise ValueError(f"sensor zero must lie in [-{MAX_ZERO_MPA}, {MAX_ZERO_MPA}] MPa, "
+                             f"got {sensor_zero_mpa!r}")
+        self.sensor_zero_mpa = float(sensor_zero_mpa)
         if coast_stop is not None and coast_stop.dt_s != motor.dt_s:
             raise ValueError(f"the coast stop's model runs every {coast_stop.dt_s} s, the "
                              f"motor channel every {motor.dt_s} s: they must match")
@@ -96,6 +111,7 @@ class MotorValveController:
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
              pedal: PedalInput | None = None) -> PwmCommand:
         """One motor period (the pedal is not used: pressure tracking only)."""
+        pressure_mpa = pressure_mpa - self.sensor_zero_mpa
         ref_dz = pressure_ref_mpa
         if self._rate is not None:
             # the supervisor judges the error against the reference lead_s ahead; the

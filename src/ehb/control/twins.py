@@ -289,6 +289,7 @@ def split_step(sf: Any, ss: Any,
                mul: Any, mvl: Any, vul: Any, vvl: Any,
                pressure_ref_mpa: float, pressure_mpa: float) -> tuple[float, float]:
     """``MotorValveController.step``: the applied motor and valve PWM duties."""
+    pressure_mpa = pressure_mpa - sf[Sp.ZERO]
     ref_dz = pressure_ref_mpa
     if sf[Sp.PRED] != 0.0:
         # ReferenceRate.update and .lead; the rate goes to both channels (GPC.reference_rate)

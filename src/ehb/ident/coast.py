@@ -24,6 +24,7 @@ model that does not hold the coast at all), give no gain.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +32,7 @@ from ehb.control.coast import HORIZON_S, MAX_GAIN, peak_pressure_mpa
 from ehb.ident.data import Dataset
 from ehb.lti import ARXModel
 from ehb.maps import InputMap, OutputMap
+from ehb.tomlfile import toml_float as _f
 
 
 @dataclass(frozen=True)
@@ -94,3 +96,28 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
     if not 0.0 < gain <= MAX_GAIN:
         return None
     return CoastGain(gain, int(cp.size), float(ratio.min()), float(ratio.max()))
+
+
+def coast_lines(stage: str, c: CoastGain) -> list[str]:
+    """The model file's ``[STAGE.coast]`` table."""
+    return ["", f"[{stage}.coast]",
+            "# how far the pressure rose after the record's motor stops, against the",
+            "# model's free response (ehb.control.coast); docs/model.md §28",
+            f"gain = {_f(c.gain)}  # measured coast / the model's (least squares)",
+            f"stops = {c.stops}  # motor stops it is measured on",
+            f"ratio_min = {_f(c.ratio_min)}  # the smallest ratio of one stop",
+            f"ratio_max = {_f(c.ratio_max)}  # the largest"]
+
+
+def read_coast(r: Any) -> CoastGain:
+    """``[STAGE.coast]`` from a model file (``r``: its ``ehb.tomlfile.Reader``)."""
+    r.unknown({"gain", "stops", "ratio_min", "ratio_max"})
+    gain = r.number("gain")
+    if not 0.0 < gain <= MAX_GAIN:
+        raise r.fail("gain", f"must lie in (0, {MAX_GAIN:g}], got {gain!r}")
+    lo, hi = r.number("ratio_min"), r.number("ratio_max")
+    tol = 1e-9 * max(1.0, abs(gain))
+    if not lo - tol <= gain <= hi + tol:
+        # the least-squares gain is a weighted mean of the stops' ratios
+        raise r.fail("gain", f"= {gain!r} lies outside its stops' ratios [{lo!r}, {hi!r}]")
+    return CoastGain(gain, r.integer("stops", lo=1), lo, hi)

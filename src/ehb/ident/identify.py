@@ -41,6 +41,7 @@ from ehb.ident.coast import CoastGain, coast_gain
 from ehb.ident.data import DataError, Dataset
 from ehb.ident.estimators import RLS, StackedRecords, batch_ls
 from ehb.ident.hammerstein import estimate_motor_map, estimate_valve_map
+from ehb.ident.zero import SensorZero, sensor_zero
 from ehb.maps import InputMap, OutputMap
 
 PRESSURIZE_TS_S = 0.01
@@ -91,6 +92,9 @@ class StageResult:
     #: the pressurising stage's coast gain on the record's motor stops
     #: (``ehb.ident.coast``; None: too few stops in the record, or the release stage)
     coast: CoastGain | None = None
+    #: the pressure sensor's zero at the record's first rest (``ehb.ident.zero``;
+    #: None: no rest before the first command, or the release stage)
+    sensor_zero: SensorZero | None = None
 
     def simulate(self, u: np.ndarray, y0: float = 0.0) -> np.ndarray:
         """The model's free-run pressure for input ``u`` (from rest at ``y0`` for the
@@ -132,6 +136,10 @@ class StageResult:
             out["coast"] = (None if c is None else
                             {"gain": c.gain, "stops": c.stops, "ratio_min": c.ratio_min,
                              "ratio_max": c.ratio_max})
+            z = self.sensor_zero
+            out["sensor_zero"] = (None if z is None else
+                                  {"zero_mpa": z.zero_mpa, "noise_mpa": z.noise_mpa,
+                                   "samples": z.samples, "correction_mpa": z.correction_mpa})
         return out
 
 
@@ -263,6 +271,7 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
         raise ValueError(f"tail_s must lie in [0, 5] s, got {tail_s!r}")
     if tail_s is not None:
         tail_s = round(round(tail_s / PRESSURIZE_TS_S) * PRESSURIZE_TS_S, 9)   # whole samples
+    zero = sensor_zero(ds)                  # on every reading of the first rest
     ds = ds.resample(PRESSURIZE_TS_S)
     fmap: InputMap | None = None
     if linear_input:
@@ -272,7 +281,7 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
         u_all = np.asarray(fmap(ds.motor_pwm))
     args = (ds, u_all, fmap, na, nb, delay, max_delay, method, output_map)
     if tail_s is not None:
-        return _with_coast(_pressurize_with_tail(*args, tail_s), ds)
+        return _with_coast(_pressurize_with_tail(*args, tail_s), ds, zero)
     results = [_pressurize_with_tail(*args, t) for t in PRESSURIZE_TAILS_S]
     # judged on the validation records with the longest tail: the rise, and after the stop
     longest = results[-1]
@@ -284,12 +293,14 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
     for t, r in zip(PRESSURIZE_TAILS_S[1:], results[1:], strict=True):
         if fits[t] >= max(fits[best.tail_s], fits[PRESSURIZE_TAILS_S[0]] + TAIL_MIN_GAIN):
             best = r
-    return _with_coast(replace(best, tail_fits=fits), ds)
+    return _with_coast(replace(best, tail_fits=fits), ds, zero)
 
 
-def _with_coast(stage: StageResult, ds: Dataset) -> StageResult:
-    """``stage`` with its coast gain on the (resampled) record ``ds``."""
-    return replace(stage, coast=coast_gain(ds, stage.model, stage.input_map, stage.output_map))
+def _with_coast(stage: StageResult, ds: Dataset, zero: SensorZero | None) -> StageResult:
+    """``stage`` with its coast gain on the (resampled) record ``ds`` and the sensor's
+    ``zero``."""
+    return replace(stage, coast=coast_gain(ds, stage.model, stage.input_map, stage.output_map),
+                   sensor_zero=zero)
 
 
 def _pressurize_with_tail(ds: Dataset, u_all: np.ndarray, fmap: InputMap | None, na: int,

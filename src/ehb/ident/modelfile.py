@@ -34,10 +34,10 @@ from pathlib import Path
 import numpy as np
 
 from ehb import __version__
-from ehb.control.coast import MAX_GAIN
-from ehb.ident.coast import CoastGain
+from ehb.ident.coast import CoastGain, coast_lines, read_coast
 from ehb.ident.data import Dataset
 from ehb.ident.identify import DEPRESSURIZE_TS_S, METHODS, PRESSURIZE_TS_S, StageResult
+from ehb.ident.zero import SensorZero, read_zero, zero_lines
 from ehb.io import write_text
 from ehb.lti import ARXModel
 from ehb.maps import InputMap, OutputMap
@@ -103,6 +103,9 @@ class StageModel:
     coast : CoastGain or None
         The pressurising stage's coast gain (docs/model.md §28); ``None``: not
         measured.
+    sensor_zero : SensorZero or None
+        The pressure sensor at the record's first rest (docs/model.md §29);
+        ``None``: not measured.
     """
 
     stage: str
@@ -117,12 +120,14 @@ class StageModel:
     fit_percent_linear: float | None = None
     tail_s: float = 0.0
     coast: CoastGain | None = None
+    sensor_zero: SensorZero | None = None
 
     @classmethod
     def from_result(cls, res: StageResult) -> StageModel:
         return cls(res.stage, res.model, res.input_map, res.fit_percent, res.fit_data,
                    len(res.records), tuple(int(i) for i in res.validation), res.method,
-                   res.output_map, res.fit_percent_linear, res.tail_s, res.coast)
+                   res.output_map, res.fit_percent_linear, res.tail_s, res.coast,
+                   res.sensor_zero)
 
 
 @dataclass(frozen=True)
@@ -216,15 +221,10 @@ def _stage_toml(sm: StageModel) -> list[str]:
         if sm.fit_percent_linear is not None:
             lines.append(f"fit_percent_linear = {_f(sm.fit_percent_linear)}  # the fit "
                          "without the map, %")
-    c = sm.coast
-    if c is not None:
-        lines += ["", f"[{sm.stage}.coast]",
-                  "# how far the pressure rose after the record's motor stops, against the",
-                  "# model's free response (ehb.control.coast); docs/model.md §28",
-                  f"gain = {_f(c.gain)}  # measured coast / the model's (least squares)",
-                  f"stops = {c.stops}  # motor stops it is measured on",
-                  f"ratio_min = {_f(c.ratio_min)}  # the smallest ratio of one stop",
-                  f"ratio_max = {_f(c.ratio_max)}  # the largest"]
+    if sm.coast is not None:
+        lines += coast_lines(sm.stage, sm.coast)
+    if sm.sensor_zero is not None:
+        lines += zero_lines(sm.stage, sm.sensor_zero)
     return lines
 
 
@@ -266,7 +266,7 @@ def model_file_from_results(results: list[StageResult], provenance: Provenance) 
 
 _STAGE_KEYS = {"a", "b", "delay_samples", "ts_s", "fit_percent", "fit_data", "n_records",
                "fit_records", "method", "linear_input", "input_map", "output_map", "tail_s",
-               "coast"}
+               "coast", "sensor_zero"}
 
 
 def _read_stage(r: Reader, stage: str) -> StageModel:
@@ -336,19 +336,14 @@ def _read_stage(r: Reader, stage: str) -> StageModel:
     if "coast" in r.table:
         if stage != "pressurize":
             raise r.fail("coast", "belongs to the pressurising stage only")
-        cr = r.sub("coast")
-        cr.unknown({"gain", "stops", "ratio_min", "ratio_max"})
-        gain = cr.number("gain")
-        if not 0.0 < gain <= MAX_GAIN:
-            raise cr.fail("gain", f"must lie in (0, {MAX_GAIN:g}], got {gain!r}")
-        lo, hi = cr.number("ratio_min"), cr.number("ratio_max")
-        tol = 1e-9 * max(1.0, abs(gain))
-        if not lo - tol <= gain <= hi + tol:
-            # the least-squares gain is a weighted mean of the stops' ratios
-            raise cr.fail("gain", f"= {gain!r} lies outside its stops' ratios [{lo!r}, {hi!r}]")
-        coast = CoastGain(gain, cr.integer("stops", lo=1), lo, hi)
+        coast = read_coast(r.sub("coast"))
+    zero = None
+    if "sensor_zero" in r.table:
+        if stage != "pressurize":
+            raise r.fail("sensor_zero", "belongs to the pressurising stage only")
+        zero = read_zero(r.sub("sensor_zero"))
     return StageModel(stage, model, fmap, r.number("fit_percent"), fit_data, n, fit_records,
-                      method, omap, fit_linear, tail, coast)
+                      method, omap, fit_linear, tail, coast, zero)
 
 
 def load_models(path: str | Path) -> ModelFile:

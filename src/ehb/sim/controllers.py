@@ -70,6 +70,16 @@ VALVE_GPC = GPCSettings(Np=2, Nu=1, gamma=0.01, observer_pole=0.8)
 #: be asked for on 2 steps in a row (one noisy sample cannot start the motor).
 #: ``ErrorDeadZone()`` (no latch, no floor, confirm 1) is eq 40 as printed.
 DEAD_ZONE = ErrorDeadZone(latch_motor=True, floor_mpa=0.05, confirm=2)
+#: the dead zone's floor in noise standard deviations: 0.05 MPa is 2.5 of the built-in
+#: sensor's 0.02 MPa; a noisier sensor measured at rest gets a wider floor (§29)
+FLOOR_SIGMAS = 2.5
+
+
+def dead_zone_for(models: PlantModels) -> ErrorDeadZone:
+    """``DEAD_ZONE`` with its floor at least ``FLOOR_SIGMAS`` of the sensor noise the
+    models' record measured at rest (docs/model.md §29)."""
+    floor = FLOOR_SIGMAS * models.sensor_noise_mpa
+    return DEAD_ZONE if floor <= DEAD_ZONE.floor_mpa else replace(DEAD_ZONE, floor_mpa=floor)
 
 
 @dataclass(frozen=True)
@@ -81,6 +91,9 @@ class PlantModels:
     ``z = g(y)``; ``None`` for the paper's stage, linear in the pressure.
     ``motor_coast_gain`` is that stage's coast gain (``ehb.ident.coast``,
     docs/model.md §28), what the coast stop needs; ``None``: not measured.
+    ``sensor_zero_mpa`` is what the controllers subtract from every reading
+    (``ehb.ident.zero.SensorZero.correction_mpa``, docs/model.md §29; 0: none)
+    and ``sensor_noise_mpa`` the sensor's noise at rest there (0: not measured).
     """
 
     motor_model: ARXModel
@@ -89,6 +102,8 @@ class PlantModels:
     valve_map: InputMap
     motor_output_map: OutputMap | None = None
     motor_coast_gain: float | None = None
+    sensor_zero_mpa: float = 0.0
+    sensor_noise_mpa: float = 0.0
 
     @classmethod
     def from_stages(cls, pressurize: StageResult, depressurize: StageResult) -> PlantModels:
@@ -96,9 +111,12 @@ class PlantModels:
         each with its input map) as the controllers' models."""
         if pressurize.input_map is None or depressurize.input_map is None:
             raise ValueError("the GPC needs both input maps: identify without linear_input")
+        zero = pressurize.sensor_zero
         return cls(pressurize.model, pressurize.input_map, depressurize.model,
                    depressurize.input_map, pressurize.output_map,
-                   None if pressurize.coast is None else pressurize.coast.gain)
+                   None if pressurize.coast is None else pressurize.coast.gain,
+                   0.0 if zero is None else zero.correction_mpa,
+                   0.0 if zero is None else zero.noise_mpa)
 
 
 @lru_cache(maxsize=8)
@@ -190,10 +208,11 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     if coast_stop is not False:
         stop = coast_stop_of(models, coast_stop if coast_stop is not True else None)
         name += "+rise" if stop.settings.full_rise else "+stop"
-    return MotorValveController(motor_ch, valve_ch, DEAD_ZONE if dead_zone else NO_DEAD_ZONE,
+    return MotorValveController(motor_ch, valve_ch,
+                                dead_zone_for(models) if dead_zone else NO_DEAD_ZONE,
                                 models.motor_map, models.valve_map, name=name,
                                 motor_idle_at_dead_zone=True, prediction=prediction,
-                                coast_stop=stop)
+                                coast_stop=stop, sensor_zero_mpa=models.sensor_zero_mpa)
 
 
 def coast_stop_of(models: PlantModels, settings: CoastSettings | None = None) -> CoastStop:

@@ -1,0 +1,123 @@
+"""The pressure sensor's zero, measured where the record starts at rest.
+
+A bench record starts with the brakes released: the motor off, valve 6
+closed, no pressure in the wheels (the bench plan's first ``rest_s``, 0.3 s).
+What the sensor reads there is its zero error and its noise. :func:`sensor_zero`
+takes the readings before the first motor or valve command, at least
+``min_rest_s`` of them, and gives their median, the noise and their number.
+
+The sensor cannot read below 0: it clips there, as a brake pressure sensor's
+output does. So a zero error below 0 reads as 0 at rest and is not seen, and
+a calibrated sensor's noise reads as its upper half only: its mean, 0.008 MPa
+for the built-in sensor's 0.02 MPa noise, is the clipping, not a zero error.
+The median and the upper quantiles are not touched by that clipping while
+the zero is at or above 0, so the zero is the median and the noise the
+distance from it to the 84th percentile (one standard deviation of a normal
+noise).
+
+A controller that knows the zero subtracts it from every reading
+(``MotorValveController(sensor_zero_mpa=...)``, docs/model.md §29). Without
+it, a sensor that reads 0.06 MPa at rest looks like a pressure above a zero
+reference to eq 40's 0.05 MPa band: the valve opens and shuts on noise all the
+time the brakes are released, and every held pressure ends 0.06 MPa low.
+
+:attr:`SensorZero.correction_mpa` is the zero where it stands out of the
+noise, more than three standard errors of a median (``3 sqrt(pi/2) sd /
+sqrt(n)``) from 0, and 0 otherwise, so a calibrated sensor is left exactly as
+it reads. Only a zero above 0 is measured and corrected.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ehb.control.split import MAX_ZERO_MPA
+from ehb.ident.data import Dataset
+from ehb.tomlfile import toml_float as _f
+
+#: the shortest rest that gives a zero (s)
+MIN_REST_S = 0.1
+#: a median's standard error over a mean's, for normal readings: sqrt(pi / 2)
+SE_MEDIAN = math.sqrt(math.pi / 2.0)
+#: a mean above ``MAX_ZERO_MPA`` is not a zero error: the record starts with pressure in
+#: the wheels
+
+
+@dataclass(frozen=True)
+class SensorZero:
+    """The sensor's reading at rest.
+
+    Attributes
+    ----------
+    zero_mpa : float
+        The median reading at rest, MPa.
+    noise_mpa : float
+        The noise: the 84th percentile of the readings less their median, MPa.
+    samples : int
+        How many readings it is measured on.
+    """
+
+    zero_mpa: float
+    noise_mpa: float
+    samples: int
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.zero_mpa) and abs(self.zero_mpa) <= MAX_ZERO_MPA):
+            raise ValueError(f"sensor zero_mpa must lie in [-{MAX_ZERO_MPA}, {MAX_ZERO_MPA}] "
+                             f"MPa, got {self.zero_mpa!r}")
+        if not (math.isfinite(self.noise_mpa) and self.noise_mpa >= 0.0):
+            raise ValueError(f"sensor noise_mpa must be >= 0, got {self.noise_mpa!r}")
+        if self.samples < 2:
+            raise ValueError(f"sensor zero samples must be >= 2, got {self.samples!r}")
+
+    @property
+    def correction_mpa(self) -> float:
+        """What a controller subtracts from its readings: the zero where it stands out of
+        the noise (module notes), else 0."""
+        # the standard error of a median of n normal readings: sqrt(pi/2) sd / sqrt(n)
+        if abs(self.zero_mpa) > 3.0 * SE_MEDIAN * self.noise_mpa / math.sqrt(self.samples):
+            return self.zero_mpa
+        return 0.0
+
+
+def sensor_zero(ds: Dataset, min_rest_s: float = MIN_REST_S) -> SensorZero | None:
+    """The zero on the readings before the record's first motor or valve command;
+    ``None`` when that rest is shorter than ``min_rest_s``, holds a reading that is
+    not a number, or reads more than ``MAX_ZERO_MPA`` (pressure in the wheels)."""
+    acting = np.flatnonzero((ds.motor_pwm > 0.0) | (ds.valve_pwm > 0.0))
+    k = int(acting[0]) if acting.size else ds.pressure.size
+    if k < 2 or k * ds.dt_s < min_rest_s - 1e-9:
+        return None
+    y = ds.pressure[:k]
+    if not np.all(np.isfinite(y)):
+        return None
+    median = float(np.median(y))
+    if abs(median) > MAX_ZERO_MPA:
+        return None
+    return SensorZero(median, float(np.percentile(y, 84.13) - median), int(k))
+
+
+def zero_lines(stage: str, z: SensorZero) -> list[str]:
+    """The model file's ``[STAGE.sensor_zero]`` table."""
+    return ["", f"[{stage}.sensor_zero]",
+            "# the pressure sensor at rest before the record's first command; a controller",
+            "# subtracts the zero where it stands out of the noise (docs/model.md §29)",
+            f"zero_mpa = {_f(z.zero_mpa)}  # median reading at rest, MPa",
+            f"noise_mpa = {_f(z.noise_mpa)}  # 84th percentile less the median, MPa",
+            f"samples = {z.samples}  # readings it is measured on"]
+
+
+def read_zero(r: Any) -> SensorZero:
+    """``[STAGE.sensor_zero]`` from a model file (``r``: its ``ehb.tomlfile.Reader``)."""
+    r.unknown({"zero_mpa", "noise_mpa", "samples"})
+    zero, noise = r.number("zero_mpa"), r.number("noise_mpa")
+    if abs(zero) > MAX_ZERO_MPA:
+        raise r.fail("zero_mpa", f"must lie in [-{MAX_ZERO_MPA}, {MAX_ZERO_MPA}] MPa (more is "
+                                 f"pressure in the wheels, not a zero error), got {zero!r}")
+    if noise < 0.0:
+        raise r.fail("noise_mpa", f"must be >= 0, got {noise!r}")
+    return SensorZero(zero, noise, r.integer("samples", lo=2))

@@ -1,0 +1,166 @@
+"""The pressure sensor's zero and noise at rest (ehb.ident.zero) and what the controllers do
+with them (docs/model.md §29).
+
+References: the median and the 84.13th percentile of a normal N(mu, sd^2) are mu
+and mu + sd (``scipy.stats.norm.ppf``); the mean of a normal noise clipped at 0
+from mu = 0 is the half-normal's sd / sqrt(2 pi); known-parameter recovery on
+records drawn with a known zero and noise; the compiled twin against the Python
+controller (``tests/test_compiled_loop.py``'s bound).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from ehb.control.compiled import pack_controller
+from ehb.ident.data import Dataset
+from ehb.ident.modelfile import parse_models
+from ehb.ident.zero import SensorZero, sensor_zero
+from ehb.params import PlantParams
+from ehb.sim.compiled import simulate_compiled
+from ehb.sim.controllers import (
+    DEAD_ZONE,
+    dead_zone_for,
+    gpc_from_models,
+    identified_models,
+)
+from ehb.sim.loop import simulate
+from ehb.sim.maneuvers import Maneuver, make_maneuver
+
+
+def _rest_record(zero: float, sd: float, n: int = 300, resolution: float = 0.0,
+                 seed: int = 0) -> Dataset:
+    """n readings at rest (clipped at 0, as the sensor), then a motor command."""
+    rng = np.random.default_rng(seed)
+    y = zero + sd * rng.standard_normal(n + 50)
+    if resolution > 0.0:
+        y = resolution * np.round(y / resolution)
+    y = np.clip(y, 0.0, None)
+    um = np.r_[np.zeros(n), np.full(50, 0.5)]
+    t = 0.001 * np.arange(n + 50)
+    return Dataset(t, um, np.zeros(n + 50), y)
+
+
+def test_zero_and_noise_recovered_from_a_known_sensor() -> None:
+    # the median and the 84.13th percentile of N(0.06, 0.02^2): 0.06 and 0.08
+    # (norm.ppf(0.8413) = 1.0); 3000 readings: a median's standard error
+    # sqrt(pi/2) 0.02 / sqrt(3000) = 0.00046 MPa
+    assert norm.ppf(0.8413) == pytest.approx(1.0, abs=1e-3)
+    z = sensor_zero(_rest_record(0.06, 0.02, n=3000))
+    assert z is not None and z.samples == 3000
+    assert z.zero_mpa == pytest.approx(0.06, abs=4 * 0.00046)
+    assert z.noise_mpa == pytest.approx(0.02, rel=0.1)
+    assert z.correction_mpa == z.zero_mpa
+
+
+def test_the_clipping_at_zero_is_not_a_zero_error() -> None:
+    # a calibrated sensor (zero 0): its mean reading at rest is the half-normal's
+    # sd / sqrt(2 pi) = 0.008 MPa, its median 0, so nothing is corrected
+    rec = _rest_record(0.0, 0.02, n=3000)
+    mean = float(np.mean(rec.pressure[:3000]))
+    assert mean == pytest.approx(0.02 / math.sqrt(2 * math.pi), rel=0.1)
+    z = sensor_zero(rec)
+    assert z is not None and z.zero_mpa == 0.0 and z.correction_mpa == 0.0
+    # a zero below 0 reads as 0 at rest: not seen
+    z = sensor_zero(_rest_record(-0.05, 0.01))
+    assert z is not None and z.zero_mpa == 0.0 and z.correction_mpa == 0.0
+
+
+def test_a_zero_inside_the_noise_is_not_corrected() -> None:
+    # 3 standard errors of a median of 300 readings with sd 0.03: 0.0065 MPa
+    assert SensorZero(0.006, 0.03, 300).correction_mpa == 0.0
+    assert SensorZero(0.007, 0.03, 300).correction_mpa == 0.007
+
+
+def test_no_zero_without_a_rest_at_zero() -> None:
+    assert sensor_zero(_rest_record(0.06, 0.02, n=50)) is None       # 50 ms of rest
+    rec = _rest_record(0.06, 0.02)
+    y = rec.pressure.copy()
+    y[10] = math.nan
+    assert sensor_zero(Dataset(rec.t, rec.motor_pwm, rec.valve_pwm, y)) is None
+    # a record that starts with 2 MPa in the wheels: not a zero error
+    assert sensor_zero(_rest_record(2.0, 0.02)) is None
+    with pytest.raises(ValueError, match="sensor zero_mpa must lie in"):
+        SensorZero(0.5, 0.02, 300)
+
+
+def test_the_built_in_plant_reads_zero_and_keeps_its_dead_zone() -> None:
+    # the built-in sensor (zero 0, noise 0.02 MPa): no correction, and 2.5 times its
+    # measured noise is inside the 0.05 MPa floor, so the GPC is what it was
+    models = identified_models(PlantParams())
+    assert models.sensor_zero_mpa == 0.0
+    assert 0.0 < models.sensor_noise_mpa < DEAD_ZONE.floor_mpa / 2.5
+    assert dead_zone_for(models) is DEAD_ZONE
+    assert gpc_from_models(models, dead_zone=True).sensor_zero_mpa == 0.0
+    noisy = replace(models, sensor_noise_mpa=0.04)
+    assert dead_zone_for(noisy).floor_mpa == pytest.approx(0.1)
+
+
+def _offset_plant(offset: float) -> PlantParams:
+    return PlantParams().replace(sensor={"pressure_offset_mpa": offset})
+
+
+def test_the_model_file_keeps_it_and_refuses_bad_values() -> None:
+    from ehb.ident.bench import BenchSettings, run_bench
+    from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.modelfile import model_file_from_results, models_toml, provenance_of
+
+    ds = run_bench(_offset_plant(0.08), BenchSettings(seed=1))
+    stages = [identify_pressurize(ds), identify_depressurize(ds)]
+    z = stages[0].sensor_zero
+    assert z is not None and z.correction_mpa == pytest.approx(0.08, abs=0.0061)
+    assert stages[0].to_dict()["sensor_zero"]["correction_mpa"] == z.correction_mpa
+    prov = provenance_of(None, 1000.0, source="virtual bench", sha256="0" * 64)
+    text = models_toml(model_file_from_results(stages, prov))
+    assert "[pressurize.sensor_zero]" in text
+    assert parse_models(text, "m.toml").stages["pressurize"].sensor_zero == z
+    bad = text.replace(f"zero_mpa = {z.zero_mpa!r}", "zero_mpa = 0.5")
+    assert bad != text
+    with pytest.raises(ValueError, match="zero_mpa"):
+        parse_models(bad, "m.toml")
+    with pytest.raises(ValueError, match="samples"):
+        parse_models(text.replace(f"samples = {z.samples}", "samples = 1"), "m.toml")
+
+
+def test_an_offset_sensor_no_longer_opens_the_valve_at_rest() -> None:
+    # a sensor reading 0.08 MPa at rest: above eq 40's 0.05 MPa floor at a zero
+    # reference, so the GPC opens the valve over and over before the step; with the
+    # zero its bench record measured, never before the step
+    params = _offset_plant(0.08)
+    models = identified_models(params, seed=1)
+    assert models.sensor_zero_mpa == pytest.approx(0.08, abs=0.0061)
+    # 1 s at a zero reference, then a 5 MPa step
+    man = Maneuver("rest-step", np.array([0.0, 1.0, 1.001]), np.array([0.0, 0.0, 5.0]), 2.0,
+                   "1 s released, then 5 MPa")
+    t_step = man.first_event_s
+    runs = {}
+    for zero in (0.0, models.sensor_zero_mpa):
+        ctrl = gpc_from_models(replace(models, sensor_zero_mpa=zero), dead_zone=True)
+        runs[zero] = simulate(man, ctrl, params, seed=3)
+    rest = runs[0.0].t < t_step
+    switches = {z: int(np.count_nonzero(np.diff((r.valve_pwm[rest] > 0).astype(int)) == 1))
+                for z, r in runs.items()}
+    assert switches[0.0] >= 2 and switches[models.sensor_zero_mpa] == 0
+    # the step itself still reaches the reference
+    got = runs[models.sensor_zero_mpa].pressure[runs[0.0].t > t_step + 0.5]
+    assert np.all(np.abs(got - 5.0) < 0.05 * 5.0 + 0.05)
+
+
+@pytest.mark.parametrize("maneuver", ["step", "sine", "pedal-slow-apply"])
+def test_the_compiled_twin_subtracts_it_too(maneuver: str) -> None:
+    params = _offset_plant(0.08).replace(sensor={"pressure_noise_mpa": 0.03})
+    models = identified_models(params, seed=1)
+    ctrl = gpc_from_models(models, dead_zone=True)
+    assert ctrl.sensor_zero_mpa > 0.0 and ctrl.supervisor.floor_mpa > DEAD_ZONE.floor_mpa
+    assert pack_controller(ctrl) is not None
+    m = make_maneuver(maneuver)
+    py, cc = simulate(m, ctrl, params, seed=5), simulate_compiled(m, ctrl, params, seed=5)
+    # the bound of tests/test_compiled_loop.py: the same commands, pressures to 1e-9 MPa
+    np.testing.assert_array_equal(py.motor_pwm, cc.motor_pwm)
+    np.testing.assert_array_equal(py.valve_pwm, cc.valve_pwm)
+    assert np.max(np.abs(py.pressure - cc.pressure)) <= 1e-9
