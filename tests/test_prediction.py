@@ -124,3 +124,24 @@ def test_prediction_removes_most_of_the_lag_on_the_sine(models) -> None:
     assert rms(pred) < rms(base) / 3
     mb, mp = compute_metrics(base, sine), compute_metrics(pred, sine)
     assert mp.motor_starts <= mb.motor_starts
+
+
+def test_with_prediction_the_valve_stays_open_through_a_fall(models) -> None:
+    """The lead opens the valve before the reference has stopped falling; the pressure
+    then enters eq 40's band while the reference still falls. Latched (as the motor is),
+    the valve stays open until the pressure meets the reference: on the built-in ``ramp``
+    (up, hold, down at 10 MPa/s) 4 openings, against 30 when the band closes it (the
+    same pair with the latch taken off; docs/model.md §25)."""
+    from dataclasses import replace
+
+    ramp = make_maneuver("ramp")
+    pred = gpc_from_models(models, dead_zone=True, prediction=PredictionSettings())
+    assert pred.supervisor.latch_valve and pred.supervisor.latch_motor
+    assert not gpc_from_models(models, dead_zone=True).supervisor.latch_valve
+    assert not gpc_from_models(models, prediction=PredictionSettings()).supervisor.latch_valve
+    unlatched = gpc_from_models(models, dead_zone=True, prediction=PredictionSettings())
+    unlatched.supervisor = replace(unlatched.supervisor, latch_valve=False)
+    got = {name: compute_metrics(simulate(ramp, c, PlantParams()), ramp)
+           for name, c in (("latched", pred), ("unlatched", unlatched))}
+    assert got["latched"].valve_switches <= 5 < 20 <= got["unlatched"].valve_switches
+    assert got["latched"].rms_error_mpa <= got["unlatched"].rms_error_mpa

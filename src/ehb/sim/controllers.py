@@ -179,7 +179,8 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     ``motor``/``valve`` override the channels' settings (default ``MOTOR_GPC``,
     ``VALVE_GPC``); ``preview`` gives both the future reference; ``prediction``
     predicts it from its own rate instead (``ehb.control.prediction``, no
-    preview; the name gets ``+pred``). ``coast_stop`` (``True`` or its
+    preview; the name gets ``+pred``; behind the dead zone the valve then latches as
+    the motor does). ``coast_stop`` (``True`` or its
     ``CoastSettings``) ends a step's rise early where the pressure on its way
     lands on the reference (``ehb.control.coast``; the models need their coast
     gain; the name gets ``+stop``, or ``+rise`` with ``full_rise``: the motor at full
@@ -208,8 +209,13 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     if coast_stop is not False:
         stop = coast_stop_of(models, coast_stop if coast_stop is not True else None)
         name += "+rise" if stop.settings.full_rise else "+stop"
-    return MotorValveController(motor_ch, valve_ch,
-                                dead_zone_for(models) if dead_zone else NO_DEAD_ZONE,
+    sup = dead_zone_for(models) if dead_zone else NO_DEAD_ZONE
+    if prediction is not None and dead_zone:
+        # the lead starts the valve before the reference has stopped falling: latched
+        # as the motor is, it stays open until the pressure meets the reference instead
+        # of closing in the band and opening again (docs/model.md §25)
+        sup = replace(sup, latch_valve=True)
+    return MotorValveController(motor_ch, valve_ch, sup,
                                 models.motor_map, models.valve_map, name=name,
                                 motor_idle_at_dead_zone=True, prediction=prediction,
                                 coast_stop=stop, sensor_zero_mpa=models.sensor_zero_mpa)
