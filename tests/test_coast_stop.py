@@ -301,3 +301,28 @@ def test_the_bench_runs_it(capsys) -> None:
         got[bool(flag)] = json.loads(capsys.readouterr().out)
     assert got[False]["overshoot_pct"] > 1.0 and got[True]["overshoot_pct"] < 0.2
     assert got[True]["t90_s"] == pytest.approx(got[False]["t90_s"], abs=0.005)
+
+
+def test_a_coast_that_would_carry_past_is_bled_before_the_band_opens_the_valve() -> None:
+    # the default plant's models on a plant with 2.5 times the rotor inertia: the
+    # run-down carries the 5 MPa step's coast past the prediction made at the stop
+    # (11.3 % over with the bleed off). During the coast the prediction from the
+    # readings so far passes the reference by more than the bleed (6 %): the valve
+    # opens while the pressure is still inside eq 40's 5 % band, and the peak is lower
+    models = identified_models(PlantParams())
+    heavy = PlantParams().replace(motor={"inertia_kgm2": 2.5 * PlantParams().motor.inertia_kgm2})
+    man = make_maneuver("step", None, 5.0)
+    runs = {b: simulate(man, gpc_from_models(models, dead_zone=True,
+                                             coast_stop=CoastSettings(bleed=b)), heavy)
+            for b in (1.0, 0.06)}
+    off, on = (compute_metrics(runs[b], man) for b in (1.0, 0.06))
+    assert on.overshoot_pct < off.overshoot_pct - 1.0
+    r = runs[0.06]
+    first = int(np.flatnonzero(r.valve_pwm > 0.0)[0])
+    assert r.motor_pwm[first] == 0.0                      # in the coast
+    assert r.pressure_measured[first] < 1.05 * 5.0        # before the band would open it
+    first_off = int(np.flatnonzero(runs[1.0].valve_pwm > 0.0)[0])
+    assert first < first_off
+    cs = CoastStop(models.motor_model, models.motor_map, 1.0)
+    cs.observe(3.0, 5.0)
+    assert cs.bleed_pressure(5.0) is None                 # no stop, no bleed

@@ -45,6 +45,12 @@ A coast that ends short by more than ``engage`` gets one more full rise, with
 its own stop, before the channel's top-up: the channel, starting a motor at
 rest against the pressure, would take longer than the first rise did.
 
+While the motor is off after a stop, a coast predicted (from the readings so
+far) to end more than ``bleed`` (6 %) past the reference is bled off: the
+valve channel acts on that predicted end instead of the reading
+(:meth:`CoastStop.bleed_pressure`), starting at once rather than on its 20 ms
+grid, for as long as the prediction stays past the threshold.
+
 Symbols: ``y`` measured pressure, ``yr`` reference (MPa), ``z = g(y)`` the
 output map's coordinate (``z = y`` without a map), ``u`` the linearised motor
 input, ``A``, ``B``, ``d`` the model of eq 17.
@@ -95,6 +101,9 @@ class CoastSettings:
         Run the motor at full PWM until the stop (the time-optimal rise of a
         one-sided input), its last step shortened so that the predicted coast
         ends on the aim; ``False``: the motor channel drives the rise.
+    bleed : float
+        During a coast, the valve bleeds off what the coast is predicted to
+        carry more than this share past the reference (1: never).
     """
 
     aim: float = 0.02
@@ -103,10 +112,12 @@ class CoastSettings:
     steady_s: float = 0.1
     steady_mpa: float = 0.02
     full_rise: bool = False
+    bleed: float = 0.06
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("aim", 0.0, 0.5), ("engage", 0.0, 1.0), ("step_mpa", 0.0, 50.0),
-                             ("steady_s", 0.0, 10.0), ("steady_mpa", 0.0, 10.0)):
+                             ("steady_s", 0.0, 10.0), ("steady_mpa", 0.0, 10.0),
+                             ("bleed", 0.0, 1.0)):
             value = getattr(self, name)
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"coast stop {name} must lie in [{lo}, {hi}], got {value!r}")
@@ -284,16 +295,28 @@ class CoastStop:
             return False
         end = self.end_pressure_mpa()
         s = self.settings
+        if s.full_rise and not self._again and end < (1.0 - s.engage) * ref:
+            # short by a step's worth: one more full rise now, with its own stop (its
+            # prediction holds what is still on its way), not after the coast
+            self.stopped = False
+            self._again = True
+            self._spent, self._armed, self._e0 = False, True, ref - self._y
+            return True
         if end - self._y < 0.005 * ref and end < (1.0 - s.aim) * ref:
             self.stopped = False
-            if s.full_rise and not self._again and end < (1.0 - s.engage) * ref:
-                # short by a step's worth: one more full rise, with its own stop
-                self._again = True
-                self._spent, self._armed, self._e0 = False, True, ref - self._y
-            else:
-                self._topping = True
+            self._topping = True
             return True
         return False
+
+    def bleed_pressure(self, pressure_ref_mpa: float) -> float | None:
+        """During a coast, the predicted end where it passes the reference by more than
+        the aim: the valve channel acts on it instead of the reading, and bleeds off
+        what the coast would carry past the reference. ``None`` otherwise. Call after
+        :meth:`observe` when the supervisor holds."""
+        if not (self.stopped and self._valid):
+            return None
+        end = self.end_pressure_mpa()
+        return end if end > (1.0 + self.settings.bleed) * pressure_ref_mpa else None
 
     def holds_motor(self, pressure_ref_mpa: float, pressure_mpa: float) -> bool:
         """Whether the motor must stay off this step although the supervisor asks

@@ -139,6 +139,9 @@ class MotorValveController:
                 mode = MOTOR                    # the coast ended short: the channel finishes
             elif mode == VALVE:
                 cs.released()
+        bleed = cs.bleed_pressure(pressure_ref_mpa) if cs is not None and mode == HOLD else None
+        if bleed is not None:
+            mode = VALVE                        # the coast would carry it past: bleed
         u_rise = cs.rise_input(pressure_ref_mpa) if cs is not None and mode == MOTOR else None
         if u_rise is not None:
             if not self._rising:
@@ -151,8 +154,10 @@ class MotorValveController:
                 self.motor.reset()
             um = 0.0
         if mode == VALVE:
-            if self._k % self.valve_every == 0:
-                self._uv = self.valve.step(t_s, pressure_ref_mpa, pressure_mpa)
+            # a bleed starts at once: the coast does not wait for the valve's grid
+            if self._k % self.valve_every == 0 or (bleed is not None and self.mode != VALVE):
+                self._uv = self.valve.step(t_s, pressure_ref_mpa,
+                                           pressure_mpa if bleed is None else bleed)
         else:
             if self.mode == VALVE:
                 self.valve.reset()
