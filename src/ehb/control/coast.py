@@ -41,9 +41,10 @@ linear in this step's input and its peak, the highest of such responses, is
 convex in it, so the interpolation errs short, never long (in the pressure as
 well where the output map's inverse is convex, as a stiffening caliper's).
 Within a tenth of the aim below it (``LANDED``) the rise has landed and stops.
-A coast that ends short by more than ``engage`` gets one more full rise, with
-its own stop, before the channel's top-up: the channel, starting a motor at
-rest against the pressure, would take longer than the first rise did.
+A coast predicted to end short by more than ``engage`` (once the model's dead
+time has passed since the stop) gets one more full rise at once, with its own
+stop, before the channel's top-up: the channel, starting a motor at rest
+against the pressure, would take longer than the first rise did.
 
 While the motor is off after a stop, a coast predicted (from the readings so
 far) to end more than ``bleed`` (6 %) past the reference is bled off: the
@@ -286,8 +287,10 @@ class CoastStop:
                 and self._e0 >= s.engage * ref)
 
     def _ended_short(self, ref: float) -> bool:
-        """After a stop: the coast is over and ended more than ``aim`` short; the stop
-        then gives way to the channel's top-up."""
+        """After a stop: the coast is over and ended more than ``aim`` short, and the
+        stop gives way to the channel's top-up; or, with ``full_rise``, it is
+        predicted to end more than ``engage`` short, and a second full rise starts
+        (once per step)."""
         # the last input applied reaches the output d + nb steps later (eq 17): no
         # coast is over before that, whatever a noisy reading suggests
         m = self.model
@@ -310,7 +313,7 @@ class CoastStop:
 
     def bleed_pressure(self, pressure_ref_mpa: float) -> float | None:
         """During a coast, the predicted end where it passes the reference by more than
-        the aim: the valve channel acts on it instead of the reading, and bleeds off
+        ``bleed``: the valve channel acts on it instead of the reading, and bleeds off
         what the coast would carry past the reference. ``None`` otherwise. Call after
         :meth:`observe` when the supervisor holds."""
         if not (self.stopped and self._valid):
@@ -373,8 +376,10 @@ class CoastStop:
         end_full = self.end_pressure_mpa(self._u_full)
         if end_full <= aim:
             return self._u_full
-        end_off = self.end_pressure_mpa()    # below the aim: holds_motor did not stop
+        end_off = self.end_pressure_mpa()    # below the aim where holds_motor let it run
         self._short_steps += 1
+        if not end_full > end_off:
+            return 0.0                       # this step's input moves nothing
         # the share between stopping now and one more full step: the peak is a
         # maximum of responses linear in it, so convex, and this errs short
         return self._u_full * max(0.0, min(1.0, (aim - end_off) / (end_full - end_off)))
