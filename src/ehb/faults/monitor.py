@@ -102,6 +102,13 @@ from ehb.faults.current_checks import (  # noqa: F401 - public here too
     TURNING_FRACTION,
     CurrentChecks,
 )
+from ehb.faults.pressure_checks import (  # noqa: F401 - public here too
+    RELEASE_FRACTION,
+    RISE_WINDOW,
+    PressureChecks,
+    ls_slope,
+    slope_std_per_noise,
+)
 from ehb.faults.thresholds import (  # noqa: F401 - public here too
     STUCK_FALSE_ALARM,
     UNDERVOLTAGE_FRACTION,
@@ -112,14 +119,9 @@ from ehb.faults.thresholds import (  # noqa: F401 - public here too
 from ehb.lti import ARXModel
 from ehb.maps import InputMap
 
-#: the rise check: control periods of readings whose slope it judges (0.3 s: a slope of
-#: 0.25 MPa/s is six standard deviations of the default sensor's noise over them)
-RISE_WINDOW = 30
 #: the residuals are judged while every input eq 17 remembers is above this multiple of
 #: the input that holds the present pressure at stall (y / K): the pump delivers
 HOLD_MARGIN = 1.1
-#: the release check: the pressure must fall by at least this fraction of eq 18's fall
-RELEASE_FRACTION = 0.25
 
 
 #: during the safe hold, a rise of the reference above its value at the detection by
@@ -129,20 +131,7 @@ RELEASE_FRACTION = 0.25
 FALLBACK_NOW_RISE_MPA = 0.1
 
 
-def ls_slope(ys: list[float]) -> float:
-    """The least-squares slope of ``ys`` against their index (per sample)."""
-    n = len(ys)
-    mid = (n - 1) / 2.0
-    return sum((i - mid) * v for i, v in enumerate(ys)) / (n * (n * n - 1) / 12.0)
-
-
-def slope_std_per_noise(n: int) -> float:
-    """The standard deviation of ``ls_slope`` of ``n`` readings with unit white noise:
-    ``1 / sqrt(sum (i - mean)^2) = 1 / sqrt(n (n^2 - 1) / 12)``."""
-    return 1.0 / math.sqrt(n * (n * n - 1) / 12.0)
-
-
-class Supervisor:
+class Supervisor(PressureChecks):
     """Detectors and reaction around ``controller`` (module notes).
 
     Parameters
@@ -347,64 +336,3 @@ class Supervisor:
         yhat = -sum(m.a[i] * self._y[-1 - i] for i in range(na))
         yhat += sum(b[j] * self._um[-1 - d - j] for j in range(b.size))
         return y - yhat
-
-    def _release_missing(self, y: float, margin: float) -> bool:
-        """Valve 6 open for the window (after its delay), yet the pressure does not fall."""
-        s = self.settings
-        W, dv = s.window, s.valve_delay
-        if len(self._y) < W + dv + 1:
-            return False
-        uv = [self._uv[-1 - dv - j] for j in range(W)]
-        um = self._um[-W - dv - 1:]
-        y0 = self._y[-W]
-        if min(uv) <= 0.0 or max(um) > 0.0 or y0 <= 3.0 * s.noise_mpa or y <= 0.0:
-            return False
-        # d ln y/dt = -(Cv av / C(y)) y^(theta - 1) uv    (eq 39 with the data sheet's
-        # orifice law: eq 18's one coefficient averages the pressure dependence away)
-        c_ratio = 1.0 + s.soft_ratio * math.exp(-y0 / s.soft_pressure_mpa)      # C(y)/C (§5)
-        predicted = -s.fall_per_s * y0 ** (s.fall_exponent - 1.0) / c_ratio * self.dt_s \
-            * sum(uv)
-        noise = margin / y0
-        if predicted > -2.0 * noise:
-            return False                               # too small a fall to judge
-        return math.log(y / y0) > RELEASE_FRACTION * predicted + noise
-
-    def _hold_moves(self, y: float) -> bool:
-        """Valve 6 closed: the pressure cannot fall; motor off too: it cannot rise.
-
-        Behind the pump's check valves and the closed valve only the leak acts
-        (docs/model.md §3, §6; time constant two minutes), whatever the motor
-        does: the mean of the last ``W`` readings may not lie below the mean of
-        the ``W`` before by more than ``6 sigma sqrt(2/W)``, nor above it with the
-        motor off (after its delay).
-        """
-        s = self.settings
-        W = s.window
-        n = 2 * W
-        quiet = max(s.valve_quiet, self.model.delay_samples + self.model.b.size) + n
-        if len(self._y) < quiet + 1 or any(u > 0.0 for u in self._uv[-quiet:]):
-            return False
-        ys = [*self._y[-(n - 1):], y]                # y(k) is appended after the check
-        change = sum(ys[W:]) / W - sum(ys[:W]) / W
-        bound = 6.0 * s.noise_mpa * math.sqrt(2.0 / W)
-        if change < -bound:
-            return True                              # the pump cannot lower the pressure
-        return change > bound and not any(u > 0.0 for u in self._um[-quiet:])
-
-    def _rises_unpumped(self, y: float) -> bool:
-        """With the motor off, the pressure cannot rise, whatever valve 6 does.
-
-        The motor commanded off for ``RISE_WINDOW`` periods, after its delayed
-        flow (eq 17's delay and input terms) and ``n_spin`` periods more for the
-        rotor's run-down (its half-speed time; the pump's outlet check valve closes
-        as it slows): the least-squares slope of the last ``RISE_WINDOW`` readings may not
-        exceed ``6 sigma / sqrt(n (n^2 - 1) / 12)`` per period (six standard
-        deviations of the slope of ``n`` readings with noise ``sigma``). The leak
-        and valve 6 only lower the pressure; a reading that climbs is the sensor's.
-        """
-        n = RISE_WINDOW
-        quiet = self.model.delay_samples + self.model.b.size + self.settings.n_spin + n
-        if len(self._vm) < quiet or any(v > 0.0 for v in self._vm[-quiet:]):
-            return False
-        ys = [*self._y[-(n - 1):], y]                # y(k) is appended after the check
-        return ls_slope(ys) > 6.0 * self.settings.noise_mpa * slope_std_per_noise(n)
