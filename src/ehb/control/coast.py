@@ -28,7 +28,8 @@ the controller holds and the motor channel is reset. The motor stays off
 until the coast is over (the model's dead time has passed and the predicted
 end is reached), or the reference moves, or the valve acts (eq 40); a coast
 that ended more than ``aim`` short is then topped up by the channel, even
-inside eq 40's band. One stop per step: that top-up is the channel's own.
+inside eq 40's band. One stop per step (two with the full rise's second
+rise, below): the top-up is the channel's own.
 Ramps, sines and a slowly pressed pedal never engage it.
 
 With ``full_rise`` the approach runs the motor at full PWM instead of the
@@ -182,8 +183,10 @@ class CoastStop:
 
     Each control step: :meth:`observe` the reading and the reference, then
     :meth:`holds_motor` (the supervisor asks for the motor) or
-    :meth:`tops_up` (it holds) or :meth:`released` (the valve acts), then
-    :meth:`applied` with the motor PWM applied.
+    :meth:`tops_up` (it holds) or :meth:`released` (the valve acts); then
+    :meth:`bleed_pressure` where the controller still holds, or
+    :meth:`rise_input` where the motor runs; then :meth:`applied` with the motor
+    PWM applied.
     """
 
     def __init__(self, model: ARXModel, motor_map: InputMap, gain: float,
@@ -316,8 +319,8 @@ class CoastStop:
         ``bleed``: the valve channel acts on it instead of the reading, and bleeds off
         what the coast would carry past the reference. ``None`` otherwise. Call after
         :meth:`observe` when the supervisor holds."""
-        if not (self.stopped and self._valid):
-            return None
+        if not (self.stopped and self._valid) or self.settings.bleed >= 1.0:
+            return None                      # bleed 1: never
         end = self.end_pressure_mpa()
         return end if end > (1.0 + self.settings.bleed) * pressure_ref_mpa else None
 

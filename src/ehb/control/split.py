@@ -103,6 +103,8 @@ class MotorValveController:
         self._asks = 0
         self._asked = HOLD
         self._rising = False
+        self._bled = False
+        self._valve_k = -(1 << 30)      # the control step of the valve channel's last step
         if self._rate is not None:
             self._rate.reset()
         if self.coast_stop is not None:
@@ -120,14 +122,16 @@ class MotorValveController:
             ref_dz = self._rate.lead(pressure_ref_mpa)
             for ch in self._rate_channels:
                 ch.reference_rate = rate
-        mode = self.supervisor.mode(ref_dz, pressure_mpa, self.mode)
+        # eq 40 remembers its own decision: a bleed's valve (below) is the coast stop's
+        before = HOLD if self._bled else self.mode
+        mode = self.supervisor.mode(ref_dz, pressure_mpa, before)
         sup = self.supervisor
-        if mode != self.mode and mode != HOLD and sup.confirm > 1:
+        if mode != before and mode != HOLD and sup.confirm > 1:
             # a marginal start must be asked for on `confirm` steps in a row
             self._asks = self._asks + 1 if mode == self._asked else 1
             self._asked = mode
             if self._asks < sup.confirm and sup.marginal(ref_dz, pressure_mpa):
-                mode = self.mode if self.mode != MOTOR and self.mode != VALVE else HOLD
+                mode = before if before != MOTOR and before != VALVE else HOLD
         else:
             self._asks, self._asked = 0, HOLD
         cs = self.coast_stop
@@ -154,15 +158,20 @@ class MotorValveController:
                 self.motor.reset()
             um = 0.0
         if mode == VALVE:
-            # a bleed starts at once: the coast does not wait for the valve's grid
-            if self._k % self.valve_every == 0 or (bleed is not None and self.mode != VALVE):
+            # the valve channel steps on its grid, every valve_every steps; a bleed
+            # starts at once, and the channel then waits its whole period again
+            due = (self._k % self.valve_every == 0
+                   and self._k - self._valve_k >= self.valve_every)
+            if due or (bleed is not None and self.mode != VALVE):
                 self._uv = self.valve.step(t_s, pressure_ref_mpa,
                                            pressure_mpa if bleed is None else bleed)
+                self._valve_k = self._k
         else:
             if self.mode == VALVE:
                 self.valve.reset()
             self._uv = 0.0
         self.mode = mode
+        self._bled = bleed is not None
         self._rising = u_rise is not None
         self._k += 1
         vm = self.motor_map.inverse_scalar(um)

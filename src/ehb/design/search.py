@@ -262,8 +262,10 @@ class _Evaluator:
     def score(self, motor: GPCSettings, valve: GPCSettings,
               prediction: PredictionSettings | None = None) -> Candidate:
         pred = prediction if prediction is not None else self.prediction
-        ctrl = gpc_from_models(self.models, dead_zone=True, motor=motor, valve=valve,
-                               prediction=pred)
+        # the surrogate's sensor reads the model's pressure with no zero error: the
+        # controller scored on it subtracts none (the designed one does, on the plant)
+        ctrl = gpc_from_models(replace(self.models, sensor_zero_mpa=0.0), dead_zone=True,
+                               motor=motor, valve=valve, prediction=pred)
         cc = pack_controller(ctrl)
         per_model: list[float] = []
         scores: list[list[RunScore]] = []

@@ -139,7 +139,8 @@ class StageResult:
             z = self.sensor_zero
             out["sensor_zero"] = (None if z is None else
                                   {"zero_mpa": z.zero_mpa, "noise_mpa": z.noise_mpa,
-                                   "samples": z.samples, "correction_mpa": z.correction_mpa})
+                                   "samples": z.samples, "step_mpa": z.step_mpa,
+                                   "correction_mpa": z.correction_mpa})
         return out
 
 

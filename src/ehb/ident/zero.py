@@ -23,8 +23,10 @@ time the brakes are released, and every held pressure ends 0.06 MPa low.
 
 :attr:`SensorZero.correction_mpa` is the zero where it stands out of the
 noise, more than three standard errors of a median (``3 sqrt(pi/2) sd /
-sqrt(n)``) from 0, and 0 otherwise, so a calibrated sensor is left exactly as
-it reads. Only a zero above 0 is measured and corrected.
+sqrt(n)``) from 0, and more than one step of the readings (the smallest
+difference between two of them: a median of quantised readings lands on a
+step; the test is at one and a half steps), and 0 otherwise, so a calibrated sensor is left exactly as it reads.
+Only a zero above 0 is measured and corrected.
 """
 
 from __future__ import annotations
@@ -43,8 +45,10 @@ from ehb.tomlfile import toml_float as _f
 MIN_REST_S = 0.1
 #: a median's standard error over a mean's, for normal readings: sqrt(pi / 2)
 SE_MEDIAN = math.sqrt(math.pi / 2.0)
-#: a mean above ``MAX_ZERO_MPA`` is not a zero error: the record starts with pressure in
-#: the wheels
+#: a median above ``MAX_ZERO_MPA`` is not a zero error: the record starts with pressure in
+#: the wheels. A noise above this (MPa) is not a working pressure sensor: eq 40's floor
+#: would be 2.5 times it (``ehb.sim.controllers.dead_zone_for``)
+MAX_NOISE_MPA = 0.2
 
 
 @dataclass(frozen=True)
@@ -59,18 +63,26 @@ class SensorZero:
         The noise: the 84th percentile of the readings less their median, MPa.
     samples : int
         How many readings it is measured on.
+    step_mpa : float
+        The smallest difference between two readings (the sensor's quantisation
+        step; 0: fewer than two values).
     """
 
     zero_mpa: float
     noise_mpa: float
     samples: int
+    step_mpa: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.zero_mpa) and abs(self.zero_mpa) <= MAX_ZERO_MPA):
             raise ValueError(f"sensor zero_mpa must lie in [-{MAX_ZERO_MPA}, {MAX_ZERO_MPA}] "
                              f"MPa, got {self.zero_mpa!r}")
-        if not (math.isfinite(self.noise_mpa) and self.noise_mpa >= 0.0):
-            raise ValueError(f"sensor noise_mpa must be >= 0, got {self.noise_mpa!r}")
+        if not (math.isfinite(self.noise_mpa) and 0.0 <= self.noise_mpa <= MAX_NOISE_MPA):
+            raise ValueError(f"sensor noise_mpa must lie in [0, {MAX_NOISE_MPA}] MPa, got "
+                             f"{self.noise_mpa!r}")
+        if not (math.isfinite(self.step_mpa) and 0.0 <= self.step_mpa <= MAX_ZERO_MPA):
+            raise ValueError(f"sensor step_mpa must lie in [0, {MAX_ZERO_MPA}] MPa, got "
+                             f"{self.step_mpa!r}")
         if self.samples < 2:
             raise ValueError(f"sensor zero samples must be >= 2, got {self.samples!r}")
 
@@ -79,7 +91,10 @@ class SensorZero:
         """What a controller subtracts from its readings: the zero where it stands out of
         the noise (module notes), else 0."""
         # the standard error of a median of n normal readings: sqrt(pi/2) sd / sqrt(n)
-        if abs(self.zero_mpa) > 3.0 * SE_MEDIAN * self.noise_mpa / math.sqrt(self.samples):
+        se = SE_MEDIAN * self.noise_mpa / math.sqrt(self.samples)
+        # a median of quantised readings lands on a step: one step is not yet a zero
+        # (half a step between: the steps' rounding in the readings)
+        if abs(self.zero_mpa) > max(3.0 * se, 1.5 * self.step_mpa):
             return self.zero_mpa
         return 0.0
 
@@ -96,9 +111,12 @@ def sensor_zero(ds: Dataset, min_rest_s: float = MIN_REST_S) -> SensorZero | Non
     if not np.all(np.isfinite(y)):
         return None
     median = float(np.median(y))
-    if abs(median) > MAX_ZERO_MPA:
+    noise = float(np.percentile(y, 84.13) - median)
+    if abs(median) > MAX_ZERO_MPA or noise > MAX_NOISE_MPA:
         return None
-    return SensorZero(median, float(np.percentile(y, 84.13) - median), int(k))
+    values = np.unique(y)
+    step = float(np.min(np.diff(values))) if values.size > 1 else 0.0
+    return SensorZero(median, noise, int(k), min(step, MAX_ZERO_MPA))
 
 
 def zero_lines(stage: str, z: SensorZero) -> list[str]:
@@ -108,16 +126,21 @@ def zero_lines(stage: str, z: SensorZero) -> list[str]:
             "# subtracts the zero where it stands out of the noise (docs/model.md §29)",
             f"zero_mpa = {_f(z.zero_mpa)}  # median reading at rest, MPa",
             f"noise_mpa = {_f(z.noise_mpa)}  # 84th percentile less the median, MPa",
-            f"samples = {z.samples}  # readings it is measured on"]
+            f"samples = {z.samples}  # readings it is measured on",
+            f"step_mpa = {_f(z.step_mpa)}  # the smallest difference of two readings, MPa"]
 
 
 def read_zero(r: Any) -> SensorZero:
     """``[STAGE.sensor_zero]`` from a model file (``r``: its ``ehb.tomlfile.Reader``)."""
-    r.unknown({"zero_mpa", "noise_mpa", "samples"})
+    r.unknown({"zero_mpa", "noise_mpa", "samples", "step_mpa"})
     zero, noise = r.number("zero_mpa"), r.number("noise_mpa")
     if abs(zero) > MAX_ZERO_MPA:
         raise r.fail("zero_mpa", f"must lie in [-{MAX_ZERO_MPA}, {MAX_ZERO_MPA}] MPa (more is "
                                  f"pressure in the wheels, not a zero error), got {zero!r}")
-    if noise < 0.0:
-        raise r.fail("noise_mpa", f"must be >= 0, got {noise!r}")
-    return SensorZero(zero, noise, r.integer("samples", lo=2))
+    if not 0.0 <= noise <= MAX_NOISE_MPA:
+        raise r.fail("noise_mpa", f"must lie in [0, {MAX_NOISE_MPA}] MPa (more is not a "
+                                  f"working sensor), got {noise!r}")
+    step = r.number("step_mpa") if "step_mpa" in r.table else 0.0
+    if not 0.0 <= step <= MAX_ZERO_MPA:
+        raise r.fail("step_mpa", f"must lie in [0, {MAX_ZERO_MPA}] MPa, got {step!r}")
+    return SensorZero(zero, noise, r.integer("samples", lo=2), step)
