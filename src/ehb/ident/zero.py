@@ -25,8 +25,9 @@ time the brakes are released, and every held pressure ends 0.06 MPa low.
 noise, more than three standard errors of a median (``3 sqrt(pi/2) sd /
 sqrt(n)``) from 0, and more than one step of the readings (the smallest
 difference between two of them: a median of quantised readings lands on a
-step; the test is at one and a half steps), and 0 otherwise, so a calibrated sensor is left exactly as it reads.
-Only a zero above 0 is measured and corrected.
+step; the test is at one and a half steps), and 0 otherwise, so a calibrated
+sensor is left exactly as it reads. Only a zero above 0 is measured and
+corrected.
 """
 
 from __future__ import annotations
