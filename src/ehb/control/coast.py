@@ -225,6 +225,7 @@ class CoastStop:
         self._since_jump = 1 << 30  # control steps since the reference's last step
         self._again = False         # this step's rise had its second approach
         self._short_steps = 0       # shortened steps of the full rise so far
+        self._end: float | None = None  # y_stop of this step, once computed
 
     def observe(self, pressure_mpa: float, pressure_ref_mpa: float) -> None:
         """This step's measured pressure and reference (before deciding). A reading
@@ -246,29 +247,40 @@ class CoastStop:
             self._ref = ref
         self._since_stop += 1
         self._since_jump = 0 if jump else self._since_jump + 1
+        self._end = None
         if jump:
             self._armed = True          # its error is taken at the first steady step
             self._e0 = math.nan
-            self._spent = False         # the new reference has its own stop
-            self.stopped = self._topping = self._again = False
-            self._short_steps = 0
+            self._new_reference()
         if not self._steady(ref):
             if not jump and not math.isnan(self._e0):
                 self._armed = False     # moving after its step was judged: a ramp
-            self._spent = False         # a new reference may have its own stop
-            self.stopped = self._topping = self._again = False
-            self._short_steps = 0
+            self._new_reference()
+
+    def _new_reference(self) -> None:
+        """A new reference (a step, or one that moves) may have its own stop."""
+        self._spent = False
+        self.stopped = self._topping = self._again = False
+        self._short_steps = 0
 
     def applied(self, motor_pwm: float) -> None:
         """The motor PWM applied this step (after the decision)."""
         self._u.append(float(self.motor_map(motor_pwm)))
+        self._end = None
 
     def end_pressure_mpa(self, u_now: float = 0.0) -> float:
         """Where the pressure would end if the motor stopped now (``u_now`` 0:
-        ``y_stop``, MPa), or after one more step at the linearised input ``u_now``."""
+        ``y_stop``, MPa), or after one more step at the linearised input ``u_now``.
+        ``y_stop`` is computed once per step (the stop, the top-up, the bleed and the
+        full rise all ask for it; only :meth:`observe` and :meth:`applied` change it)."""
+        if u_now == 0.0 and self._end is not None:
+            return self._end
         peak = peak_pressure_mpa(self._a, self._b, self.model.delay_samples, self.output_map,
                                  self._z, self._u, self._n, u_now)
-        return self._y + self.gain * (peak - self._y)
+        end = self._y + self.gain * (peak - self._y)
+        if u_now == 0.0:
+            self._end = end
+        return end
 
     def _steady(self, ref: float) -> bool:
         if not self._valid:
