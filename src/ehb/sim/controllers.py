@@ -37,7 +37,9 @@ from ehb.params import PlantParams
 from ehb.plant.nominal import motor_map, valve_map
 
 if TYPE_CHECKING:
+    from ehb.ident.coast import CoastGain
     from ehb.ident.identify import StageResult
+    from ehb.ident.zero import SensorZero
 
 MOTOR_DT_S = 0.01   # pressurising controller interval (docs/model.md §1)
 VALVE_DT_S = 0.02   # depressurising controller interval, one valve PWM period
@@ -111,12 +113,18 @@ class PlantModels:
         each with its input map) as the controllers' models."""
         if pressurize.input_map is None or depressurize.input_map is None:
             raise ValueError("the GPC needs both input maps: identify without linear_input")
-        zero = pressurize.sensor_zero
         return cls(pressurize.model, pressurize.input_map, depressurize.model,
                    depressurize.input_map, pressurize.output_map,
-                   None if pressurize.coast is None else pressurize.coast.gain,
-                   0.0 if zero is None else zero.correction_mpa,
-                   0.0 if zero is None else zero.noise_mpa)
+                   *cls.measured(pressurize.coast, pressurize.sensor_zero))
+
+    @staticmethod
+    def measured(coast: CoastGain | None,
+                 zero: SensorZero | None) -> tuple[float | None, float, float]:
+        """``motor_coast_gain``, ``sensor_zero_mpa`` and ``sensor_noise_mpa`` from what
+        the pressurising stage measured (``None``, 0 and 0 where it did not)."""
+        return (None if coast is None else coast.gain,
+                0.0 if zero is None else zero.correction_mpa,
+                0.0 if zero is None else zero.noise_mpa)
 
 
 @lru_cache(maxsize=8)

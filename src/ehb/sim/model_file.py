@@ -50,11 +50,8 @@ def plant_models(mf: ModelFile, path: str | Path = "model file") -> PlantModels:
         found[stage] = (sm.model, sm.input_map)
     (pm, pmap), (dm, dmap) = found["pressurize"], found["depressurize"]
     press = mf.stages["pressurize"]
-    zero = press.sensor_zero
     return PlantModels(pm, pmap, dm, dmap, press.output_map,
-                       None if press.coast is None else press.coast.gain,
-                       0.0 if zero is None else zero.correction_mpa,
-                       0.0 if zero is None else zero.noise_mpa)
+                       *PlantModels.measured(press.coast, press.sensor_zero))
 
 
 def load_plant_models(path: str | Path) -> PlantModels:
