@@ -139,7 +139,8 @@ def designed_controllers(models: PlantModels,
     from ehb.design import DesignResult, design
 
     out: dict[str, Controller | str] = {}
-    searches: dict[bool, DesignResult] = {}
+    # one search with and one without prediction, each run once (a failed one too)
+    searches: dict[bool, DesignResult | str] = {}
     for name in DESIGNS:
         if name not in wanted:
             continue
@@ -150,8 +151,15 @@ def designed_controllers(models: PlantModels,
             if predicting not in searches:
                 searches[predicting] = design(
                     models, prediction=PredictionSettings() if predicting else None)
-            out[name] = searches[predicting].controller(coast_stop=stop)
         except Exception as exc:  # noqa: BLE001 - recorded, the other designs go on
+            searches[predicting] = f"design failed: {_error_text(exc)}"
+        found = searches[predicting]
+        if isinstance(found, str):
+            out[name] = found
+            continue
+        try:
+            out[name] = found.controller(coast_stop=stop)
+        except Exception as exc:  # noqa: BLE001 - this one only (no coast gain, say)
             out[name] = f"design failed: {_error_text(exc)}"
     return out
 
