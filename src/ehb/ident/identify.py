@@ -31,7 +31,7 @@ unless a longer one beats it by ``TAIL_MIN_GAIN`` points.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -132,15 +132,10 @@ class StageResult:
             out["tail_s"] = self.tail_s
             out["tail_fit_percent"] = (None if self.tail_fits is None else
                                        {f"{k:g}": v for k, v in self.tail_fits.items()})
-            c = self.coast
-            out["coast"] = (None if c is None else
-                            {"gain": c.gain, "stops": c.stops, "ratio_min": c.ratio_min,
-                             "ratio_max": c.ratio_max})
-            z = self.sensor_zero
+            c, z = self.coast, self.sensor_zero
+            out["coast"] = None if c is None else asdict(c)
             out["sensor_zero"] = (None if z is None else
-                                  {"zero_mpa": z.zero_mpa, "noise_mpa": z.noise_mpa,
-                                   "samples": z.samples, "step_mpa": z.step_mpa,
-                                   "correction_mpa": z.correction_mpa})
+                                  {**asdict(z), "correction_mpa": z.correction_mpa})
         return out
 
 
@@ -282,7 +277,7 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
         u_all = np.asarray(fmap(ds.motor_pwm))
     args = (ds, u_all, fmap, na, nb, delay, max_delay, method, output_map)
     if tail_s is not None:
-        return _with_coast(_pressurize_with_tail(*args, tail_s), ds, zero)
+        return _with_measured(_pressurize_with_tail(*args, tail_s), ds, zero)
     results = [_pressurize_with_tail(*args, t) for t in PRESSURIZE_TAILS_S]
     # judged on the validation records with the longest tail: the rise, and after the stop
     longest = results[-1]
@@ -294,12 +289,12 @@ def identify_pressurize(ds: Dataset, na: int = PRESSURIZE_NA, nb: int = PRESSURI
     for t, r in zip(PRESSURIZE_TAILS_S[1:], results[1:], strict=True):
         if fits[t] >= max(fits[best.tail_s], fits[PRESSURIZE_TAILS_S[0]] + TAIL_MIN_GAIN):
             best = r
-    return _with_coast(replace(best, tail_fits=fits), ds, zero)
+    return _with_measured(replace(best, tail_fits=fits), ds, zero)
 
 
-def _with_coast(stage: StageResult, ds: Dataset, zero: SensorZero | None) -> StageResult:
-    """``stage`` with its coast gain on the (resampled) record ``ds`` and the sensor's
-    ``zero``."""
+def _with_measured(stage: StageResult, ds: Dataset, zero: SensorZero | None) -> StageResult:
+    """``stage`` with what the record measured beside the model: its coast gain on the
+    (resampled) record ``ds``, and the sensor's ``zero``."""
     return replace(stage, coast=coast_gain(ds, stage.model, stage.input_map, stage.output_map),
                    sensor_zero=zero)
 
