@@ -22,6 +22,9 @@ prints the peak resident memory of the client and of each worker process
 
 GPC sweeps identify each variant's models on the virtual bench (once per set,
 in ``ehb.sim.batch``); ``--controller pid-dz`` alone shows the loop's speed.
+When a GPC controller is swept, the same sweep then runs a second time with
+one calibration for every set (``ehb sweep --models``: the built-in plant's
+model file, identified once before), so the two are measured side by side.
 
 Usage: ``python bench/sweep.py [--samples N] [--controller NAME ...] [--memory]``
 """
@@ -38,24 +41,27 @@ from pathlib import Path
 import psutil
 
 from ehb.sweep.execute import Outcome, execute, run_duration_s
+from ehb.sweep.modelsource import GPC_PREFIXES
 from ehb.sweep.specfile import SpecArgs, build_spec
 
 PARAMS = ("wheel.bulk_modulus_pa=uniform:1.0e8:2.0e8", "motor.resistance_ohm=normal:0.08:0.008")
 
 
 def _sweep(args: SpecArgs, workers: int, part_runs: int = 1000) -> Outcome:
-    spec = build_spec(args)
+    spec = build_spec(args)      # the model file is read again for each: the same bytes
     with tempfile.TemporaryDirectory() as tmp:
         return execute(spec, Path(tmp) / "sw", workers=workers, progress=False,
                        part_runs=part_runs)
 
 
-def throughput(samples: int, controllers: tuple[str, ...]) -> None:
-    args = SpecArgs(PARAMS, samples, ("step", "track"), controllers)
+def throughput(samples: int, controllers: tuple[str, ...], models: str | None = None) -> None:
+    args = SpecArgs(PARAMS, samples, ("step", "track"), controllers, models=models)
     spec = build_spec(args)
     plant_s = samples * len(controllers) * sum(run_duration_s(spec, m) for m in spec.maneuvers)
+    how = ("the GPC on one model file (--models)" if models is not None
+           else "each set's GPC identified on it")
     print(f"sweep: {spec.n_runs} runs, {plant_s:g} plant-s "
-          f"({samples} variants x step, track x {', '.join(controllers)}); "
+          f"({samples} variants x step, track x {', '.join(controllers)}; {how}); "
           f"load average {os.getloadavg()[0]:.2f} on {psutil.cpu_count()} cores")
     print(f"{'workers':>7s} {'wall s':>8s} {'run s':>8s} {'plant-s/s':>10s} {'busy %':>7s} "
           f"{'plant-s/cpu-s':>13s} {'cpu %':>6s} {'chunk':>6s}")
@@ -112,7 +118,25 @@ def main() -> None:
     if a.memory:
         memory(a.samples or 5000)
     else:
-        throughput(a.samples or 32, tuple(a.controller) or ("pid-dz", "gpc-dz"))
+        controllers = tuple(a.controller) or ("pid-dz", "gpc-dz")
+        throughput(a.samples or 32, controllers)
+        if any(c.startswith(GPC_PREFIXES) for c in controllers):
+            with tempfile.TemporaryDirectory() as tmp:
+                print()
+                throughput(a.samples or 32, controllers, _builtin_model_file(Path(tmp)))
+
+
+def _builtin_model_file(folder: Path) -> str:
+    """The built-in plant's model file (``ehb identify --bench --out``), as a user has one."""
+    from ehb.ident.bench import BenchSettings, run_bench
+    from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.modelfile import model_file_from_results, provenance_of, write_models
+    from ehb.params import PlantParams
+
+    ds = run_bench(PlantParams(), BenchSettings(seed=0))
+    prov = provenance_of(None, 1000.0, source="virtual bench (seed 0)", sha256="0" * 64)
+    mf = model_file_from_results([identify_pressurize(ds), identify_depressurize(ds)], prov)
+    return str(write_models(folder / "builtin.toml", mf))
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 
     ehb sweep --param NAME=DIST ... --samples N --maneuver M ... --controller C ...
               --out DIR [--spec FILE] [--seed N] [--design lhs|sobol] [--duration S]
-              [--params FILE] [--workers N | --scheduler ADDRESS] [--json] [--quiet]
+              [--params FILE] [--models FILE [--controller-file FILE]]
+              [--workers N | --scheduler ADDRESS] [--json] [--quiet]
 
 Writes ``DIR/parts/*.parquet`` (one row per run), ``DIR/spec.json``,
 ``DIR/summary.json``, the plots and ``DIR/index.html``. Started again with the
@@ -51,6 +52,12 @@ def _add_sweep(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
                     help="length of every run (default: each maneuver's own)")
     sw.add_argument("--params", metavar="FILE",
                     help="the parameter set the sampled values replace values of (TOML)")
+    sw.add_argument("--models", metavar="FILE.toml",
+                    help="the GPC of every set on this model file's models (ehb identify "
+                         "--out FILE.toml), not on each set's own identification")
+    sw.add_argument("--controller-file", metavar="FILE.toml",
+                    help="with --models: the GPC's settings from this controller file (ehb "
+                         "design MODEL.toml --out FILE.toml)")
     sw.add_argument("--spec", metavar="FILE", help="the spec as a TOML file (flags override)")
     sw.add_argument("--out", required=True, metavar="DIR", help="results folder")
     sw.add_argument("--workers", type=number(int, 1, 4096, "--workers"), metavar="N",
@@ -101,7 +108,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         spec = build_spec(SpecArgs(tuple(args.param), args.samples, tuple(args.maneuver),
                                    tuple(args.controller), args.seed, args.design,
-                                   args.duration, args.params), args.spec)
+                                   args.duration, args.params, args.models,
+                                   args.controller_file), args.spec)
         _, notes = spec.sample_values()
     except ValueError as exc:
         raise UsageError(str(exc)) from None

@@ -11,7 +11,9 @@ through it; the others (``stgpc-dz``) through the Python loop
 ``ehb.sim.simulate``. Both give the same numbers (``tests/test_compiled_loop.py``).
 Identifying the GPC's models is the expensive part of a GPC run (the virtual
 bench, cached per parameter set by ``identified_models``), so runs are grouped
-by parameter set and each set is identified once.
+by parameter set and each set is identified once. A run with a
+:class:`Calibration` skips that: its GPC runs on the calibration's models and
+settings (one model file, and controller file, judged on every parameter set).
 """
 
 from __future__ import annotations
@@ -22,13 +24,15 @@ from functools import lru_cache
 
 import numpy as np
 
+from ehb.control.base import Controller
 from ehb.control.compiled import CompiledController, pack_controller
 from ehb.control.gpc import GPCSettings
+from ehb.control.prediction import PredictionSettings
 from ehb.params import PlantParams
 from ehb.pedal.profiles import PEDAL_MANEUVERS
 from ehb.plant import Plant
 from ehb.results import SimResult
-from ehb.sim.controllers import CONTROLLERS, make_controller
+from ehb.sim.controllers import CONTROLLERS, PlantModels, make_controller
 from ehb.sim.limits import time_optimal_t90
 from ehb.sim.loop import _Schedule
 from ehb.sim.maneuvers import MANEUVERS, Maneuver, make_maneuver
@@ -43,6 +47,42 @@ _METRICS_FIELDS = tuple(Metrics.__dataclass_fields__)
 
 OK = "ok"
 FAILED = "failed"
+
+
+def _is_gpc(controller: str) -> bool:
+    return controller.startswith(("gpc", "stgpc"))
+
+
+@dataclass(frozen=True, eq=False)
+class Calibration:
+    """The GPC's models and settings for every run that carries it, instead of each
+    parameter set's own identification: one unit's calibration judged on many units.
+
+    Parameters
+    ----------
+    models : PlantModels
+        Both stages of a model file (``ehb.sim.model_file.load_plant_models``).
+    motor, valve : GPCSettings, optional
+        The GPC channels' settings (a controller file's, ``ehb design``);
+        ``None``: the defaults of ``ehb.sim.controllers``. A run's own
+        ``settings`` replace ``motor``.
+    prediction : PredictionSettings, optional
+        The reference prediction of a controller file (``ehb design --predict``).
+
+    Compared by identity (``eq=False``): the models hold arrays.
+    """
+
+    models: PlantModels
+    motor: GPCSettings | None = None
+    valve: GPCSettings | None = None
+    prediction: PredictionSettings | None = None
+
+    def controller(self, name: str, motor: GPCSettings | None = None) -> Controller:
+        """The GPC controller ``name`` on these models (``motor`` over :attr:`motor`)."""
+        from ehb.sim.model_file import controller_from_models
+
+        return controller_from_models(name, self.models, motor_gpc=motor or self.motor,
+                                      valve_gpc=self.valve, prediction=self.prediction)
 
 
 @dataclass(frozen=True)
@@ -67,6 +107,9 @@ class RunSpec:
         Length of the run (``--duration``); ``None``: the maneuver's own.
     target_mpa : float, optional
         Step target (``--target``), ``step`` only; ``None``: 8 MPa.
+    calibration : Calibration, optional
+        The GPC's models and settings (GPC controllers only); ``None``: the
+        models identified on ``params`` (``identified_models``).
     """
 
     params: PlantParams
@@ -76,6 +119,7 @@ class RunSpec:
     seed: int = 0
     duration_s: float | None = None
     target_mpa: float | None = None
+    calibration: Calibration | None = None
 
     def __post_init__(self) -> None:
         known = [*MANEUVERS, *PEDAL_MANEUVERS]
@@ -84,9 +128,12 @@ class RunSpec:
         if self.controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {self.controller!r}; "
                              f"known: {', '.join(CONTROLLERS)}")
-        if self.settings is not None and not self.controller.startswith(("gpc", "stgpc")):
+        if self.settings is not None and not _is_gpc(self.controller):
             raise ValueError(f"GPC settings apply to the GPC controllers, not "
                              f"{self.controller}; pass settings=None")
+        if self.calibration is not None and not _is_gpc(self.controller):
+            raise ValueError(f"a calibration holds the GPC's models, not {self.controller}'s; "
+                             "pass calibration=None")
         if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
             raise ValueError(f"seed must be a whole number >= 0, got {self.seed!r}")
         object.__setattr__(self, "seed", int(self.seed))
@@ -171,10 +218,13 @@ class _Group:
     """What the runs on one parameter set share: the plant, the packed controllers
     (the GPC's design is the same for every run), the schedules of reference maneuvers."""
 
-    def __init__(self, params: PlantParams) -> None:
+    def __init__(self, params: PlantParams,
+                 shared: dict[tuple[object, ...], CompiledController | None]) -> None:
         self.params = params
         self._plant: Plant | None = None
-        self.packed: dict[tuple[str, GPCSettings | None], CompiledController | None] = {}
+        self.packed: dict[tuple[object, ...], CompiledController | None] = {}
+        #: the packed controllers of calibrations, shared by every set of the batch
+        self.shared = shared
         self.schedules: dict[tuple[str, float | None, float | None], _Schedule] = {}
         self._noise: dict[int, np.ndarray] = {}
 
@@ -198,14 +248,21 @@ class _Group:
 
 def _packed(spec: RunSpec, group: _Group) -> CompiledController | None:
     """The run's controller packed for the compiled loop, or None if it has no twin."""
-    key = (spec.controller, spec.settings)
-    if key not in group.packed:
-        ctrl = make_controller(spec.controller, spec.params, motor_gpc=spec.settings)
+    cal = spec.calibration
+    packed = group.shared if cal is not None else group.packed
+    key = (id(cal), spec.controller, spec.settings)
+    if key not in packed:
         try:
-            group.packed[key] = pack_controller(ctrl)
+            packed[key] = pack_controller(_controller(spec))
         except ValueError:              # no compiled twin (Nu > 2): the Python loop
-            group.packed[key] = None
-    return group.packed[key]
+            packed[key] = None
+    return packed[key]
+
+
+def _controller(spec: RunSpec) -> Controller:
+    if spec.calibration is not None:
+        return spec.calibration.controller(spec.controller, spec.settings)
+    return make_controller(spec.controller, spec.params, motor_gpc=spec.settings)
 
 
 def _run_compiled(spec: RunSpec, maneuver: Maneuver, cc: CompiledController, group: _Group,
@@ -237,8 +294,7 @@ def _run(spec: RunSpec, group: _Group, traces: bool, compiled: bool) -> RunResul
             result = _run_compiled(spec, maneuver, cc, group, traces)
         else:
             engine = "python"
-            controller = make_controller(spec.controller, spec.params, motor_gpc=spec.settings)
-            result = simulate(maneuver, controller, spec.params, seed=spec.seed)
+            result = simulate(maneuver, _controller(spec), spec.params, seed=spec.seed)
         _check_finite(result)
         metrics = run_metrics(result, maneuver, spec.params)
     except Exception as exc:  # noqa: BLE001 - a failing run is recorded, the batch goes on
@@ -292,12 +348,14 @@ def run_batch(runs: Sequence[RunSpec], traces: bool = False, *, compiled: bool =
     for i, spec in enumerate(runs):
         groups.setdefault(spec.params, []).append(i)
     out: list[RunResult | None] = [None] * len(runs)
+    shared: dict[tuple[object, ...], CompiledController | None] = {}
     for params, idx in groups.items():
         ident_error = _identify(params, [runs[i] for i in idx])
-        group = _Group(params)
+        group = _Group(params, shared)
         for i in idx:
             spec = runs[i]
-            if ident_error is not None and spec.controller.startswith(("gpc", "stgpc")):
+            if (ident_error is not None and _is_gpc(spec.controller)
+                    and spec.calibration is None):
                 res = RunResult(spec, FAILED, error=ident_error)
             else:
                 res = _run(spec, group, traces, compiled)
@@ -309,7 +367,7 @@ def run_batch(runs: Sequence[RunSpec], traces: bool = False, *, compiled: bool =
 
 def _identify(params: PlantParams, specs: list[RunSpec]) -> str | None:
     """Identify ``params``'s models once if a GPC run needs them; the error, if any."""
-    if not any(s.controller.startswith(("gpc", "stgpc")) for s in specs):
+    if not any(_is_gpc(s.controller) and s.calibration is None for s in specs):
         return None
     from ehb.sim.controllers import identified_models
 

@@ -29,6 +29,7 @@ from ehb.io import write_json
 from ehb.sim.batch import METRIC_KEYS, RunResult, RunSpec, run_batch
 from ehb.sim.maneuvers import make_maneuver
 from ehb.sweep import CHUNK_PLANT_S, PART_RUNS
+from ehb.sweep.modelsource import GPC_PREFIXES
 from ehb.sweep.spec import Run, SweepSpec
 from ehb.sweep.store import INT_METRICS, PartWriter, finished_ids, schema
 
@@ -139,6 +140,7 @@ def _chunks(spec: SweepSpec, pending: Iterable[Run], chunk_runs: int,
     """Chunks of whole parameter sets; a set that fails its checks is recorded, not run."""
     chunk: list[tuple[dict[str, Any], RunSpec]] = []
     sample, params, settings, error = -1, None, None, None
+    calibration = spec.models.calibration if spec.models is not None else None
     for run in pending:
         if run.sample != sample:
             if len(chunk) >= chunk_runs:
@@ -154,12 +156,14 @@ def _chunks(spec: SweepSpec, pending: Iterable[Run], chunk_runs: int,
             record([{**base, **dict.fromkeys(METRIC_KEYS), "status": INVALID,
                      "error": error, "engine": None, "plant_s": 0.0, "run_time_s": 0.0}])
             continue
-        # GPC settings apply to the GPC controllers only
-        own = settings if run.controller.startswith(("gpc", "stgpc")) else None
+        # GPC settings and the calibration apply to the GPC controllers only
+        gpc = run.controller.startswith(GPC_PREFIXES)
+        own = settings if gpc else None
         if own is not None:
             base["settings"] = json.dumps(asdict(own), sort_keys=True, default=str)
         chunk.append((base, RunSpec(params, run.maneuver, run.controller, settings=own,
-                                    seed=run.seed, duration_s=spec.duration_s)))
+                                    seed=run.seed, duration_s=spec.duration_s,
+                                    calibration=calibration if gpc else None)))
     if chunk:
         yield chunk
 

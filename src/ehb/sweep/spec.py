@@ -50,6 +50,7 @@ from ehb.pedal.profiles import PEDAL_MANEUVERS
 from ehb.sim.controllers import CONTROLLERS, MOTOR_GPC
 from ehb.sim.maneuvers import MANEUVERS, make_maneuver
 from ehb.sweep import DEFAULT_DESIGN, DEFAULT_SEED
+from ehb.sweep.modelsource import GPC_PREFIXES, ModelSource
 
 KINDS = ("uniform", "normal", "choice", "list")
 DESIGNS = ("lhs", "sobol")
@@ -237,6 +238,10 @@ class SweepSpec:
         Length of every run; ``None``: each maneuver's own.
     base : PlantParams
         The parameter set the sampled values replace values of.
+    models : ModelSource, optional
+        One calibration (model file, controller file) for the GPC of every
+        set (``--models``, ``--controller-file``); ``None``: each set's GPC on
+        the models identified on it.
     """
 
     axes: tuple[Axis, ...]
@@ -247,6 +252,7 @@ class SweepSpec:
     design: str = DEFAULT_DESIGN
     duration_s: float | None = None
     base: PlantParams = dataclasses.field(default_factory=PlantParams)
+    models: ModelSource | None = None
 
     def __post_init__(self) -> None:
         names = [a.info.name for a in self.axes]
@@ -266,6 +272,10 @@ class SweepSpec:
         for c in self.controllers:
             if c not in CONTROLLERS:
                 raise ValueError(f"unknown controller {c!r}; known: {', '.join(CONTROLLERS)}")
+        if self.models is not None and not any(c.startswith(GPC_PREFIXES)
+                                               for c in self.controllers):
+            raise ValueError("--models gives the GPC controllers their models; add one "
+                             "(--controller gpc-dz) or leave --models out")
         for what, items in (("maneuver", self.maneuvers), ("controller", self.controllers)):
             if len(set(items)) != len(items):
                 raise ValueError(f"a {what} is given twice; give each once")
@@ -301,7 +311,9 @@ class SweepSpec:
                 "samples": int(self.samples), "maneuvers": list(self.maneuvers),
                 "controllers": list(self.controllers), "seed": int(self.seed),
                 "design": self.design, "duration_s": self.duration_s,
-                "base": self.base.to_toml()}
+                "base": self.base.to_toml(),
+                # only when given, so the fingerprints of sweeps without it stay as they were
+                **({"calibration": self.models.to_dict()} if self.models is not None else {})}
 
     @property
     def fingerprint(self) -> str:
@@ -372,7 +384,8 @@ class SweepSpec:
 
     def settings_for(self, run: Run) -> GPCSettings | None:
         """The motor GPC's settings of the run's set (``gpc.*`` values over
-        ``MOTOR_GPC``), ``None`` if the sweep varies none; ValueError if bad."""
+        ``MOTOR_GPC``, or over the controller file's motor settings), ``None`` if
+        the sweep varies none; ValueError if bad."""
         values: dict[str, Any] = {}
         for name, value in run.values:
             info = param_info(name)
@@ -380,8 +393,9 @@ class SweepSpec:
                 values[info.field] = int(value) if info.integer else value
         if not values:
             return None
+        motor = self.models.calibration.motor if self.models is not None else None
         try:
-            return dataclasses.replace(MOTOR_GPC, **values)
+            return dataclasses.replace(motor or MOTOR_GPC, **values)
         except ValueError as exc:
             raise ValueError(f"motor GPC settings: {exc}") from None
 

@@ -10,6 +10,8 @@ The file holds what the command line's flags say::
     duration_s = 2.0                    # optional: every run this long
     base = "my-plant.toml"              # optional: the parameter set to vary
                                         # (relative to this file)
+    models = "unit-7.toml"              # optional: the GPC's models for every set
+    controller_file = "unit-7-ctrl.toml"  # optional, with models: its settings
 
     [params]
     "wheel.bulk_modulus_pa" = "uniform:1.0e8:2.0e8"
@@ -29,10 +31,13 @@ from typing import Any
 
 from ehb.params import PlantParams
 from ehb.sweep import DEFAULT_DESIGN, DEFAULT_SEED
+from ehb.sweep.modelsource import ModelSource
 from ehb.sweep.spec import Axis, Distribution, SweepSpec, param_info, parse_param
 
 KEYS = ("samples", "seed", "design", "maneuvers", "controllers", "duration_s", "base",
-        "params")
+        "models", "controller_file", "params")
+#: keys naming files, relative to the spec file
+PATH_KEYS = ("base", "models", "controller_file")
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,8 @@ class SpecArgs:
     design: str | None = None
     duration_s: float | None = None
     base: str | None = None
+    models: str | None = None
+    controller_file: str | None = None
 
 
 def _flatten(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -73,7 +80,8 @@ def read_spec_file(path: Path) -> dict[str, Any]:
         raise ValueError(f"{path}: unknown key {unknown[0]!r}; known: {', '.join(KEYS)}")
     types: dict[str, type | tuple[type, ...]] = {
         "samples": int, "seed": int, "design": str, "duration_s": (int, float), "base": str,
-        "params": dict, "maneuvers": list, "controllers": list}
+        "models": str, "controller_file": str, "params": dict, "maneuvers": list,
+        "controllers": list}
     for k, v in data.items():
         if isinstance(v, bool) or not isinstance(v, types[k]):
             raise ValueError(f"{path}: {k} has the wrong type ({type(v).__name__})")
@@ -86,8 +94,9 @@ def read_spec_file(path: Path) -> dict[str, Any]:
     for k in ("maneuvers", "controllers"):
         if not all(isinstance(x, str) for x in data.get(k, [])):
             raise ValueError(f"{path}: {k} must be a list of names")
-    if "base" in data:
-        data["base"] = str((path.parent / data["base"]).resolve())
+    for k in PATH_KEYS:
+        if k in data:
+            data[k] = str((path.parent / data[k]).resolve())
     return data
 
 
@@ -118,10 +127,21 @@ def build_spec(args: SpecArgs, spec_file: str | None = None) -> SweepSpec:
     base_path = args.base or data.get("base")
     base = PlantParams.from_toml(base_path) if base_path else PlantParams()
     duration = args.duration_s if args.duration_s is not None else data.get("duration_s")
+    models_path = args.models or data.get("models")
+    # a controller file on the command line goes with the command line's model file
+    design_path = (args.controller_file if args.models or args.controller_file
+                   else data.get("controller_file"))
+    models = None
+    if models_path is not None:
+        models = ModelSource.load(models_path, design_path)
+    elif design_path is not None:
+        raise ValueError(f"--controller-file {design_path} needs --models MODEL.toml: the "
+                         "model file it was designed on")
     return SweepSpec(
         axes=tuple(axes.values()), samples=samples,
         maneuvers=tuple(args.maneuvers or data.get("maneuvers", ())),
         controllers=tuple(args.controllers or data.get("controllers", ())),
         seed=args.seed if args.seed is not None else data.get("seed", DEFAULT_SEED),
         design=args.design or data.get("design", DEFAULT_DESIGN),
-        duration_s=float(duration) if duration is not None else None, base=base)
+        duration_s=float(duration) if duration is not None else None, base=base,
+        models=models)

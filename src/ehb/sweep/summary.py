@@ -97,6 +97,8 @@ def summarize(spec: SweepSpec, out: Any, outcome: Outcome, notes: list[str]) -> 
         "worker_busy_pct": (100.0 * outcome.busy_s / (outcome.workers * run_wall)
                             if run_wall > 0 and outcome.workers else None),
         "fingerprint": spec.fingerprint,
+        # the GPC's calibration for every set (--models), None: each set's own
+        "calibration": spec.models.describe() if spec.models is not None else None,
         "notes": notes,
         "errors": distinct[:10],
         "metrics": metrics,

@@ -1,0 +1,80 @@
+"""``ehb sweep --models FILE [--controller-file FILE]``: one calibration on every set.
+
+Without it, a sweep's GPC runs on the models identified on each parameter set
+(each unit calibrated on its own virtual bench). With it, the GPC of every set
+runs on one model file's models (``ehb identify --out``) and, with a
+controller file (``ehb design``), on its settings: one unit's calibration
+judged across the spread of units, as a production controller is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ehb.ident.modelfile import sha256_of
+from ehb.sim.batch import Calibration
+
+#: the controllers a calibration applies to
+GPC_PREFIXES = ("gpc", "stgpc")
+
+
+@dataclass(frozen=True)
+class ModelSource:
+    """The files a sweep's GPC calibration came from, and the calibration.
+
+    ``models_sha256`` and ``design_sha256`` (the files' bytes) go into the
+    sweep's fingerprint, so a sweep is resumed only with the same files.
+    """
+
+    models_path: str
+    models_sha256: str
+    calibration: Calibration = field(compare=False, repr=False)
+    design_path: str | None = None
+    design_sha256: str | None = None
+
+    @classmethod
+    def load(cls, models: str | Path, design: str | Path | None = None) -> ModelSource:
+        """Read the model file and the controller file designed on it.
+
+        Raises
+        ------
+        ValueError
+            A file that is missing or unreadable, a model file without both
+            stages and their input maps, a controller file designed on
+            another model file; the message names the file and the fix.
+        """
+        from ehb.design.file import check_pair, load_design
+        from ehb.sim.model_file import load_plant_models
+
+        models_sha = _sha256(models, "model file")
+        pm = load_plant_models(models)
+        if design is None:
+            return cls(str(models), models_sha, Calibration(pm))
+        d = load_design(design)
+        check_pair(d, design, models_sha, models)
+        return cls(str(models), models_sha, Calibration(pm, d.motor, d.valve, d.prediction),
+                   str(design), _sha256(design, "controller file"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """What decides the runs: the files' sha256 (the paths may move)."""
+        out: dict[str, Any] = {"models_sha256": self.models_sha256}
+        if self.design_sha256 is not None:
+            out["controller_file_sha256"] = self.design_sha256
+        return out
+
+    def describe(self) -> dict[str, Any]:
+        """For the summary: the files and their sha256."""
+        return {"models": self.models_path, "models_sha256": self.models_sha256,
+                "controller_file": self.design_path,
+                "controller_file_sha256": self.design_sha256}
+
+
+def _sha256(path: str | Path, what: str) -> str:
+    try:
+        return sha256_of(path)
+    except FileNotFoundError:
+        raise ValueError(f"{what} {path} does not exist") from None
+    except OSError as exc:
+        raise ValueError(f"cannot read the {what} {path}: {exc.strerror or exc}") from None
