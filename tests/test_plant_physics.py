@@ -134,6 +134,24 @@ def test_valve_map_dead_zone_and_saturation(params: PlantParams) -> None:
     assert 0.8 < float(vmap.inverse(1.0)) < 0.99
 
 
+def test_valve_map_depends_on_the_valve_and_solver_only(params: PlantParams) -> None:
+    from ehb.plant.nominal import _compute_valve_map
+
+    # eq 6 puts no hydraulic force on the armature, so its lift per duty follows the
+    # coil alone: a set with other hydraulics and another motor has the same map, bit
+    # for bit, and the cache shares it; another coil gives another map
+    other = params.replace(wheel={"bulk_modulus_pa": 1.1e8}, line={"tube_delay_s": 0.03},
+                           motor={"resistance_ohm": 0.095},
+                           pump={"displacement_m3_per_rad": 1.1e-7})
+    direct = _compute_valve_map(other, 101)
+    assert np.array_equal(direct.u, valve_map(params).u)
+    assert np.array_equal(direct.v, valve_map(params).v)
+    assert valve_map(other) is valve_map(params)
+    coil = params.replace(valve={"coil_time_constant_s": 1.5 * params.valve.coil_time_constant_s})
+    assert not np.array_equal(valve_map(coil).u, valve_map(params).u)
+    assert np.array_equal(valve_map(coil).u, _compute_valve_map(coil, 101).u)
+
+
 def test_pressurising_and_release_delays(params: PlantParams) -> None:
     # Figure 7 (docs/model.md §4, §7): about 0.05 s when pressurising, 0.03 s when releasing. The
     # plant's dead times: tube + gap on the pump flow; valve pull-in, stroke and

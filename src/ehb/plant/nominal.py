@@ -8,8 +8,6 @@ estimates the same maps from open-loop tests instead, as the paper does.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 
 from ehb.maps import InputMap
@@ -50,9 +48,32 @@ def valve_open_fraction(params: PlantParams, duties: np.ndarray, periods: int = 
     return frac
 
 
-@lru_cache(maxsize=16)
 def valve_map(params: PlantParams, n: int = 101) -> InputMap:
-    """``u = f(v)`` for valve 6: opening relative to full duty (Figure 6b)."""
+    """``u = f(v)`` for valve 6: opening relative to full duty (Figure 6b).
+
+    The armature's lift follows its coil alone (eq 6: no hydraulic force acts
+    on it), so the map depends on the valve's and the solver's values only, and
+    parameter sets that share those share one map (cached): a sweep over the
+    hydraulics or the motor works it out once.
+    """
+    return _valve_map(params.valve, params.solver, n, params)
+
+
+#: valve maps by (valve, solver, n): the values they depend on
+_VALVE_MAPS: dict[tuple[object, object, int], InputMap] = {}
+
+
+def _valve_map(valve: object, solver: object, n: int, params: PlantParams) -> InputMap:
+    key = (valve, solver, n)
+    found = _VALVE_MAPS.get(key)
+    if found is None:
+        if len(_VALVE_MAPS) >= 64:          # a sweep over the valve: memory stays flat
+            _VALVE_MAPS.clear()
+        found = _VALVE_MAPS[key] = _compute_valve_map(params, n)
+    return found
+
+
+def _compute_valve_map(params: PlantParams, n: int) -> InputMap:
     duties = np.linspace(0.0, 1.0, n)
     frac = valve_open_fraction(params, duties)
     u = np.maximum.accumulate(frac / frac[-1])
