@@ -58,3 +58,40 @@ def test_energy_and_errors_from_the_run(params: PlantParams) -> None:
     assert met.rms_error_mpa == pytest.approx(np.sqrt(np.mean((r.pressure_ref - r.pressure) ** 2)))
     assert met.motor_on_time_s == pytest.approx(np.count_nonzero(r.motor_pwm[:-1]) * dt)
     assert met.energy_j > met.hydraulic_work_j > 0.0
+
+
+def _overshoot_numpy(t: np.ndarray, ref: np.ndarray, y: np.ndarray) -> tuple[float | None,
+                                                                              float | None]:
+    """The overshoot's definition (module docstring) in numpy calls, hold by hold:
+    what the compiled scan must give to the bit."""
+    from ehb.sim.metrics import _hold_ends_fn
+
+    best_mpa = best_pct = None
+    prev = float(ref[0])
+    for i0, i1 in _hold_ends_fn(ref, max(2, round(0.3 / float(t[1] - t[0]))), 0.03):
+        level = float(np.median(ref[i0:i1]))
+        change, prev = level - prev, level
+        if i0 == 0 or abs(change) < 0.2:
+            continue
+        os_mpa = max(0.0, float(np.max(np.sign(change) * (y[i0:i1] - level))))
+        if best_mpa is None or os_mpa > best_mpa:
+            best_mpa, best_pct = os_mpa, 100.0 * os_mpa / abs(change)
+    return best_mpa, best_pct
+
+
+def test_compiled_overshoot_is_the_numpy_definition_to_the_bit() -> None:
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 6.0, 1e-3)
+    for trial in range(20):
+        # holds of random levels and lengths (even and odd, so both medians), with
+        # jitter on some (a pedal-derived reference) and a noisy response around them
+        edges = np.sort(rng.integers(1, t.size, size=rng.integers(1, 8)))
+        ref = np.zeros_like(t)
+        for e in edges:
+            ref[e:] = rng.uniform(0.0, 10.0)
+        if trial % 2:
+            ref += rng.normal(0.0, 0.004, t.size)
+        y = ref + rng.normal(0.0, 0.3, t.size)
+        assert overshoot(t, ref, y) == _overshoot_numpy(t, ref, y)
+    flat = np.full_like(t, 3.0)
+    assert overshoot(t, flat, flat) == (None, None) == _overshoot_numpy(t, flat, flat)

@@ -61,7 +61,9 @@ def _starts(u: np.ndarray) -> int:
 
 
 def _hold_ends(ref: Any, min_len: int, tol: float) -> Any:  # pragma: no cover - jit
-    """The scan of ``_hold_segments``: rows ``[i0, i1)``, at most ``n // min_len + 1``."""
+    """The holds of ``overshoot``: rows ``[i0, i1)`` where the reference stays within
+    ``tol`` of its value at ``i0`` for at least ``min_len`` samples (a pedal-derived
+    reference jitters), at most ``n // min_len + 1`` of them."""
     n = ref.size
     segs = np.zeros((n // max(min_len, 1) + 1, 2), dtype=np.int64)
     m = 0
@@ -80,23 +82,46 @@ def _hold_ends(ref: Any, min_len: int, tol: float) -> Any:  # pragma: no cover -
     return segs[:m]
 
 
-def _compile_hold_ends() -> Any:
-    # compiled: a jittery (pedal-derived) reference makes the scan quadratic in Python
+def _overshoot_scan(ref: Any, y: Any, segs: Any,
+                    min_change: float) -> Any:  # pragma: no cover - jit
+    """The loop of ``overshoot`` over the holds ``segs`` of ``_hold_ends``:
+    ``(found, best_mpa, its change)``; the same sums and comparisons as numpy's."""
+    found = False
+    best = 0.0
+    best_change = 0.0
+    prev_level = ref[0]
+    for s in range(segs.shape[0]):
+        i0 = segs[s, 0]
+        i1 = segs[s, 1]
+        level = np.median(ref[i0:i1])
+        change = level - prev_level
+        prev_level = level
+        if i0 == 0 or abs(change) < min_change:
+            continue        # no change leads into this hold
+        sign = 1.0 if change > 0.0 else -1.0
+        peak = sign * (y[i0] - level)
+        for k in range(i0 + 1, i1):
+            v = sign * (y[k] - level)
+            if v > peak:
+                peak = v
+        os_mpa = max(0.0, peak)
+        if not found or os_mpa > best:
+            found, best, best_change = True, os_mpa, change
+    return found, best, best_change
+
+
+def _compile(fn: Any) -> Any:
+    # compiled: a jittery (pedal-derived) reference makes the scan quadratic in Python,
+    # and numpy's per-hold calls cost more than the runs' loops
     try:
         import numba
     except ImportError:  # pragma: no cover - numba is a dependency
-        return _hold_ends
-    return numba.njit(cache=True)(_hold_ends)
+        return fn
+    return numba.njit(cache=True)(fn)
 
 
-_hold_ends_fn = _compile_hold_ends()
-
-
-def _hold_segments(ref: np.ndarray, min_len: int, tol: float) -> list[tuple[int, int]]:
-    """Index ranges [i0, i1) where the reference stays within ``tol`` of its value at
-    ``i0`` for at least ``min_len`` samples (a pedal-derived reference jitters)."""
-    ends = _hold_ends_fn(np.ascontiguousarray(ref, dtype=float), int(min_len), float(tol))
-    return [(int(a), int(b)) for a, b in ends]
+_hold_ends_fn = _compile(_hold_ends)
+_overshoot_scan_fn = _compile(_overshoot_scan)
 
 
 def overshoot(t: np.ndarray, ref: np.ndarray, y: np.ndarray, min_hold_s: float = 0.3,
@@ -108,19 +133,13 @@ def overshoot(t: np.ndarray, ref: np.ndarray, y: np.ndarray, min_hold_s: float =
     changes of at least ``min_change_mpa`` into a hold count.
     """
     dt = float(t[1] - t[0])
-    best_mpa: float | None = None
-    best_pct: float | None = None
-    prev_level = float(ref[0])
-    for i0, i1 in _hold_segments(ref, max(2, round(min_hold_s / dt)), tol_mpa):
-        level = float(np.median(ref[i0:i1]))
-        change = level - prev_level
-        prev_level = level
-        if i0 == 0 or abs(change) < min_change_mpa:
-            continue        # no change leads into this hold
-        os_mpa = max(0.0, float(np.max(np.sign(change) * (y[i0:i1] - level))))
-        if best_mpa is None or os_mpa > best_mpa:
-            best_mpa, best_pct = os_mpa, 100.0 * os_mpa / abs(change)
-    return best_mpa, best_pct
+    r = np.ascontiguousarray(ref, dtype=float)
+    segs = _hold_ends_fn(r, int(max(2, round(min_hold_s / dt))), float(tol_mpa))
+    found, best, change = _overshoot_scan_fn(r, np.ascontiguousarray(y, dtype=float), segs,
+                                             float(min_change_mpa))
+    if not found:
+        return None, None
+    return float(best), 100.0 * float(best) / abs(float(change))
 
 
 def step_times(t: np.ndarray, y: np.ndarray, t_step: float, target: float,
