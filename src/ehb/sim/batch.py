@@ -184,6 +184,13 @@ class RunResult:
 
 
 @lru_cache(maxsize=64)
+def _maneuver(name: str, duration_s: float | None, target_mpa: float | None) -> Maneuver:
+    """``RunSpec.make_maneuver``, built once per batch process (a maneuver is not
+    changed by a run)."""
+    return make_maneuver(name, duration_s, target_mpa)
+
+
+@lru_cache(maxsize=64)
 def _t90_optimal(params: PlantParams, target_mpa: float) -> float:
     return time_optimal_t90(params, target_mpa)
 
@@ -219,13 +226,15 @@ class _Group:
     (the GPC's design is the same for every run), the schedules of reference maneuvers."""
 
     def __init__(self, params: PlantParams,
-                 shared: dict[tuple[object, ...], CompiledController | None]) -> None:
+                 shared: dict[tuple[object, ...], CompiledController | None],
+                 schedules: dict[tuple[object, ...], _Schedule]) -> None:
         self.params = params
         self._plant: Plant | None = None
         self.packed: dict[tuple[object, ...], CompiledController | None] = {}
-        #: the packed controllers of calibrations, shared by every set of the batch
+        #: the packed controllers of calibrations and the reference maneuvers'
+        #: schedules, shared by every set of the batch
         self.shared = shared
-        self.schedules: dict[tuple[str, float | None, float | None], _Schedule] = {}
+        self.schedules = schedules
         self._noise: dict[int, np.ndarray] = {}
 
     def noise(self, seed: int, n_ticks: int) -> np.ndarray:
@@ -271,7 +280,8 @@ def _run_compiled(spec: RunSpec, maneuver: Maneuver, cc: CompiledController, gro
 
     sched = None
     if maneuver.pedal is None and not traces:      # the same grid and reference every run
-        mkey = (spec.maneuver, spec.duration_s, spec.target_mpa)
+        # of the batch: a reference maneuver's schedule depends on the tick lengths only
+        mkey = (spec.maneuver, spec.duration_s, spec.target_mpa, cc.dt_s, group.plant.dt_s)
         sched = group.schedules.get(mkey)
         if sched is None:
             sched = group.schedules[mkey] = schedule(maneuver, cc, group.plant, spec.seed)
@@ -286,7 +296,7 @@ def _run(spec: RunSpec, group: _Group, traces: bool, compiled: bool) -> RunResul
 
     engine = ""
     try:
-        maneuver = spec.make_maneuver()
+        maneuver = _maneuver(spec.maneuver, spec.duration_s, spec.target_mpa)
         cc = (_packed(spec, group) if compiled and LOOP_COMPILED and spec.controller in COMPILED
               else None)
         if cc is not None:
@@ -349,9 +359,10 @@ def run_batch(runs: Sequence[RunSpec], traces: bool = False, *, compiled: bool =
         groups.setdefault(spec.params, []).append(i)
     out: list[RunResult | None] = [None] * len(runs)
     shared: dict[tuple[object, ...], CompiledController | None] = {}
+    schedules: dict[tuple[object, ...], _Schedule] = {}
     for params, idx in groups.items():
         ident_error = _identify(params, [runs[i] for i in idx])
-        group = _Group(params, shared)
+        group = _Group(params, shared, schedules)
         for i in idx:
             spec = runs[i]
             if (ident_error is not None and _is_gpc(spec.controller)
