@@ -28,7 +28,7 @@ from ehb.ident.modelfile import (
     provenance_of,
 )
 from ehb.params import PlantParams
-from ehb.plant.nominal import valve_map
+from ehb.plant.nominal import _compute_valve_map
 from ehb.sim.batch import RunSpec, run_batch
 from ehb.sim.controllers import gpc_from_models, identified_models
 from ehb.sim.limits import time_optimal_t90
@@ -73,7 +73,8 @@ def main() -> None:
          None),
         ("time_optimal_t90 (8 MPa)", lambda: time_optimal_t90(p, 8.0),
          lambda: time_optimal_t90(p, 8.0, compiled=False)),
-        ("valve map of the PID (plant.nominal)", lambda: valve_map.__wrapped__(p), None),
+        ("valve map of the PID (plant.nominal, uncached)", lambda: _compute_valve_map(p, 101),
+         None),
         ("gpc-dz design (gpc_from_models)", lambda: gpc_from_models(models, True), None),
     ]
     print(f"  {'part':56s} {'fast':>8s} {'readable':>9s}")
