@@ -167,8 +167,7 @@ def test_cli_sweep_records_the_calibration(tmp_path: Path, files: tuple[Path, Pa
     assert main(["sweep", "--param", "wheel.bulk_modulus_pa=uniform:1.0e8:2.0e8",
                  "--samples", "2", "--maneuver", "step", "--controller", "gpc-dz",
                  "--duration", "0.5", "--models", str(models), "--controller-file", str(ctrl),
-                 "--workers", "1", "--out", str(out), "--json", "--quiet",
-                 "--no-report"]) == 0
+                 "--workers", "1", "--out", str(out), "--json", "--quiet"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert (summary["runs"], summary["ok"]) == (2, 2)
     assert summary["calibration"] == {"models": str(models),
@@ -177,3 +176,6 @@ def test_cli_sweep_records_the_calibration(tmp_path: Path, files: tuple[Path, Pa
                                       "controller_file_sha256": sha256_of(ctrl)}
     spec_json = json.loads((out / "spec.json").read_text(encoding="utf-8"))
     assert spec_json["calibration"]["controller_file_sha256"] == sha256_of(ctrl)
+    page = (out / "index.html").read_text(encoding="utf-8")
+    assert f"one calibration for every set, <code>{models}</code>" in page
+    assert f"settings from <code>{ctrl}</code>" in page

@@ -163,6 +163,7 @@ def _summary_html(spec: SweepSpec, s: dict[str, Any]) -> str:
     spec_html = (f"<p>{spec.samples} samples ({spec.design}, seed {spec.seed}), maneuvers "
                  f"{html.escape(', '.join(spec.maneuvers))}, controllers "
                  f"{html.escape(', '.join(spec.controllers))}; spec {spec.fingerprint}.</p>"
+                 + _calibration_html(spec)
                  + (f"<table><tr><th>parameter</th><th>distribution</th><th>unit</th></tr>"
                     f"{axes}</table>" if axes else ""))
     notes = "".join(f"<li>{html.escape(n)}</li>" for n in [*s["notes"], *s["errors"]])
@@ -178,6 +179,18 @@ def _summary_html(spec: SweepSpec, s: dict[str, Any]) -> str:
     return (head + spec_html + (f"<ul>{notes}</ul>" if notes else "")
             + "<h2>Spread per controller and maneuver</h2><table>" + "".join(rows)
             + "</table>")
+
+
+def _calibration_html(spec: SweepSpec) -> str:
+    """Where the GPC's models came from: one calibration (``--models``) or each set's own."""
+    m = spec.models
+    if m is None:
+        return "<p>GPC models: identified on each parameter set.</p>"
+    design = ("" if m.design_path is None or m.design_sha256 is None else
+              f", settings from <code>{html.escape(m.design_path)}</code> "
+              f"(sha256 {m.design_sha256[:12]}...)")
+    return (f"<p>GPC models: one calibration for every set, <code>"
+            f"{html.escape(m.models_path)}</code> (sha256 {m.models_sha256[:12]}...){design}.</p>")
 
 
 def write_sweep_report(out: Path, spec: SweepSpec, summary: dict[str, Any]) -> Path:
