@@ -1,6 +1,8 @@
 """Sweep throughput: simulated plant-seconds per wall second with 1 and 2 workers.
 
-Runs the same ``ehb sweep`` spec (by default 32 bulk-modulus and
+First the one-core table of ``bench/sweep_speed.py`` (the plant kernel alone, the
+Python loop and the compiled loop on the 10 s ``track``, ``--repeat`` times).
+Then it runs the same ``ehb sweep`` spec (by default 32 bulk-modulus and
 motor-resistance variants x ``step`` and ``track`` x ``pid-dz`` and
 ``gpc-dz``: 128 runs, 768 plant-s, each set's GPC identified once) on a local
 dask cluster of 1 and then 2 worker processes, each into a fresh folder, and
@@ -125,11 +127,18 @@ def main() -> None:
     ap.add_argument("--calibrated-samples", type=int, default=256,
                     help="parameter sets of the --models sweep (default %(default)s: it runs "
                          "about 15x faster, so more sets keep the cluster's start-up out)")
+    ap.add_argument("--repeat", type=int, default=10,
+                    help="repeats of the one-core loop timings (default %(default)s; "
+                         "bench/sweep_speed.py alone: 30)")
     ap.add_argument("--memory", action="store_true", help="the 20,000-run memory check")
     a = ap.parse_args()
     if a.memory:
         memory(a.samples or 5000)
     else:
+        from sweep_speed import loop_speeds  # bench/, beside this script
+
+        loop_speeds(a.repeat)                     # one core: Python and compiled loops
+        print()
         controllers = tuple(a.controller) or ("pid-dz", "gpc-dz")
         throughput(a.samples or 32, controllers)
         if any(c.startswith(GPC_PREFIXES) for c in controllers):

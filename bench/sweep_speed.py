@@ -70,7 +70,11 @@ def _timed(fn: Callable[[], object]) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=30)
-    args = ap.parse_args()
+    loop_speeds(ap.parse_args().repeat)
+
+
+def loop_speeds(repeat: int = 30) -> None:
+    """Print the one-core table (``bench/sweep.py`` prints it before its sweeps)."""
     params = PlantParams()
     maneuver = make_maneuver("track")
     T = maneuver.duration_s
@@ -109,9 +113,9 @@ def main() -> None:
     plant_replay()
     wall: dict[str, list[float]] = {k: [] for k in cases}
     cpu: dict[str, list[float]] = {k: [] for k in cases}
-    for i in range(args.repeat):
+    for i in range(repeat):
         for name, fn in cases.items():
-            if name.startswith("Python") and i >= max(3, args.repeat // 5):
+            if name.startswith("Python") and i >= max(3, repeat // 5):
                 continue                                         # slow; fewer repeats
             w, c = _timed(fn)
             wall[name].append(w)
@@ -121,7 +125,7 @@ def main() -> None:
     # other jobs); the wall-clock fastest and median beside it
     best = {k: min(v) for k, v in cpu.items()}
     n_py = len(cpu["Python loop (ehb.sim.simulate)"])
-    print(f"gpc-dz on the {T:g} s track maneuver, one core; fastest of {args.repeat} "
+    print(f"gpc-dz on the {T:g} s track maneuver, one core; fastest of {repeat} "
           f"(Python loop: of {n_py}) in CPU time [wall: fastest, median]:")
     for name, t in best.items():
         print(f"  {name:56s} {t * 1e3:7.2f} ms {T / t:8.0f} plant-s/s  "
