@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -111,15 +112,38 @@ class Reader:
                                       f"{', '.join(sorted(known))}")
 
 
+_T = TypeVar("_T")
+
+
 def read_file_text(path: Path, what: str, error: type[FileFormatError], writer: str) -> str:
     """The text of a file ehb wrote (``what`` in words, ``writer`` the command that writes
     it); ``error`` naming the file for a missing or unreadable one."""
+    return _read(path, what, error, writer, lambda: path.read_text(encoding="utf-8"))
+
+
+def read_file_bytes(path: Path, what: str, error: type[FileFormatError], writer: str
+                    ) -> tuple[bytes, str]:
+    """:func:`read_file_text` from one read of the bytes: the bytes (to hash) and their
+    text (UTF-8; line ends as in the file)."""
+    raw = _read(path, what, error, writer, path.read_bytes)
+    return raw, _read(path, what, error, writer, lambda: raw.decode("utf-8"))
+
+
+def _read(path: Path, what: str, error: type[FileFormatError], writer: str,
+          read: Callable[[], _T]) -> _T:
     try:
-        return path.read_text(encoding="utf-8")
+        return read()
     except FileNotFoundError:
         raise error(f"{what} {path} does not exist; write one with {writer}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"{what} {path} cannot be read: {exc}") from None
+    except IsADirectoryError:
+        raise error(f"{what} {path} is a folder; give the FILE.toml that {writer} "
+                    "wrote") from None
+    except UnicodeDecodeError:
+        raise error(f"{what} {path} is not text (UTF-8): not a file ehb wrote; give the "
+                    f"FILE.toml that {writer} wrote") from None
+    except OSError as exc:
+        raise error(f"{what} {path} cannot be read ({exc.strerror or exc}); check its "
+                    "permissions") from None
 
 
 def loads_toml(text: str, path: Path, error: type[FileFormatError], writer: str

@@ -144,7 +144,12 @@ def load_design(path: str | Path) -> ControllerDesign:
         field or settings the GPC refuses; the message names file and field.
     """
     path = Path(path)
-    text = read_file_text(path, "controller file", DesignFileError, WRITER)
+    return parse_design(read_file_text(path, "controller file", DesignFileError, WRITER), path)
+
+
+def parse_design(text: str, path: str | Path = "<controller file>") -> ControllerDesign:
+    """A controller file's text (``design_toml``) read back; ``path`` names it in errors."""
+    path = Path(path)
     data = loads_toml(text, path, DesignFileError, WRITER)
     top = Reader(path, data, "", DesignFileError, WRITER)
     fmt = data.get("format")

@@ -367,8 +367,10 @@ def parse_models(text: str, path: str | Path = "<model file>") -> ModelFile:
     top = Reader(path, data, "", ModelFileError, WRITER)
     fmt = data.get("format")
     if fmt != FORMAT:
-        raise top.fail("format", f"is {fmt!r}, not {FORMAT!r}: not an ehb model file (a plant "
-                                 "parameter file goes to --params)")
+        hint = ("that is a controller file of ehb design: it goes to --design (ehb simulate) "
+                "or --controller-file (ehb sweep)" if fmt == "ehb-controller"
+                else "a plant parameter file goes to --params")
+        raise top.fail("format", f"is {fmt!r}, not {FORMAT!r}: not an ehb model file ({hint})")
     if top.integer("format_version") != FORMAT_VERSION:
         raise top.fail("format_version", f"= {data['format_version']} is not {FORMAT_VERSION}, "
                                          "the version this ehb reads")
