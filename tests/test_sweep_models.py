@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from ehb.cli import main
-from ehb.ident.modelfile import sha256_of, write_models
+from ehb.ident.modelfile import ModelFile, sha256_of, write_models
 from ehb.params import PlantParams
 from ehb.sim.batch import Calibration, RunSpec, run_batch
 from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC
@@ -30,7 +30,7 @@ VARIANT = PlantParams().replace(wheel={"bulk_modulus_pa": 1.2e8},
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory: pytest.TempPathFactory, model_file) -> tuple[Path, Path]:  # type: ignore[no-untyped-def]
+def files(tmp_path_factory: pytest.TempPathFactory, model_file: ModelFile) -> tuple[Path, Path]:
     """The default plant's model file, and a controller file designed on it (by hand:
     other horizons and weights than the defaults, so their use shows)."""
     from ehb.design.file import ControllerDesign, write_design
@@ -88,23 +88,72 @@ def test_controller_file_settings_reach_both_channels(files: tuple[Path, Path]) 
     from ehb.sim.maneuvers import make_maneuver
 
     models, ctrl = files
-    spec = build_spec(SpecArgs((), 1, ("step",), ("gpc-dz",), duration_s=1.5,
+    pm = load_plant_models(models)
+    d = load_design(ctrl)
+    # `track` holds, rises and releases: the motor's and the valve's settings both act
+    man = make_maneuver("track", 4.0)
+    spec = build_spec(SpecArgs((), 1, ("track",), ("gpc-dz",), duration_s=4.0,
                                models=str(models), controller_file=str(ctrl)))
     assert spec.models is not None
     cal = spec.models.calibration
-    d = load_design(ctrl)
     assert (cal.motor, cal.valve) == (d.motor, d.valve)
     [[(_, run)]] = list(_chunks(spec, list(spec.runs()), 10, lambda rows: None))
     assert run.calibration is cal
-    _, expected = run_one(make_maneuver("step", 1.5), "gpc-dz", PlantParams(),
-                          models=load_plant_models(models), motor_gpc=d.motor,
+    got = _metrics(run)
+    _, expected = run_one(man, "gpc-dz", PlantParams(), models=pm, motor_gpc=d.motor,
                           valve_gpc=d.valve)
-    _same(_metrics(run), expected)
+    _same(got, expected)
+    # either channel's settings left out gives other numbers
+    for motor, valve in ((None, d.valve), (d.motor, None)):
+        _, other = run_one(man, "gpc-dz", PlantParams(), models=pm, motor_gpc=motor,
+                           valve_gpc=valve)
+        assert other["rms_error_mpa"] != got["rms_error_mpa"]
     # a swept horizon goes over the controller file's motor settings, not the defaults
-    swept = build_spec(SpecArgs(("gpc.Np=list:5",), 1, ("step",), ("gpc-dz",),
+    swept = build_spec(SpecArgs(("gpc.Np=list:5",), 1, ("track",), ("gpc-dz",), duration_s=4.0,
                                 models=str(models), controller_file=str(ctrl)))
-    settings = swept.settings_for(next(swept.runs()))
-    assert settings == dataclasses.replace(d.motor, Np=5)
+    [[(_, run5)]] = list(_chunks(swept, list(swept.runs()), 10, lambda rows: None))
+    assert run5.settings == dataclasses.replace(d.motor, Np=5)
+    _, expected5 = run_one(man, "gpc-dz", PlantParams(), models=pm,
+                           motor_gpc=dataclasses.replace(d.motor, Np=5), valve_gpc=d.valve)
+    _same(_metrics(run5), expected5)
+
+
+def test_one_batch_shares_only_what_is_the_same(files: tuple[Path, Path]) -> None:
+    # packed controllers of a calibration and the schedules of reference maneuvers are
+    # shared across the sets of one run_batch: every run must give what it gives alone,
+    # with two calibrations, settings swept and another plant tick in the same batch
+    models, ctrl = files
+    plain = Calibration(load_plant_models(models))
+    tuned = build_spec(SpecArgs((), 1, ("step",), ("gpc-dz",), models=str(models),
+                                controller_file=str(ctrl))).models
+    assert tuned is not None
+    fine = PlantParams().replace(solver={"plant_dt_s": 5e-4, "substeps": 2})
+    np8 = dataclasses.replace(MOTOR_GPC, Np=8)
+    specs = [RunSpec(p, m, c, settings=st, duration_s=1.5, calibration=cal)
+             for p in (PlantParams(), VARIANT, fine) for m in ("step", "track")
+             for c, st, cal in (("pid-dz", None, None), ("gpc-dz", None, plain),
+                                ("gpc-dz", np8, plain), ("gpc-dz", None, tuned.calibration))]
+    together = run_batch(specs)
+    for spec, res in zip(specs, together, strict=True):
+        assert res.ok, res.error
+        assert res.metrics == run_batch([spec])[0].metrics, spec
+
+
+def test_calibrated_runs_skip_the_identification(files: tuple[Path, Path],
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    import ehb.sim.controllers as controllers
+
+    def fails(*args: object, **kw: object) -> None:
+        raise RuntimeError("the bench is down")
+
+    monkeypatch.setattr(controllers, "identified_models", fails)
+    other = VARIANT.replace(wheel={"bulk_modulus_pa": 1.25e8})     # not in any cache
+    cal = Calibration(load_plant_models(files[0]))
+    own, calibrated = run_batch([RunSpec(other, "step", "gpc-dz", duration_s=0.5),
+                                 RunSpec(other, "step", "gpc-dz", duration_s=0.5,
+                                         calibration=cal)])
+    assert own.status == "failed" and "identification failed" in str(own.error)
+    assert calibrated.ok, calibrated.error
 
 
 def test_pid_runs_and_fingerprint(files: tuple[Path, Path]) -> None:
@@ -122,7 +171,10 @@ def test_pid_runs_and_fingerprint(files: tuple[Path, Path]) -> None:
     (["--controller", "pid-dz", "--models", "{m}"], "add one (--controller gpc-dz)"),
     (["--controller", "gpc-dz", "--controller-file", "{c}"], "needs --models MODEL.toml"),
     (["--controller", "gpc-dz", "--models", "{d}/missing.toml"], "does not exist"),
-    (["--controller", "gpc-dz", "--models", "{c}"], "not an ehb model file"),
+    (["--controller", "gpc-dz", "--models", "{c}"], "it goes to --design (ehb simulate) or "
+                                                   "--controller-file (ehb sweep)"),
+    (["--controller", "gpc-dz", "--models", "{d}"], "is a folder; give the FILE.toml"),
+    (["--controller", "gpc-dz", "--models", ""], "--models is empty"),
     (["--controller", "gpc-dz", "--models", "{d}/other.toml", "--controller-file", "{c}"],
      "was designed on a model file with sha256"),
 ])
@@ -140,6 +192,22 @@ def test_bad_model_files_exit_2_with_one_line(tmp_path: Path, files: tuple[Path,
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1, err
     assert not out.exists()
+
+
+def test_resuming_with_another_model_file_says_so(tmp_path: Path, files: tuple[Path, Path]
+                                                  ) -> None:
+    from ehb.sweep.execute import check_spec_file
+
+    models, ctrl = files
+    first = build_spec(SpecArgs((), 1, ("step",), ("gpc-dz",), models=str(models)))
+    check_spec_file(first, tmp_path)
+    for other in (build_spec(SpecArgs((), 1, ("step",), ("gpc-dz",))),
+                  build_spec(SpecArgs((), 1, ("step",), ("gpc-dz",), models=str(models),
+                                      controller_file=str(ctrl)))):
+        with pytest.raises(ValueError, match=f"its GPC ran on model file sha256 "
+                                             f"{sha256_of(models)[:12]}"):
+            check_spec_file(other, tmp_path)
+    check_spec_file(first, tmp_path)                 # the same files: it resumes
 
 
 def test_spec_file_names_the_files_relative_to_itself(tmp_path: Path,

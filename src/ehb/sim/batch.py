@@ -259,7 +259,7 @@ def _packed(spec: RunSpec, group: _Group) -> CompiledController | None:
     """The run's controller packed for the compiled loop, or None if it has no twin."""
     cal = spec.calibration
     packed = group.shared if cal is not None else group.packed
-    key = (id(cal), spec.controller, spec.settings)
+    key = (cal, spec.controller, spec.settings)       # a calibration by identity (eq=False)
     if key not in packed:
         try:
             packed[key] = pack_controller(_controller(spec))

@@ -196,6 +196,16 @@ def _lock(out: Path) -> int:
     return fd
 
 
+def _calibration_words(cal: dict[str, str] | None) -> str:
+    """A spec's ``calibration`` (``ModelSource.to_dict``) in words, for messages."""
+    if not cal:
+        return "each set's own identification"
+    words = f"model file sha256 {cal['models_sha256'][:12]}..."
+    if "controller_file_sha256" in cal:
+        words += f" with controller file sha256 {cal['controller_file_sha256'][:12]}..."
+    return words
+
+
 def check_spec_file(spec: SweepSpec, out: Path) -> None:
     """Write ``out/spec.json``, or check that the one there is this spec's."""
     path = out / "spec.json"
@@ -205,9 +215,13 @@ def check_spec_file(spec: SweepSpec, out: Path) -> None:
         except ValueError:
             old = {}
         if old.get("fingerprint") != spec.fingerprint:
+            was, now = old.get("calibration"), spec.to_dict().get("calibration")
+            why = (f": its GPC ran on {_calibration_words(was)}, this one on "
+                   f"{_calibration_words(now)}; give the same --models and --controller-file"
+                   if was != now else "")
             raise ValueError(f"{out} holds another sweep (spec {old.get('fingerprint')}, this "
-                             f"one {spec.fingerprint}); resume it with its own spec "
-                             f"({path}) or use another --out")
+                             f"one {spec.fingerprint}){why}; resume it with the command "
+                             f"that started it (its spec is in {path}) or use another --out")
         return
     write_json(path, {"fingerprint": spec.fingerprint, **spec.to_dict()})
 

@@ -9,12 +9,13 @@ judged across the spread of units, as a production controller is.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ehb.ident.modelfile import sha256_of
 from ehb.sim.batch import Calibration
+from ehb.tomlfile import FileFormatError, read_file_bytes
 
 #: the controllers a calibration applies to
 GPC_PREFIXES = ("gpc", "stgpc")
@@ -36,7 +37,8 @@ class ModelSource:
 
     @classmethod
     def load(cls, models: str | Path, design: str | Path | None = None) -> ModelSource:
-        """Read the model file and the controller file designed on it.
+        """Read the model file and the controller file designed on it (each file read
+        once: the sha256 and the models come from the same bytes).
 
         Raises
         ------
@@ -45,17 +47,20 @@ class ModelSource:
             stages and their input maps, a controller file designed on
             another model file; the message names the file and the fix.
         """
-        from ehb.design.file import check_pair, load_design
-        from ehb.sim.model_file import load_plant_models
+        from ehb.design.file import WRITER as DESIGN_WRITER
+        from ehb.design.file import DesignFileError, check_pair, parse_design
+        from ehb.ident.modelfile import WRITER, ModelFileError, parse_models
+        from ehb.sim.model_file import plant_models
 
-        models_sha = _sha256(models, "model file")
-        pm = load_plant_models(models)
+        models_sha, text = _read(models, "model file", ModelFileError, WRITER)
+        pm = plant_models(parse_models(text, models), models)
         if design is None:
             return cls(str(models), models_sha, Calibration(pm))
-        d = load_design(design)
+        design_sha, dtext = _read(design, "controller file", DesignFileError, DESIGN_WRITER)
+        d = parse_design(dtext, design)
         check_pair(d, design, models_sha, models)
         return cls(str(models), models_sha, Calibration(pm, d.motor, d.valve, d.prediction),
-                   str(design), _sha256(design, "controller file"))
+                   str(design), design_sha)
 
     def to_dict(self) -> dict[str, Any]:
         """What decides the runs: the files' sha256 (the paths may move)."""
@@ -71,10 +76,8 @@ class ModelSource:
                 "controller_file_sha256": self.design_sha256}
 
 
-def _sha256(path: str | Path, what: str) -> str:
-    try:
-        return sha256_of(path)
-    except FileNotFoundError:
-        raise ValueError(f"{what} {path} does not exist") from None
-    except OSError as exc:
-        raise ValueError(f"cannot read the {what} {path}: {exc.strerror or exc}") from None
+def _read(path: str | Path, what: str, error: type[FileFormatError], writer: str
+          ) -> tuple[str, str]:
+    """The file's sha256 (of its bytes, as ``sha256_of``) and its text, from one read."""
+    raw, text = read_file_bytes(Path(path), what, error, writer)
+    return hashlib.sha256(raw).hexdigest(), text

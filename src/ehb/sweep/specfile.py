@@ -127,10 +127,13 @@ def build_spec(args: SpecArgs, spec_file: str | None = None) -> SweepSpec:
     base_path = args.base or data.get("base")
     base = PlantParams.from_toml(base_path) if base_path else PlantParams()
     duration = args.duration_s if args.duration_s is not None else data.get("duration_s")
-    models_path = args.models or data.get("models")
-    # a controller file on the command line goes with the command line's model file
-    design_path = (args.controller_file if args.models or args.controller_file
-                   else data.get("controller_file"))
+    for flag, value in (("--models", args.models), ("--controller-file", args.controller_file)):
+        if value is not None and not value.strip():
+            raise ValueError(f"{flag} is empty; give the FILE.toml")
+    cli = args.models is not None or args.controller_file is not None
+    models_path = args.models if args.models is not None else data.get("models")
+    # a model or controller file on the command line replaces both of the spec file's
+    design_path = args.controller_file if cli else data.get("controller_file")
     models = None
     if models_path is not None:
         models = ModelSource.load(models_path, design_path)
