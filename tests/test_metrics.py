@@ -92,6 +92,10 @@ def test_compiled_overshoot_is_the_numpy_definition_to_the_bit() -> None:
         if trial % 2:
             ref += rng.normal(0.0, 0.004, t.size)
         y = ref + rng.normal(0.0, 0.3, t.size)
+        if trial % 5 == 0:          # a NaN reading in a hold: numpy's max is NaN there
+            y[rng.integers(edges[0], t.size, size=2)] = np.nan
         assert overshoot(t, ref, y) == _overshoot_numpy(t, ref, y)
     flat = np.full_like(t, 3.0)
     assert overshoot(t, flat, flat) == (None, None) == _overshoot_numpy(t, flat, flat)
+    with pytest.raises(ValueError, match="on one grid"):
+        overshoot(t, flat, flat[:-1])

@@ -147,9 +147,12 @@ def test_valve_map_depends_on_the_valve_and_solver_only(params: PlantParams) -> 
     assert np.array_equal(direct.u, valve_map(params).u)
     assert np.array_equal(direct.v, valve_map(params).v)
     assert valve_map(other) is valve_map(params)
+    # another coil, or other substeps (the carrier's resolution), give another map
     coil = params.replace(valve={"coil_time_constant_s": 1.5 * params.valve.coil_time_constant_s})
-    assert not np.array_equal(valve_map(coil).u, valve_map(params).u)
-    assert np.array_equal(valve_map(coil).u, _compute_valve_map(coil, 101).u)
+    fine = params.replace(solver={"substeps": 8})
+    for changed in (coil, fine):
+        assert not np.array_equal(valve_map(changed).u, valve_map(params).u)
+        assert np.array_equal(valve_map(changed).u, _compute_valve_map(changed, 101).u)
 
 
 def test_pressurising_and_release_delays(params: PlantParams) -> None:

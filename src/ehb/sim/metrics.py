@@ -85,7 +85,8 @@ def _hold_ends(ref: Any, min_len: int, tol: float) -> Any:  # pragma: no cover -
 def _overshoot_scan(ref: Any, y: Any, segs: Any,
                     min_change: float) -> Any:  # pragma: no cover - jit
     """The loop of ``overshoot`` over the holds ``segs`` of ``_hold_ends``:
-    ``(found, best_mpa, its change)``; the same sums and comparisons as numpy's."""
+    ``(found, best_mpa, its change)``; on float64 arrays, the same medians and
+    comparisons as numpy's calls (a NaN in a hold included)."""
     found = False
     best = 0.0
     best_change = 0.0
@@ -98,13 +99,16 @@ def _overshoot_scan(ref: Any, y: Any, segs: Any,
         prev_level = level
         if i0 == 0 or abs(change) < min_change:
             continue        # no change leads into this hold
-        sign = 1.0 if change > 0.0 else -1.0
+        sign = 1.0 if change > 0.0 else (-1.0 if change < 0.0 else 0.0)    # np.sign
         peak = sign * (y[i0] - level)
         for k in range(i0 + 1, i1):
             v = sign * (y[k] - level)
+            if v != v:              # np.max of a hold with a NaN is NaN
+                peak = v
+                break
             if v > peak:
                 peak = v
-        os_mpa = max(0.0, peak)
+        os_mpa = peak if peak > 0.0 else 0.0    # Python's max(0.0, peak): 0 for a NaN
         if not found or os_mpa > best:
             found, best, best_change = True, os_mpa, change
     return found, best, best_change
@@ -132,6 +136,9 @@ def overshoot(t: np.ndarray, ref: np.ndarray, y: np.ndarray, min_hold_s: float =
     A hold is the reference staying within ``tol_mpa`` for ``min_hold_s``; only
     changes of at least ``min_change_mpa`` into a hold count.
     """
+    if np.shape(y) != np.shape(ref):
+        raise ValueError(f"overshoot needs the reference and the pressure on one grid; got "
+                         f"{np.shape(ref)} and {np.shape(y)} samples")
     dt = float(t[1] - t[0])
     r = np.ascontiguousarray(ref, dtype=float)
     segs = _hold_ends_fn(r, int(max(2, round(min_hold_s / dt))), float(tol_mpa))
