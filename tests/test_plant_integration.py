@@ -199,3 +199,58 @@ def test_hydraulic_step_solves_the_backward_euler_system(pH: float, y: float, q:
     got = K.hydraulics(pH, y, q, x, Ch / h, c, klw, 1.0 / h, Cw_lin, soft, Vsoft, 1.0 / psoft,
                        Kv, theta)
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-6)
+
+
+def _trace_bits(p: PlantParams, profile: list[tuple[float, float, int]], compiled: bool,
+                rest: bool, monkeypatch: pytest.MonkeyPatch, p0: float = 0.0) -> bytes:
+    """Every output row, the state and both delay buffers, as bytes."""
+    monkeypatch.setattr(K, "REST_PATH", rest)      # read at each call by plain Python only
+    plant, trace = Plant(p, compiled=compiled), PlantTrace(sum(n for *_, n in profile))
+    plant.reset(pressure_mpa=p0)
+    row = 0
+    for um, uv, n in profile:
+        plant.advance_into(um, uv, n, trace, row)
+        row += n
+    return trace._raw.tobytes() + plant.X.tobytes() + plant._bufq.tobytes() \
+        + plant._bufx.tobytes()
+
+
+#: holds long enough for both delay lines to empty, between motor and valve pulses
+REST_PROFILE = [(0.0, 0.0, 300), (0.9, 0.0, 120), (0.0, 0.0, 400), (0.0, 0.4, 60),
+                (0.0, 0.0, 300), (0.5, 0.0, 30), (0.0, 0.0, 5), (0.0, 1.0, 40),
+                (0.0, 0.0, 500)]
+
+
+@pytest.mark.parametrize("change", [
+    {}, {"motor": {"drive_quadrants": 1}}, {"wheel": {"pv_nonlinear": 1}},   # soft P-V law
+    {"line": {"tube_delay_s": 0.0}, "wheel": {"gap_delay_s": 0.0}},   # no delay buffers
+    {"solver": {"substeps": 7}},
+])
+def test_rest_substeps_give_the_full_substeps_numbers_to_the_bit(
+        change: dict, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the kernel's rest substeps (motor stuck and off, valve closed, delay lines empty)
+    # against the full substeps, which plain Python runs with REST_PATH off
+    p = PlantParams().replace(**change)
+    full = _trace_bits(p, REST_PROFILE, False, False, monkeypatch, 6.0)
+    assert _trace_bits(p, REST_PROFILE, False, True, monkeypatch, 6.0) == full
+    if K.HAVE_NUMBA:
+        assert _trace_bits(p, REST_PROFILE, True, True, monkeypatch, 6.0) == full
+    # the holds do reach rest: the delay lines report all-zero pushes
+    plant = Plant(p)
+    plant.reset(pressure_mpa=6.0)
+    plant.advance(0.9, 0.0, 120)
+    plant.advance(0.0, 0.0, 400)
+    from ehb.plant.layout import Param, State
+    assert plant.X[State.ZQ] >= plant._P[Param.NDQ] and plant.X[State.ZX] >= plant._P[Param.NDX]
+    assert plant.X[State.STUCK] == 1.0 and plant.X[State.X] == 0.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from([0.0, 0.0, 0.3, 1.0]),
+                          st.sampled_from([0.0, 0.0, 0.2, 1.0]), st.integers(1, 400)),
+                min_size=1, max_size=12), st.floats(0.0, 15.0))
+def test_rest_substeps_agree_on_any_sequence(seq: list[tuple[float, float, int]],
+                                             p0: float) -> None:
+    with pytest.MonkeyPatch.context() as mp:
+        full = _trace_bits(PlantParams(), seq, False, False, mp, p0)
+        assert _trace_bits(PlantParams(), seq, K.HAVE_NUMBA, True, mp, p0) == full

@@ -29,6 +29,12 @@ Python in ``advance_py``):
   non-negative for any input.
 * ``write_outputs``: one row per tick.
 
+A tick at rest (both commands 0, the rotor stuck, the valve closed with its
+coil below pull-in, both delay lines holding only zeros: the state counts the
+zeros pushed into each in a row) runs rest substeps: the coil's decay, the
+carrier and delay-line positions and the hydraulics only, which is what the
+full substeps give there, to the bit (docs/model.md §8).
+
 State vector ``X`` (``layout.State``), packed parameters ``P``
 (``layout.Param``), output row ``out[row0 + k, :]`` for tick ``k``
 (``layout.Output``: end-of-tick values for states, tick means for current,
@@ -192,6 +198,11 @@ def write_outputs(out: Any, row: int, y: float, pH: float, w: float, x: float,
     out[row, Output.QP] = mean_qp
 
 
+#: take the rest substeps where they apply (the same numbers either way; plain Python
+#: reads it at each call, so a test can run the full substeps against them)
+REST_PATH = True
+
+
 def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
              n_ticks: int, out: Any, row0: int) -> None:  # pragma: no cover - jit
     Vs = P[Param.VS]
@@ -250,12 +261,43 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
     Emot = X[State.EMOT]
     Eval = X[State.EVAL]
     Whyd = X[State.WHYD]
+    zq = int(X[State.ZQ])
+    zx = int(X[State.ZX])
+    # both commands off: the plant may be at rest (see the rest substeps below)
+    off = um == 0.0 and uv == 0.0
 
     for k in range(n_ticks):
         sum_im = 0.0
         sum_pm = 0.0
         sum_pv = 0.0
         sum_qp = 0.0
+        if (off and REST_PATH and stuck and w == 0.0 and x == 0.0 and not engaged
+                and i < ipull and zq >= ndq and zx >= ndx):
+            # At rest: motor stuck and unpowered, valve closed and its coil below
+            # pull-in, both delay lines full of zeros. Then each part of the substep
+            # below gives exactly: no flow, no current, no power, the coil decaying,
+            # the carrier and the delay lines moving on, the lift at 0; only the
+            # hydraulics move. These substeps do just that, with the same numbers to
+            # the bit (docs/model.md §8); the tick's means are then all zero.
+            for _ in range(n_sub):
+                i = i * Eh
+                kc += 1
+                if kc == n_period:
+                    kc = 0
+                if ndq != 0:
+                    iq += 1
+                    if iq == ndq:
+                        iq = 0
+                if ndx != 0:
+                    ix += 1
+                    if ix == ndx:
+                        ix = 0
+                pH, y = hydraulics(pH, y, 0.0, 0.0, a, c, klw, inv_h, Cw_lin, pv_nl, Vsoft,
+                                   inv_psoft, Kv, theta)
+            duty = 0.0
+            write_outputs(out, row0 + k, y, pH, w, x, sum_im / n_sub, sum_pm / n_sub,
+                          sum_pv / n_sub, sum_qp / n_sub)
+            continue
         for _ in range(n_sub):
             # motor and pump (eqs 1-2)
             pTi, q = pump_node(pH, w, D, kpl, RTD, inv_node)
@@ -271,12 +313,14 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
             sum_qp += q
             # tube and pad-gap delay (eqs 3, 5)
             q_arr, iq = delay_line(bufq, iq, ndq, q)
+            zq = min(zq + 1, ndq) if q == 0.0 else 0
             # valve 6: carrier, coil, armature (eq 6); the tube delays its effect
             i, duty, kc, on = valve_coil(i, duty, kc, uv, Tv, h, inv_h, tauc, Eh, n_period)
             sum_pv += Pcoil * on
             Eval += Pcoil * on * h
             x, engaged = armature(x, engaged, i, ipull, idrop, h, topen, tclose)
             x_eff, ix = delay_line(bufx, ix, ndx, x)
+            zx = min(zx + 1, ndx) if x == 0.0 else 0
             # hose node and wheel cylinder (eqs 4, 5, 7), backward Euler
             pH, y = hydraulics(pH, y, q_arr, x_eff, a, c, klw, inv_h, Cw_lin, pv_nl, Vsoft,
                                inv_psoft, Kv, theta)
@@ -294,6 +338,8 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
     X[State.IQ] = iq
     X[State.IX] = ix
     X[State.ENG] = 1.0 if engaged else 0.0
+    X[State.ZQ] = zq
+    X[State.ZX] = zx
     X[State.EMOT] = Emot
     X[State.EVAL] = Eval
     X[State.WHYD] = Whyd

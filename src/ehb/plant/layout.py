@@ -112,6 +112,8 @@ class State(_Slots):
     IQ = auto()       # write position of the pump-flow delay buffer
     IX = auto()       # write position of the armature delay buffer
     ENG = auto()      # 1 while the armature is engaged (hysteresis)
+    ZQ = auto()       # zero flows pushed into the pump-flow delay buffer in a row (capped)
+    ZX = auto()       # zero lifts pushed into the armature delay buffer in a row (capped)
 
 
 class Output(_Slots):
