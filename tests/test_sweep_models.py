@@ -247,3 +247,26 @@ def test_cli_sweep_records_the_calibration(tmp_path: Path, files: tuple[Path, Pa
     page = (out / "index.html").read_text(encoding="utf-8")
     assert f"one calibration for every set, <code>{models}</code>" in page
     assert f"settings from <code>{ctrl}</code>" in page
+
+
+def test_a_spec_files_controller_file_replaced_on_the_command_line_is_noted(
+        tmp_path: Path, files: tuple[Path, Path]) -> None:
+    import argparse
+
+    from ehb.cli_sweep import _dropped_files
+
+    models, ctrl = files
+    spec_file = tmp_path / "sweep.toml"
+    spec_file.write_text('samples = 1\nmaneuvers = ["step"]\ncontrollers = ["gpc-dz"]\n'
+                         f'models = "{models}"\ncontroller_file = "{ctrl}"\n',
+                         encoding="utf-8")
+
+    def notes(models_flag: str | None, ctrl_flag: str | None) -> list[str]:
+        return _dropped_files(argparse.Namespace(spec=str(spec_file), models=models_flag,
+                                                 controller_file=ctrl_flag))
+
+    [note] = notes(str(models), None)         # the file's controller file is not used
+    assert note.startswith(f"{spec_file}: controller_file = {ctrl} is not used")
+    assert notes(str(models), str(ctrl)) == [] and notes(None, None) == []
+    spec = build_spec(SpecArgs((), models=str(models)), str(spec_file))
+    assert spec.models is not None and spec.models.design_path is None

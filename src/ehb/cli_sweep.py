@@ -97,6 +97,19 @@ def _print_summary(summary: dict[str, object], out: Path) -> None:
     print(f"wrote {out}")
 
 
+def _dropped_files(args: argparse.Namespace) -> list[str]:
+    """A note for each file of the spec file that the command line's files replace."""
+    if args.spec is None or (args.models is None and args.controller_file is None):
+        return []
+    from ehb.sweep.specfile import read_spec_file
+
+    data = read_spec_file(Path(args.spec))
+    return [f"{args.spec}: {key} = {data[key]} is not used: --models/--controller-file on "
+            "the command line replace the spec file's model and controller files"
+            for key, flag in (("models", args.models), ("controller_file", args.controller_file))
+            if key in data and flag is None]
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from ehb.sweep.execute import SweepIncomplete, execute
     from ehb.sweep.specfile import SpecArgs, build_spec
@@ -113,6 +126,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         _, notes = spec.sample_values()
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    notes = [*notes, *_dropped_files(args)]
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder (new, or a sweep's to resume)")
