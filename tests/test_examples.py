@@ -14,6 +14,17 @@ SCRIPTS = sorted(EXAMPLES.glob("*.py"))
 
 #: what each script must print (a regex with named groups) and the bounds on them
 CHECKS: dict[str, list[tuple[str, dict[str, tuple[float, float]]]]] = {
+    # bounds: the family's spread (README's family table: p95 overshoot of the shipped
+    # gpc-dz 69 %, of gpc-dz designed per variant 28 %), and t90 at least the full-PWM one
+    "one_calibration.py": [
+        (r"gpc-dz, one calibration: 8 MPa step overshoot % median (?P<os>[\d.]+), worst "
+         r"(?P<osw>[\d.]+); t90 / full-PWM t90 median (?P<t90>[\d.]+)",
+         {"os": (0.0, 50.0), "osw": (0.0, 100.0), "t90": (0.99, 3.0)}),
+        (r"gpc-dz, each unit its own: 8 MPa step overshoot % median (?P<os>[\d.]+).*"
+         r"track RMS error MPa median (?P<rms>[\d.]+)",
+         {"os": (0.0, 50.0), "rms": (0.0, 2.0)}),
+        (r"pid-dz: 8 MPa step overshoot % median (?P<os>[\d.]+)", {"os": (0.0, 100.0)}),
+    ],
     "user_plant.py": [
         (r"pressurising model: .*fit (?P<fit_p>[\d.]+) %.*fit (?P<fit_r>[\d.]+) %",
          {"fit_p": (80.0, 100.0), "fit_r": (80.0, 100.0)}),
