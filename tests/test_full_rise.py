@@ -175,3 +175,58 @@ def test_a_coast_far_short_gets_one_more_full_rise() -> None:
     # step: shares go on for at most the model's dead time and input order
     short = sum(1 for p, x in zip(phases[:len(u)], u, strict=True) if p == "rise" and x < 1.0)
     assert 0 < short <= 2 * (MODEL.delay_samples + MODEL.nb + 1)
+
+
+def _rise_on(plant_gain: float, settings: CoastSettings, ref: float = 2.0,
+             n: int = 400) -> tuple[list[str], np.ndarray, CoastStop]:
+    """The full rise of the test above on a plant with ``plant_gain`` of the model's
+    gain: the phases until the channel would top up, the plant's output, the stop."""
+    cs = CoastStop(MODEL, InputMap.dead_zone(0.0), 1.0, settings=settings)
+    for _ in range(12):
+        cs.observe(0.0, 0.0)
+        cs.applied(0.0)
+    u: list[float] = []
+    z = np.zeros(1)
+    phases: list[str] = []
+    B = np.r_[np.zeros(1 + MODEL.delay_samples), plant_gain * MODEL.b]
+    for j in range(n):
+        cs.observe(float(z[j]), ref)
+        if cs.holds_motor(ref, float(z[j])):
+            share = 0.0
+            phases.append("stop")
+        else:
+            rise = cs.rise_input(ref)
+            if rise is None:
+                phases.append("top-up")
+                break
+            share = rise
+            phases.append("rise")
+        u.append(share)
+        cs.applied(share)
+        z = lfilter(B, MODEL.A(), np.r_[u, 0.0])
+    return phases, lfilter(B, MODEL.A(), np.r_[u, np.zeros(80)]), cs
+
+
+def test_the_second_rise_scales_the_coast_gain_by_the_first_coasts_shortfall() -> None:
+    # the plant of the test above (0.6 of the model's gain): its first coast ends
+    # far short, so a second full rise follows. With adapt that rise predicts its
+    # coast with the gain scaled by what the first coast showed (about 0.6 here),
+    # floored at 1 - adapt = 0.8, so it runs longer and its coast ends nearer the aim
+    # than with the gain as identified (adapt 0), and still short of it: 0.8 is
+    # more than the plant's 0.6. The next reference starts from the identified gain.
+    ref = 2.0
+    aim = (1.0 - FULL_RISE.aim) * ref
+    ends = {}
+    for adapt in (0.0, FULL_RISE.adapt):
+        phases, z, cs = _rise_on(0.6, CoastSettings(full_rise=True, adapt=adapt), ref)
+        runs = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
+        assert runs == ["rise", "stop", "rise", "stop", "top-up"], runs
+        ends[adapt] = float(np.max(z))
+        assert cs._gain == (1.0 - adapt) * cs.gain            # the floor (never up)
+        cs.observe(float(z[-1]), 2.0 * ref)                   # a new step
+        assert cs._gain == cs.gain
+    assert ends[0.0] < ends[FULL_RISE.adapt] < aim
+    assert aim - ends[FULL_RISE.adapt] < 0.75 * (aim - ends[0.0])
+    # a plant as strong as its model: the first coast lands, nothing to scale
+    _, _, cs = _rise_on(1.0, FULL_RISE, ref)
+    assert cs._gain == cs.gain

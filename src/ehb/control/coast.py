@@ -106,6 +106,15 @@ class CoastSettings:
     bleed : float
         During a coast, the valve bleeds off what the coast is predicted to
         carry more than this share past the reference (1: never).
+    adapt : float
+        With ``full_rise``: when a step's first coast is predicted to end more
+        than ``engage`` short, its second full rise scales the coast gain by
+        what the first coast showed, the pressure it is now predicted to end at
+        over the one predicted at the stop (above the pressure at the stop),
+        down to ``1 - adapt`` of the identified gain; never up. The gain is
+        measured on the bench record's long rises; after a short one from rest
+        the model over-predicts the coast (docs/model.md §28). 0: as
+        identified. Back to the identified gain at the next reference.
     """
 
     aim: float = 0.02
@@ -115,11 +124,12 @@ class CoastSettings:
     steady_mpa: float = 0.02
     full_rise: bool = False
     bleed: float = 0.06
+    adapt: float = 0.2
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("aim", 0.0, 0.5), ("engage", 0.0, 1.0), ("step_mpa", 0.0, 50.0),
                              ("steady_s", 0.0, 10.0), ("steady_mpa", 0.0, 10.0),
-                             ("bleed", 0.0, 1.0)):
+                             ("bleed", 0.0, 1.0), ("adapt", 0.0, 0.9)):
             value = getattr(self, name)
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"coast stop {name} must lie in [{lo}, {hi}], got {value!r}")
@@ -226,6 +236,8 @@ class CoastStop:
         self._again = False         # this step's rise had its second approach
         self._short_steps = 0       # shortened steps of the full rise so far
         self._end: float | None = None  # y_stop of this step, once computed
+        self._gain = self.gain      # the coast gain in use (adapt: this step's second rise)
+        self._at_stop = (math.nan, math.nan)    # pressure and predicted end at the stop
 
     def observe(self, pressure_mpa: float, pressure_ref_mpa: float) -> None:
         """This step's measured pressure and reference (before deciding). A reading
@@ -262,6 +274,7 @@ class CoastStop:
         self._spent = False
         self.stopped = self._topping = self._again = False
         self._short_steps = 0
+        self._gain = self.gain
 
     def applied(self, motor_pwm: float) -> None:
         """The motor PWM applied this step (after the decision)."""
@@ -277,7 +290,7 @@ class CoastStop:
             return self._end
         peak = peak_pressure_mpa(self._a, self._b, self.model.delay_samples, self.output_map,
                                  self._z, self._u, self._n, u_now)
-        end = self._y + self.gain * (peak - self._y)
+        end = self._y + self._gain * (peak - self._y)
         if u_now == 0.0:
             self._end = end
         return end
@@ -316,6 +329,13 @@ class CoastStop:
         if s.full_rise and not self._again and end < (1.0 - s.engage) * ref:
             # short by a step's worth: one more full rise now, with its own stop (its
             # prediction holds what is still on its way), not after the coast
+            y_stop, end_stop = self._at_stop
+            if s.adapt > 0.0 and end_stop - y_stop > 0.05 * ref:
+                # the first coast's shortfall: the second rise's coast, short too, is
+                # predicted with the gain scaled by it (down to 1 - adapt, never up)
+                seen = (end - y_stop) / (end_stop - y_stop)
+                self._gain = self.gain * max(1.0 - s.adapt, min(1.0, seen))
+                self._end = None
             self.stopped = False
             self._again = True
             self._spent, self._armed, self._e0 = False, True, ref - self._y
@@ -374,6 +394,7 @@ class CoastStop:
             self.stopped = True
             self._spent = True
             self._since_stop = 0
+            self._at_stop = (self._y, self.end_pressure_mpa())
             return True
         return False
 
