@@ -136,51 +136,13 @@ def test_full_rise_flag(capsys) -> None:
     assert "--full-rise apply to the GPC controllers, not pid-dz" in capsys.readouterr().err
 
 
-def test_a_coast_far_short_gets_one_more_full_rise() -> None:
-    # the plant: the model with 0.6 of its gain, so each coast ends 40 % short of
-    # the model's (more than engage, 10 %): a second full rise with its own stop,
-    # then, the second coast short again, the channel's top-up, not a third rise
-    plant_b = 0.6 * MODEL.b
-    cs = CoastStop(MODEL, InputMap.dead_zone(0.0), 1.0, settings=FULL_RISE)
-    ref = 2.0                           # the plant's full input holds 4.2
-    for _ in range(12):
-        cs.observe(0.0, 0.0)
-        cs.applied(0.0)
-    u: list[float] = []
-    z = np.zeros(1)
-    phases: list[str] = []
-    for j in range(400):
-        # the supervisor without a dead zone asks for the motor below the reference
-        # (as MotorValveController calls it): the stop holds it, or the full rise
-        # drives, or else the channel does (the top-up)
-        cs.observe(float(z[j]), ref)
-        if cs.holds_motor(ref, float(z[j])):
-            share = 0.0
-            phases.append("stop")
-        else:
-            rise = cs.rise_input(ref)
-            if rise is None:
-                phases.append("top-up")
-                break
-            share = rise
-            phases.append("rise")
-        u.append(share)
-        cs.applied(share)
-        B = np.r_[np.zeros(1 + MODEL.delay_samples), plant_b]
-        z = lfilter(B, MODEL.A(), np.r_[u, 0.0])
-    # rise, stop (the coast), rise again, stop, then the top-up
-    runs = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
-    assert runs == ["rise", "stop", "rise", "stop", "top-up"], runs
-    # the slow plant keeps the prediction short of the aim after the shortened
-    # step: shares go on for at most the model's dead time and input order
-    short = sum(1 for p, x in zip(phases[:len(u)], u, strict=True) if p == "rise" and x < 1.0)
-    assert 0 < short <= 2 * (MODEL.delay_samples + MODEL.nb + 1)
-
-
-def _rise_on(plant_gain: float, settings: CoastSettings, ref: float = 2.0,
-             n: int = 400) -> tuple[list[str], np.ndarray, CoastStop]:
-    """The full rise of the test above on a plant with ``plant_gain`` of the model's
-    gain: the phases until the channel would top up, the plant's output, the stop."""
+def _rise_on(plant_gain: float, settings: CoastSettings, ref: float = 2.0, n: int = 400
+             ) -> tuple[list[str], list[float], np.ndarray, CoastStop]:
+    """A step to ``ref`` on a plant with ``plant_gain`` of the model's gain, driven as
+    ``MotorValveController`` calls the stop with no dead zone (the supervisor asks for
+    the motor below the reference): the stop holds it, or the full rise drives, or
+    else the channel would (the top-up, where this ends). The phases, the inputs,
+    the plant's output over them and after, and the stop."""
     cs = CoastStop(MODEL, InputMap.dead_zone(0.0), 1.0, settings=settings)
     for _ in range(12):
         cs.observe(0.0, 0.0)
@@ -204,7 +166,22 @@ def _rise_on(plant_gain: float, settings: CoastSettings, ref: float = 2.0,
         u.append(share)
         cs.applied(share)
         z = lfilter(B, MODEL.A(), np.r_[u, 0.0])
-    return phases, lfilter(B, MODEL.A(), np.r_[u, np.zeros(80)]), cs
+    return phases, u, lfilter(B, MODEL.A(), np.r_[u, np.zeros(80)]), cs
+
+
+def test_a_coast_far_short_gets_one_more_full_rise() -> None:
+    # the plant: the model with 0.6 of its gain, so each coast ends 40 % short of
+    # the model's (more than engage, 10 %): a second full rise with its own stop,
+    # then, the second coast short again, the channel's top-up, not a third rise
+    # (ref 2 MPa; the plant's full input holds 4.2)
+    phases, u, _, _ = _rise_on(0.6, FULL_RISE)
+    # rise, stop (the coast), rise again, stop, then the top-up
+    runs = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
+    assert runs == ["rise", "stop", "rise", "stop", "top-up"], runs
+    # the slow plant keeps the prediction short of the aim after the shortened
+    # step: shares go on for at most the model's dead time and input order
+    short = sum(1 for p, x in zip(phases[:len(u)], u, strict=True) if p == "rise" and x < 1.0)
+    assert 0 < short <= 2 * (MODEL.delay_samples + MODEL.nb + 1)
 
 
 def test_the_second_rise_scales_the_coast_gain_by_the_first_coasts_shortfall() -> None:
@@ -218,7 +195,7 @@ def test_the_second_rise_scales_the_coast_gain_by_the_first_coasts_shortfall() -
     aim = (1.0 - FULL_RISE.aim) * ref
     ends = {}
     for adapt in (0.0, FULL_RISE.adapt):
-        phases, z, cs = _rise_on(0.6, CoastSettings(full_rise=True, adapt=adapt), ref)
+        phases, _, z, cs = _rise_on(0.6, CoastSettings(full_rise=True, adapt=adapt), ref)
         runs = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
         assert runs == ["rise", "stop", "rise", "stop", "top-up"], runs
         ends[adapt] = float(np.max(z))
@@ -228,5 +205,5 @@ def test_the_second_rise_scales_the_coast_gain_by_the_first_coasts_shortfall() -
     assert ends[0.0] < ends[FULL_RISE.adapt] < aim
     assert aim - ends[FULL_RISE.adapt] < 0.75 * (aim - ends[0.0])
     # a plant as strong as its model: the first coast lands, nothing to scale
-    _, _, cs = _rise_on(1.0, FULL_RISE, ref)
+    _, _, _, cs = _rise_on(1.0, FULL_RISE, ref)
     assert cs._gain == cs.gain
