@@ -46,8 +46,8 @@ from pathlib import Path
 
 import psutil
 
+from ehb.sim.controllers import is_gpc
 from ehb.sweep.execute import Outcome, execute, run_duration_s
-from ehb.sweep.modelsource import GPC_PREFIXES
 from ehb.sweep.specfile import SpecArgs, build_spec
 
 PARAMS = ("wheel.bulk_modulus_pa=uniform:1.0e8:2.0e8", "motor.resistance_ohm=normal:0.08:0.008")
@@ -141,7 +141,7 @@ def main() -> None:
         print()
         controllers = tuple(a.controller) or ("pid-dz", "gpc-dz")
         throughput(a.samples or 32, controllers)
-        if any(c.startswith(GPC_PREFIXES) for c in controllers):
+        if any(is_gpc(c) for c in controllers):
             with tempfile.TemporaryDirectory() as tmp:
                 print()
                 throughput(a.calibrated_samples, controllers, _builtin_model_file(Path(tmp)))

@@ -32,7 +32,7 @@ from ehb.params import PlantParams
 from ehb.pedal.profiles import PEDAL_MANEUVERS
 from ehb.plant import Plant
 from ehb.results import SimResult
-from ehb.sim.controllers import CONTROLLERS, PlantModels, make_controller
+from ehb.sim.controllers import CONTROLLERS, PlantModels, is_gpc, make_controller
 from ehb.sim.limits import time_optimal_t90
 from ehb.sim.loop import _Schedule
 from ehb.sim.maneuvers import MANEUVERS, Maneuver, make_maneuver
@@ -47,10 +47,6 @@ _METRICS_FIELDS = tuple(Metrics.__dataclass_fields__)
 
 OK = "ok"
 FAILED = "failed"
-
-
-def _is_gpc(controller: str) -> bool:
-    return controller.startswith(("gpc", "stgpc"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,10 +124,10 @@ class RunSpec:
         if self.controller not in CONTROLLERS:
             raise ValueError(f"unknown controller {self.controller!r}; "
                              f"known: {', '.join(CONTROLLERS)}")
-        if self.settings is not None and not _is_gpc(self.controller):
+        if self.settings is not None and not is_gpc(self.controller):
             raise ValueError(f"GPC settings apply to the GPC controllers, not "
                              f"{self.controller}; pass settings=None")
-        if self.calibration is not None and not _is_gpc(self.controller):
+        if self.calibration is not None and not is_gpc(self.controller):
             raise ValueError(f"a calibration holds the GPC's models, not {self.controller}'s; "
                              "pass calibration=None")
         if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
@@ -365,7 +361,7 @@ def run_batch(runs: Sequence[RunSpec], traces: bool = False, *, compiled: bool =
         group = _Group(params, shared, schedules)
         for i in idx:
             spec = runs[i]
-            if (ident_error is not None and _is_gpc(spec.controller)
+            if (ident_error is not None and is_gpc(spec.controller)
                     and spec.calibration is None):
                 res = RunResult(spec, FAILED, error=ident_error)
             else:
@@ -378,7 +374,7 @@ def run_batch(runs: Sequence[RunSpec], traces: bool = False, *, compiled: bool =
 
 def _identify(params: PlantParams, specs: list[RunSpec]) -> str | None:
     """Identify ``params``'s models once if a GPC run needs them; the error, if any."""
-    if not any(_is_gpc(s.controller) and s.calibration is None for s in specs):
+    if not any(is_gpc(s.controller) and s.calibration is None for s in specs):
         return None
     from ehb.sim.controllers import identified_models
 

@@ -249,6 +249,12 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
 }
 
 
+def is_gpc(name: str) -> bool:
+    """Whether controller ``name`` is a GPC pair (``gpc``, ``gpc-dz``, ``stgpc-dz``): the ones
+    that run on identified models and take GPC settings."""
+    return name.startswith(("gpc", "stgpc"))
+
+
 def make_controller(name: str, params: PlantParams, dead_zone: bool = False,
                     motor_gpc: GPCSettings | None = None,
                     preview: Callable[[np.ndarray], np.ndarray] | None = None,
@@ -266,7 +272,7 @@ def make_controller(name: str, params: PlantParams, dead_zone: bool = False,
         name = f"{name}-dz"
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
-    if not name.startswith(("gpc", "stgpc")):
+    if not is_gpc(name):
         if (motor_gpc is not None or preview is not None or prediction is not None
                 or coast_stop is not False):
             raise ValueError(f"--np/--nu/--gamma/--preview/--predict/--coast-stop/--full-rise "

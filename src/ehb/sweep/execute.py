@@ -27,9 +27,9 @@ from typing import Any
 
 from ehb.io import write_json
 from ehb.sim.batch import METRIC_KEYS, RunResult, RunSpec, run_batch
+from ehb.sim.controllers import is_gpc
 from ehb.sim.maneuvers import make_maneuver
 from ehb.sweep import CHUNK_PLANT_S, PART_RUNS
-from ehb.sweep.modelsource import GPC_PREFIXES
 from ehb.sweep.spec import Run, SweepSpec
 from ehb.sweep.store import INT_METRICS, PartWriter, finished_ids, schema
 
@@ -157,7 +157,7 @@ def _chunks(spec: SweepSpec, pending: Iterable[Run], chunk_runs: int,
                      "error": error, "engine": None, "plant_s": 0.0, "run_time_s": 0.0}])
             continue
         # GPC settings and the calibration apply to the GPC controllers only
-        gpc = run.controller.startswith(GPC_PREFIXES)
+        gpc = is_gpc(run.controller)
         own = settings if gpc else None
         if own is not None:
             base["settings"] = json.dumps(asdict(own), sort_keys=True, default=str)

@@ -17,9 +17,6 @@ from typing import Any
 from ehb.sim.batch import Calibration
 from ehb.tomlfile import FileFormatError, read_file_bytes
 
-#: the controllers a calibration applies to
-GPC_PREFIXES = ("gpc", "stgpc")
-
 
 @dataclass(frozen=True)
 class ModelSource:

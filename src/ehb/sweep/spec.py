@@ -47,10 +47,10 @@ from scipy.stats import norm, qmc
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN, GPCSettings
 from ehb.params import PlantParams
 from ehb.pedal.profiles import PEDAL_MANEUVERS
-from ehb.sim.controllers import CONTROLLERS, MOTOR_GPC
+from ehb.sim.controllers import CONTROLLERS, MOTOR_GPC, is_gpc
 from ehb.sim.maneuvers import MANEUVERS, make_maneuver
 from ehb.sweep import DEFAULT_DESIGN, DEFAULT_SEED
-from ehb.sweep.modelsource import GPC_PREFIXES, ModelSource
+from ehb.sweep.modelsource import ModelSource
 
 KINDS = ("uniform", "normal", "choice", "list")
 DESIGNS = ("lhs", "sobol")
@@ -272,8 +272,7 @@ class SweepSpec:
         for c in self.controllers:
             if c not in CONTROLLERS:
                 raise ValueError(f"unknown controller {c!r}; known: {', '.join(CONTROLLERS)}")
-        if self.models is not None and not any(c.startswith(GPC_PREFIXES)
-                                               for c in self.controllers):
+        if self.models is not None and not any(is_gpc(c) for c in self.controllers):
             raise ValueError("--models gives the GPC controllers their models; add one "
                              "(--controller gpc-dz) or leave --models out")
         for what, items in (("maneuver", self.maneuvers), ("controller", self.controllers)):
