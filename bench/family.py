@@ -10,8 +10,11 @@ and how each metric is defined: docs/family-bench.md). Prints issue 13's target
 table, the table by maneuver group (p50/p95/max over variants), how many
 variants cannot physically follow each ramp, and the wall time, date and machine.
 
-Usage: ``python bench/family.py [--variants N] [--workers W | --scheduler ADDRESS] [--json FILE]
-[--per-maneuver] [--markdown]``
+``--split design`` runs the same chain on the ``design`` split instead: the
+variants to choose settings on, so that the held-out ones judge only.
+
+Usage: ``python bench/family.py [--variants N] [--split eval|design]
+[--workers W | --scheduler ADDRESS] [--json FILE] [--per-maneuver] [--markdown]``
 """
 
 from __future__ import annotations
@@ -68,7 +71,11 @@ def _check_json_path(ap: argparse.ArgumentParser, path: str | None) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", type=_positive, default=50,
-                    help="evaluation variants of the wide family (default: %(default)s)")
+                    help="variants of the wide family (default: %(default)s)")
+    ap.add_argument("--split", choices=("eval", "design"), default=SPLIT,
+                    help="eval: the held-out variants the benchmark judges on (default); "
+                         "design: the variants to tune on, so that a setting is chosen "
+                         "without looking at the held-out ones")
     ap.add_argument("--workers", type=_positive, default=os.cpu_count() or 1,
                     help="worker processes of a local dask cluster, one variant per task "
                          "(default: the CPU count)")
@@ -92,7 +99,8 @@ def main() -> int:
         print(f"\rvariant {r.index:3d} done ({done}/{a.variants}, "
               f"{time.perf_counter() - t0:.0f} s)", end="", file=sys.stderr, flush=True)
 
-    runs = run_family(a.variants, workers=a.workers, progress=progress, scheduler=a.scheduler)
+    runs = run_family(a.variants, workers=a.workers, progress=progress, scheduler=a.scheduler,
+                      split=a.split)
     wall_s = time.perf_counter() - t0
     print(file=sys.stderr)
     table = aggregate(runs)
@@ -103,13 +111,14 @@ def main() -> int:
         "machine": f"{platform.platform()}, {platform.processor() or platform.machine()}",
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
-        "family": FAMILY, "split": SPLIT, "variants": a.variants, "workers": a.workers,
+        "family": FAMILY, "split": a.split, "variants": a.variants, "workers": a.workers,
         "wall_time_s": round(wall_s, 1),
         "errors": errors,
     }
 
-    print(f"family benchmark: {a.variants} variants of {FAMILY!r} ({SPLIT!r} split), "
-          f"{a.workers} worker(s)")
+    print(f"family benchmark: {a.variants} variants of {FAMILY!r} ({a.split!r} split"
+          + ("" if a.split == SPLIT else ": for tuning, not the held-out judgement")
+          + f"), {a.workers} worker(s)")
     print(f"{meta['date_utc']}; {meta['machine']}; {meta['cpu_count']} CPUs; "
           f"Python {meta['python']}")
     print()

@@ -33,6 +33,7 @@ from ehb.experiments.family_maneuvers import (
     FamilyManeuver,
     cannot_follow,
     full_pwm_slope,
+    full_pwm_time_s,
     maneuver_set,
     ramp_to,
     rms_after,
@@ -41,6 +42,7 @@ from ehb.experiments.family_maneuvers import (
 )
 from ehb.experiments.family_table import format_table, format_targets, targets, to_json
 from ehb.params import PlantParams
+from ehb.plant.family import variant
 from ehb.results import SimResult
 from ehb.sim import simulate
 from ehb.sim.maneuvers import step
@@ -158,6 +160,23 @@ def test_bad_counts_are_refused() -> None:
         run_family(1, family="nope")
     with pytest.raises(ValueError, match="unknown benchmark controller"):
         run_variant(0, controllers=("gpc",))
+    with pytest.raises(ValueError, match="unknown split"):
+        run_family(1, split="tune")
+
+
+def test_the_design_split_runs_the_design_variants() -> None:
+    # split="design" (bench/family.py --split design, for tuning) runs variant i of the
+    # design stream, the benchmark's default the held-out one: the full-PWM t90 each run
+    # is judged against is that of the plant drawn by ehb.plant.family.variant
+    mans = tuple(fm for fm in maneuver_set() if fm.key == "step-5")
+    runs = {split: run_variant(0, maneuvers=mans, controllers=("relay",), split=split)
+            for split in ("design", "eval")}
+    for split, run in runs.items():
+        params = variant("wide", 0, split=split).params
+        assert run.t90_full_s["step-5"] == full_pwm_time_s(params, 0.9 * 5.0)
+        assert run.draws == dict(variant("wide", 0, split=split).draws)
+    assert runs["design"].draws != runs["eval"].draws
+    assert run_variant(0, maneuvers=mans, controllers=("relay",)).draws == runs["eval"].draws
 
 
 @pytest.mark.slow
@@ -213,7 +232,7 @@ def test_targets_by_hand() -> None:
 def test_a_failed_variant_loses_nothing_else(monkeypatch: pytest.MonkeyPatch) -> None:
     import ehb.experiments.family as fam
 
-    def fake(index: int, family: str, maneuvers: object) -> VariantRun:
+    def fake(index: int, family: str, maneuvers: object, split: str = "eval") -> VariantRun:
         if index == 1:
             raise RuntimeError("worker lost")
         return _hand_run(index, {"step-8": 1.0})

@@ -1,7 +1,8 @@
 """The family benchmark: the whole chain on held-out plant variants, eight controllers.
 
 For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
-(evaluation seeds only: no variant of the ``"design"`` split is ever run here)
+(evaluation seeds: the benchmark judges on these only; ``split="design"`` runs
+the same chain on the variants to tune on, ``bench/family.py --split design``)
 :func:`run_variant` runs what a user with that unit would:
 
 1. the virtual bench on the variant (``run_bench(params, BenchSettings(seed=i))``);
@@ -205,19 +206,24 @@ def _controllers(params: PlantParams, models: PlantModels | None, wanted: Sequen
 
 def run_variant(index: int, family: str = FAMILY,
                 maneuvers: Sequence[FamilyManeuver] | None = None,
-                controllers: Sequence[str] = CONTROLLERS) -> VariantRun:
+                controllers: Sequence[str] = CONTROLLERS,
+                split: str = SPLIT) -> VariantRun:
     """The whole chain on evaluation variant ``index`` of ``family`` (module notes).
 
     Parameters
     ----------
     index : int
-        Variant index in the ``"eval"`` split (the bench record's seed too).
+        Variant index in ``split`` (the bench record's seed too).
     family : str
         A family of ``ehb.plant.family.FAMILIES``.
     maneuvers : sequence of FamilyManeuver, optional
         Default: the whole ``maneuver_set()``.
     controllers : sequence of str
         A subset of ``CONTROLLERS``.
+    split : str
+        ``"eval"`` (default): the held-out variants the benchmark judges on.
+        ``"design"``: the variants to tune on, the same chain and numbers, for
+        choosing a setting without looking at the held-out ones.
 
     Returns
     -------
@@ -232,7 +238,7 @@ def run_variant(index: int, family: str = FAMILY,
     from ehb.ident.bench import BenchSettings, run_bench
     from ehb.ident.identify import identify_depressurize, identify_pressurize
 
-    v = variant(family, index, split=SPLIT)
+    v = variant(family, index, split=split)
     params = v.params
     mans = tuple(maneuvers) if maneuvers is not None else maneuver_set()
     errors: dict[str, str] = {}
@@ -281,8 +287,9 @@ def _failed(index: int, exc: BaseException) -> VariantRun:
 def run_family(n_variants: int, workers: int = 1, family: str = FAMILY,
                maneuvers: Sequence[FamilyManeuver] | None = None,
                progress: Callable[[VariantRun], None] | None = None,
-               scheduler: str | None = None) -> list[VariantRun]:
-    """:func:`run_variant` on evaluation variants ``0 .. n_variants - 1``, in index order.
+               scheduler: str | None = None, split: str = SPLIT) -> list[VariantRun]:
+    """:func:`run_variant` on variants ``0 .. n_variants - 1`` of ``split`` (default
+    the evaluation split), in index order.
 
     ``workers > 1`` runs one task per variant on a local dask cluster of that
     many worker processes (the engine of ``ehb sweep``), ``scheduler``
@@ -296,12 +303,12 @@ def run_family(n_variants: int, workers: int = 1, family: str = FAMILY,
                          f"got {n_variants!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a whole number >= 1, got {workers!r}")
-    variant(family, 0, split=SPLIT)                 # an unknown family fails here, at once
+    variant(family, 0, split=split)                 # an unknown family or split fails here
     out: dict[int, VariantRun] = {}
     if workers == 1 and scheduler is None:
         for i in range(n_variants):
             try:
-                out[i] = run_variant(i, family, maneuvers)
+                out[i] = run_variant(i, family, maneuvers, split=split)
             except Exception as exc:  # noqa: BLE001 - recorded, the other variants go on
                 out[i] = _failed(i, exc)
             if progress is not None:
@@ -319,7 +326,7 @@ def run_family(n_variants: int, workers: int = 1, family: str = FAMILY,
         client = Client(scheduler, timeout="30s")
         client.wait_for_workers(1, timeout=60)
     try:
-        futures = {client.submit(run_variant, i, family, maneuvers, pure=False): i
+        futures = {client.submit(run_variant, i, family, maneuvers, split=split, pure=False): i
                    for i in range(n_variants)}
         for fut in as_completed(futures):
             try:
