@@ -208,7 +208,7 @@ def run_variant(index: int, family: str = FAMILY,
                 maneuvers: Sequence[FamilyManeuver] | None = None,
                 controllers: Sequence[str] = CONTROLLERS,
                 split: str = SPLIT) -> VariantRun:
-    """The whole chain on evaluation variant ``index`` of ``family`` (module notes).
+    """The whole chain on variant ``index`` of ``family``'s ``split`` (module notes).
 
     Parameters
     ----------
