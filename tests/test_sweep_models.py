@@ -268,5 +268,10 @@ def test_a_spec_files_controller_file_replaced_on_the_command_line_is_noted(
     [note] = notes(str(models), None)         # the file's controller file is not used
     assert note.startswith(f"{spec_file}: controller_file = {ctrl} is not used")
     assert notes(str(models), str(ctrl)) == [] and notes(None, None) == []
+    # a controller file alone on the command line keeps the spec file's model file (the
+    # one it was designed on) and replaces the controller file it names: nothing to note
+    assert notes(None, str(ctrl)) == []
+    kept = build_spec(SpecArgs((), controller_file=str(ctrl)), str(spec_file))
+    assert kept.models is not None and kept.models.models_path == str(models)
     spec = build_spec(SpecArgs((), models=str(models)), str(spec_file))
     assert spec.models is not None and spec.models.design_path is None

@@ -99,15 +99,10 @@ def _print_summary(summary: dict[str, object], out: Path) -> None:
 
 def _dropped_files(args: argparse.Namespace) -> list[str]:
     """A note for each file of the spec file that the command line's files replace."""
-    if args.spec is None or (args.models is None and args.controller_file is None):
-        return []
-    from ehb.sweep.specfile import read_spec_file
+    from ehb.sweep.specfile import SpecArgs, unused_spec_files
 
-    data = read_spec_file(Path(args.spec))
-    return [f"{args.spec}: {key} = {data[key]} is not used: --models/--controller-file on "
-            "the command line replace the spec file's model and controller files"
-            for key, flag in (("models", args.models), ("controller_file", args.controller_file))
-            if key in data and flag is None]
+    return unused_spec_files(SpecArgs(models=args.models, controller_file=args.controller_file),
+                             args.spec)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

@@ -100,6 +100,39 @@ def read_spec_file(path: Path) -> dict[str, Any]:
     return data
 
 
+def _calibration_files(args: SpecArgs, data: dict[str, Any]
+                       ) -> tuple[str | None, str | None, tuple[str, ...]]:
+    """The model file and controller file the GPC's calibration comes from, and the
+    spec file's keys among ``models``/``controller_file`` that go unused although the
+    command line does not name them (a ``--models`` without ``--controller-file``
+    drops the spec file's controller file).
+
+    ``--models`` replaces the spec file's model file; a model or controller file
+    on the command line replaces its controller file (a controller file belongs
+    to the model file it was designed on).
+    """
+    from_cli = args.models is not None or args.controller_file is not None
+    models = args.models if args.models is not None else data.get("models")
+    design = args.controller_file if from_cli else data.get("controller_file")
+    unused = tuple(key for key, kept, flag in (("models", args.models is None, args.models),
+                                               ("controller_file", not from_cli,
+                                                args.controller_file))
+                   if key in data and not kept and flag is None)
+    return models, design, unused
+
+
+def unused_spec_files(args: SpecArgs, spec_file: str | None) -> list[str]:
+    """A note for each file the spec file names that the command line's files replace
+    (the same rule as :func:`build_spec`'s)."""
+    if spec_file is None or (args.models is None and args.controller_file is None):
+        return []
+    data = read_spec_file(Path(spec_file))
+    return [f"{spec_file}: {key} = {data[key]} is not used: --models on the command line "
+            "replaces the spec file's model file and the controller file designed on it "
+            "(give --controller-file for the new model file's)"
+            for key in _calibration_files(args, data)[2]]
+
+
 def build_spec(args: SpecArgs, spec_file: str | None = None) -> SweepSpec:
     """The spec from ``spec_file`` (if any) with ``args`` over it; ValueError naming the fix."""
     data: dict[str, Any] = read_spec_file(Path(spec_file)) if spec_file else {}
@@ -130,10 +163,7 @@ def build_spec(args: SpecArgs, spec_file: str | None = None) -> SweepSpec:
     for flag, value in (("--models", args.models), ("--controller-file", args.controller_file)):
         if value is not None and not value.strip():
             raise ValueError(f"{flag} is empty; give the FILE.toml")
-    cli = args.models is not None or args.controller_file is not None
-    models_path = args.models if args.models is not None else data.get("models")
-    # a model or controller file on the command line replaces both of the spec file's
-    design_path = args.controller_file if cli else data.get("controller_file")
+    models_path, design_path, _ = _calibration_files(args, data)
     models = None
     if models_path is not None:
         models = ModelSource.load(models_path, design_path)
