@@ -149,15 +149,11 @@ def main() -> None:
 
 def _builtin_model_file(folder: Path) -> str:
     """The built-in plant's model file (``ehb identify --bench --out``), as a user has one."""
-    from ehb.ident.bench import BenchSettings, run_bench
-    from ehb.ident.identify import identify_depressurize, identify_pressurize
-    from ehb.ident.modelfile import model_file_from_results, provenance_of, write_models
+    from ehb.ident.modelfile import write_models
     from ehb.params import PlantParams
+    from ehb.sim.controllers import virtual_bench_model_file
 
-    ds = run_bench(PlantParams(), BenchSettings(seed=0))
-    prov = provenance_of(None, 1000.0, source="virtual bench (seed 0)", sha256="0" * 64)
-    mf = model_file_from_results([identify_pressurize(ds), identify_depressurize(ds)], prov)
-    return str(write_models(folder / "builtin.toml", mf))
+    return str(write_models(folder / "builtin.toml", virtual_bench_model_file(PlantParams())))
 
 
 if __name__ == "__main__":

@@ -39,6 +39,7 @@ from ehb.plant.nominal import motor_map, valve_map
 if TYPE_CHECKING:
     from ehb.ident.coast import CoastGain
     from ehb.ident.identify import StageResult
+    from ehb.ident.modelfile import ModelFile
     from ehb.ident.zero import SensorZero
 
 MOTOR_DT_S = 0.01   # pressurising controller interval (docs/model.md §1)
@@ -136,23 +137,25 @@ def identified_models(params: PlantParams, seed: int = 0) -> PlantModels:
     FILE.toml`` writes it) -> the models read back from that text. The file
     keeps every bit, so this is what ``--models`` on that file gives.
     """
+    from ehb.ident.modelfile import models_toml, parse_models
+    from ehb.sim.model_file import plant_models
+
+    text = models_toml(virtual_bench_model_file(params, seed))
+    return plant_models(parse_models(text, f"virtual bench model file (seed {seed})"))
+
+
+def virtual_bench_model_file(params: PlantParams, seed: int = 0) -> ModelFile:
+    """The model file ``ehb identify --bench --out FILE.toml`` writes for ``params``: the
+    virtual bench's record (seed ``seed``), both stages identified, its provenance."""
     from ehb.ident.bench import BenchSettings, run_bench
     from ehb.ident.identify import identify_depressurize, identify_pressurize
-    from ehb.ident.modelfile import (
-        dataset_sha256,
-        model_file_from_results,
-        models_toml,
-        parse_models,
-        provenance_of,
-    )
-    from ehb.sim.model_file import plant_models
+    from ehb.ident.modelfile import dataset_sha256, model_file_from_results, provenance_of
 
     ds = run_bench(params, BenchSettings(seed=seed))
     stages = [identify_pressurize(ds), identify_depressurize(ds)]
     prov = provenance_of(None, 1.0 / ds.dt_s, source=f"virtual bench (seed {seed})",
                          sha256=dataset_sha256(ds))
-    text = models_toml(model_file_from_results(stages, prov))
-    return plant_models(parse_models(text, f"virtual bench model file (seed {seed})"))
+    return model_file_from_results(stages, prov)
 
 
 def pid(params: PlantParams, dead_zone: bool = False) -> MotorValveController:
