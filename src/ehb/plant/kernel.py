@@ -277,24 +277,15 @@ def _advance(P: Any, X: Any, bufq: Any, bufx: Any, um: float, uv: float,
             # pull-in, both delay lines full of zeros. Then each part of the substep
             # below gives exactly: no flow, no current, no power, the coil decaying,
             # the carrier and the delay lines moving on, the lift at 0; only the
-            # hydraulics move. These substeps do just that, with the same numbers to
-            # the bit (docs/model.md §8); the tick's means are then all zero.
+            # hydraulics move. These substeps run just those parts, with the same
+            # numbers to the bit (docs/model.md §8); the tick's means are then all zero.
             for _ in range(n_sub):
-                i = i * Eh
-                kc += 1
-                if kc == n_period:
-                    kc = 0
-                if ndq != 0:
-                    iq += 1
-                    if iq == ndq:
-                        iq = 0
-                if ndx != 0:
-                    ix += 1
-                    if ix == ndx:
-                        ix = 0
+                i, duty, kc, _on = valve_coil(i, duty, kc, 0.0, Tv, h, inv_h, tauc, Eh,
+                                              n_period)
+                _q, iq = delay_line(bufq, iq, ndq, 0.0)
+                _x, ix = delay_line(bufx, ix, ndx, 0.0)
                 pH, y = hydraulics(pH, y, 0.0, 0.0, a, c, klw, inv_h, Cw_lin, pv_nl, Vsoft,
                                    inv_psoft, Kv, theta)
-            duty = 0.0
             write_outputs(out, row0 + k, y, pH, w, x, sum_im / n_sub, sum_pm / n_sub,
                           sum_pv / n_sub, sum_qp / n_sub)
             continue
