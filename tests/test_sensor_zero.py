@@ -169,6 +169,8 @@ def test_an_offset_sensor_no_longer_opens_the_valve_at_rest() -> None:
                 for z, r in runs.items()}
     assert switches[0.0] >= 2 and switches[models.sensor_zero_mpa] == 0
     # the step itself still reaches the reference
+    got = runs[models.sensor_zero_mpa].pressure[runs[0.0].t > t_step + 0.5]
+    assert np.all(np.abs(got - 5.0) < 0.05 * 5.0 + 0.05)
 
 
 @pytest.mark.parametrize("maneuver", ["step", "sine", "pedal-slow-apply"])
