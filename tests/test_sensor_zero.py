@@ -60,13 +60,12 @@ def test_zero_and_noise_recovered_from_a_known_sensor() -> None:
 
 def test_the_clipping_at_zero_is_not_a_zero_error() -> None:
     # a calibrated sensor (zero 0): its mean reading at rest is the half-normal's
-    # sd / sqrt(2 pi) = 0.008 MPa, its median within a standard error of 0 (about
-    # half its readings clip to 0), so nothing is corrected
+    # sd / sqrt(2 pi) = 0.008 MPa, its median 0, so nothing is corrected
     rec = _rest_record(0.0, 0.02, n=3000)
     mean = float(np.mean(rec.pressure[:3000]))
     assert mean == pytest.approx(0.02 / math.sqrt(2 * math.pi), rel=0.1)
     z = sensor_zero(rec)
-    assert z is not None and z.zero_mpa < 1e-3 and z.correction_mpa == 0.0
+    assert z is not None and z.zero_mpa == 0.0 and z.correction_mpa == 0.0
     # a zero below 0 reads as 0 at rest: not seen
     z = sensor_zero(_rest_record(-0.05, 0.01))
     assert z is not None and z.zero_mpa == 0.0 and z.correction_mpa == 0.0
