@@ -49,6 +49,7 @@ HELP_NUMBERS: dict[tuple[str, str], list[float]] = {
     ("simulate", "--np"): [NP_MIN, NP_MAX, MOTOR_GPC.Np],
     ("simulate", "--nu"): [NU_MIN, NU_MAX, MOTOR_GPC.Nu],
     ("simulate", "--gamma"): [MOTOR_GPC.gamma],
+    ("simulate", "--track"): [GPCSettings().track_ramp_steps, GPCSettings().track_rate_mpa_s],
     ("simulate", "--speed-kmh"): [DEFAULT_SPEED_KM_H],
     ("identify", "--na"): [PRESSURIZE.parameters["na"].default],
     ("identify", "--nb"): [PRESSURIZE.parameters["nb"].default],

@@ -206,6 +206,10 @@ def test_controller_file_round_trip(models, tmp_path: Path) -> None:
     ('format = "ehb-controller"', 'format = "ehb-models"', "it goes to --models"),
     ("hold_start = true", "hold_start = 1", r"motor\.hold_start must be true or false"),
     ("[valve]", "[valves]", r"valves is not a model-file field|valve is missing"),
+    ("track_ramp_steps = 0", "track_ramp_steps = 99",
+     r"\[motor\] track_ramp_steps must be a whole number in 0\.\.Np-1"),
+    ("track_rate_mpa_s = 1.0", "track_rate_mpa_s = -2.0",
+     r"\[motor\] track_rate_mpa_s must be a finite number > 0"),
 ])
 def test_a_bad_controller_file_names_the_field(models, tmp_path: Path, old: str, new: str,
                                                match: str) -> None:
@@ -218,6 +222,35 @@ def test_a_bad_controller_file_names_the_field(models, tmp_path: Path, old: str,
     (tmp_path / "cut.toml").write_text(text[: len(text) // 2])
     with pytest.raises(DesignFileError, match="missing|not valid TOML"):
         load_design(tmp_path / "cut.toml")
+
+
+def test_a_predicting_design_tries_the_tracking_mode(models, tmp_path: Path) -> None:
+    """With prediction the search tries the best pair with the motor channel's tracking
+    mode (``TRACK_GRID``) and ranks it by the same cost; without, it never does. The
+    mode travels in the controller file; a file written before it reads as off."""
+    from ehb.control.prediction import PredictionSettings
+    from ehb.design.search import TRACK_GRID
+
+    grid = dict(motor_grid=[MOTOR_GPC], valve_grid=[VALVE_GPC])
+    plain = design(models, **grid)
+    assert {c.motor.track_ramp_steps for c in plain.ranked} == {0}
+    res = design(models, prediction=PredictionSettings(), **grid)
+    tracked = [c for c in res.ranked if c.motor.track_ramp_steps]
+    assert [c.motor.track_ramp_steps for c in tracked] == list(TRACK_GRID)
+    assert res.best.cost == min(c.cost for c in res.ranked)
+    untracked = min((c for c in res.ranked if not c.motor.track_ramp_steps),
+                    key=lambda c: c.cost)
+    assert tracked[0].motor == replace(untracked.motor, track_ramp_steps=TRACK_GRID[0])
+    assert tracked[0].cost != untracked.cost          # the mode changes the runs it scores
+    d = design_of(res, "m.toml", "a" * 64)
+    d = replace(d, motor=replace(d.motor, track_ramp_steps=10, track_rate_mpa_s=2.5))
+    path = write_design(tmp_path / "c.toml", d)
+    assert load_design(path) == d
+    old = "\n".join(line for line in path.read_text().splitlines()
+                    if not line.startswith("track_"))
+    (tmp_path / "old.toml").write_text(old + "\n")
+    back = load_design(tmp_path / "old.toml")
+    assert back.motor == replace(d.motor, track_ramp_steps=0, track_rate_mpa_s=1.0)
 
 
 # ----------------------------------------------------------------- the command line

@@ -70,14 +70,16 @@ def load_design_arg(design: str | None, models: str | None) -> ControllerDesign 
 
 def gpc_settings_args(args: argparse.Namespace, design: ControllerDesign | None
                       ) -> tuple[GPCSettings | None, GPCSettings | None]:
-    """The motor and valve GPC settings of ``--np/--nu/--gamma`` and ``--design``.
+    """The motor and valve GPC settings of ``--np/--nu/--gamma/--track`` and ``--design``.
 
     A controller file gives both channels; the flags then change its motor
     channel. ``(None, None)``: the shipped settings.
     """
     changes = {k: v for k, v in (("Np", getattr(args, "np", None)),
                                  ("Nu", getattr(args, "nu", None)),
-                                 ("gamma", getattr(args, "gamma", None))) if v is not None}
+                                 ("gamma", getattr(args, "gamma", None)),
+                                 ("track_ramp_steps", getattr(args, "track", None)))
+               if v is not None}
     if design is None and not changes:
         return None, None
     from dataclasses import replace

@@ -82,8 +82,9 @@ def _fmt(x: object) -> str:
 def print_table(result: DesignResult, top: int) -> None:
     """The ranked candidates, best first."""
     cols = [("motor_np", "Np"), ("motor_nu", "Nu"), ("motor_gamma", "gamma"),
-            ("motor_observer_pole", "T pole"), ("valve_np", "vNp"), ("valve_gamma", "vgamma"),
-            ("cost", "cost"), ("cost_nominal", "J nom"), ("cost_worst", "J worst"),
+            ("motor_observer_pole", "T pole"), ("motor_track_ramp_steps", "track"),
+            ("valve_np", "vNp"), ("valve_gamma", "vgamma"), ("cost", "cost"),
+            ("cost_nominal", "J nom"), ("cost_worst", "J worst"),
             ("nominal_overshoot_pct", "OS% nom"), ("worst_overshoot_pct", "OS% worst"),
             ("nominal_t90_ratio", "t90x nom"), ("worst_t90_ratio", "t90x worst"),
             ("nominal_rms_mpa", "rms nom"), ("worst_motor_starts", "starts")]
@@ -167,7 +168,10 @@ def cmd_design(args: argparse.Namespace) -> int:
     m, v = result.motor, result.valve
     p = result.chosen_prediction
     pred = "" if p is None else f"; prediction horizon {p.horizon_s:g} s, lead {p.lead_s:g} s"
-    print(f"chosen: motor Np={m.Np} Nu={m.Nu} gamma={m.gamma:g} T pole={m.observer_pole:g}; "
+    track = (f" tracking mode {m.track_ramp_steps} steps above {m.track_rate_mpa_s:g} MPa/s"
+             if m.track_ramp_steps else "")
+    print(f"chosen: motor Np={m.Np} Nu={m.Nu} gamma={m.gamma:g} "
+          f"T pole={m.observer_pole:g}{track}; "
           f"valve Np={v.Np} Nu={v.Nu} gamma={v.gamma:g}{pred}; cost {result.best.cost:.4g}")
     if written is not None:
         print(f"wrote {written}")

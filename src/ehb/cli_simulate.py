@@ -1,7 +1,7 @@
 """``ehb simulate``: one controller through one maneuver, and its metrics.
 
     ehb simulate --maneuver NAME | --reference FILE.csv [--controller NAME] [--models FILE.toml
-                 [--design FILE.toml]] [--params FILE] [--np N --nu N --gamma G]
+                 [--design FILE.toml]] [--params FILE] [--np N --nu N --gamma G --track N]
                  [--preview | --predict] [--coast-stop] [--full-rise] [--brake-assist] [--vehicle]
                  [--fault KIND@T_S] [--plant-fmu FILE.fmu] [--json] [--out DIR]
 
@@ -161,6 +161,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     models = load_models_arg(args.models)
     design = load_design_arg(args.design, args.models)
     motor_gpc, valve_gpc = gpc_settings_args(args, design)
+    if args.track and not (args.predict or (design is not None and design.prediction)):
+        raise UsageError("--track needs --predict: the tracking mode plans from the "
+                         "reference's rate, which only the prediction measures")
     controller = args.controller or (DEFAULT_MODEL_CONTROLLER if models is not None else "pid")
     try:
         maneuver = simulate_maneuver(args.maneuver, args.reference, args.duration, args.target)
@@ -226,6 +229,12 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                           f"(default {MOTOR_GPC.Nu})")
     sim.add_argument("--gamma", type=nonneg_float, metavar="G",
                      help=f"GPC control weight of the motor channel (default {MOTOR_GPC.gamma})")
+    off = GPCSettings()
+    sim.add_argument("--track", type=int, metavar="N",
+                     help=f"with --predict: the motor GPC's tracking mode, two input levels N "
+                          f"steps apart while the reference moves faster than "
+                          f"{off.track_rate_mpa_s:g} MPa/s ({off.track_ramp_steps}: off; ehb "
+                          f"design --predict chooses it; docs/model.md, reference prediction)")
     sim.add_argument("--preview", action="store_true",
                      help="GPCs see the future reference (default: held constant)")
     sim.add_argument("--predict", action="store_true",

@@ -53,6 +53,16 @@ class Ch(IntEnum):
     PT1 = 23
     WA = 24       # GPC: the output map's a (0: none, z = y; ehb.maps.OutputMap)
     WPSI = 25     # GPC: the output map's psi, MPa
+    TRACK = 26    # GPC: the tracking mode's rate threshold, MPa/s (0: no tracking mode)
+    TPW0 = 27     # GPC tracking mode: its rows as PW0 .. PT1 (GPC._track)
+    TPW1 = 28
+    TPU0 = 29
+    TPU1 = 30
+    TH00 = 31
+    TH01 = 32
+    TH11 = 33
+    TPT0 = 34
+    TPT1 = 35
 
 
 N_CH = len(Ch)
@@ -115,9 +125,10 @@ class CompiledController:
     """A ``MotorValveController`` as the arrays of the compiled twins.
 
     ``*_cf`` channel parameters (``Ch``), ``*_m`` the GPC rows ``[PG | PF2]``
-    (``Nu`` rows; empty for a PID), ``*_tt`` T's tail, ``*_ul``/``*_vl`` the
-    map's increasing part (``InputMap._ul``, ``_vl``), ``sf`` the split's
-    settings (``Sp``); ``name`` and ``dt_s`` as the object's.
+    (``Nu`` rows, then the tracking mode's two if it has one; empty for a
+    PID), ``*_tt`` T's tail, ``*_ul``/``*_vl`` the map's increasing part
+    (``InputMap._ul``, ``_vl``), ``sf`` the split's settings (``Sp``); ``name``
+    and ``dt_s`` as the object's.
     """
 
     name: str
@@ -182,8 +193,18 @@ def _pack_gpc(g: GPC) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cf[Ch.PW1], cf[Ch.PU1] = g._pw[1], g._pu[1]
         cf[Ch.PT1] = g._pt[1]
         cf[Ch.H01], cf[Ch.H11] = g._hv[0][1], g._hv[1][1]
-    m = np.hstack([np.array(g._PG, dtype=float).reshape(s.Nu, g._na1),
-                   np.array(g._PF2, dtype=float).reshape(s.Nu, g._nb)])
+    rows = [(g._PG, g._PF2, s.Nu)]
+    tr = g._track
+    if tr is not None:
+        cf[Ch.TRACK] = s.track_rate_mpa_s
+        cf[Ch.TPW0], cf[Ch.TPW1] = tr.pw
+        cf[Ch.TPU0], cf[Ch.TPU1] = tr.pu
+        cf[Ch.TH00], cf[Ch.TH01], cf[Ch.TH11] = tr.hv[0][0], tr.hv[0][1], tr.hv[1][1]
+        cf[Ch.TPT0], cf[Ch.TPT1] = tr.pt
+        rows.append((tr.PG, tr.PF2, 2))
+    m = np.vstack([np.hstack([np.array(pg, dtype=float).reshape(n, g._na1),
+                              np.array(pf, dtype=float).reshape(n, g._nb)])
+                   for pg, pf, n in rows])
     return cf, m, tt
 
 

@@ -29,6 +29,16 @@ pressurising model is in ``z = g(y)``; the channel takes the measurement and
 the reference through ``g`` (and a reference's rate through ``g'``), so the
 law works where the model is linear. Without it ``z = y``.
 
+Tracking mode (ours, docs/model.md §25; off by default): with
+``track_ramp_steps = n > 0``, while the reference's rate (``reference_rate``,
+from ``ehb.control.prediction``) exceeds ``track_rate_mpa_s`` in size, the
+channel plans two input levels, ``u(k)`` and ``u(k + n)``, with the input on a
+straight line between them and held after (``n = 1`` is the classic
+``Nu = 2``): ``DU = D_n v - c`` over the first ``n + 1`` moves, ``D_n`` the
+interpolation's increments. The same past and model, other gain rows: a
+holding reference (a step, a hold) keeps the designed settings, a moving one
+gets a plan that can rise with it.
+
 Noise (the motor PWM must not chatter on sensor noise): the observer polynomial
 ``T = (1 - observer_pole z^-1)^observer_order`` filters the past in the
 predictor (``y_f = y/T``, ``Du_f = Du/T``), so noise moves the input less; the
@@ -87,6 +97,13 @@ class GPCSettings:
         model's static gain) instead of 0: the pump holds ``y`` behind its check
         valves as the model would with that input, and the motor needs more than
         it to turn against the pressure (the motor channel).
+    track_ramp_steps : int
+        The tracking mode (module notes): while ``|reference_rate|`` exceeds
+        ``track_rate_mpa_s``, two levels ``u(k)`` and ``u(k + n)`` on a straight
+        line instead of ``Nu`` held ones; ``n = 1`` is ``Nu = 2``. 0: off.
+        Needs ``Nu <= 2``, no preview and ``n < Np``.
+    track_rate_mpa_s : float
+        The reference's rate (MPa/s, > 0) above which the tracking mode plans.
     """
 
     Np: int = 8
@@ -97,6 +114,8 @@ class GPCSettings:
     observer_pole: float = 0.0
     observer_order: int = 2
     hold_start: bool = False
+    track_ramp_steps: int = 0
+    track_rate_mpa_s: float = 1.0
 
     def __post_init__(self) -> None:
         if int(self.Np) != self.Np or not NP_MIN <= self.Np <= NP_MAX:
@@ -113,6 +132,16 @@ class GPCSettings:
             raise ValueError(f"observer_pole must lie in [0, 1), got {self.observer_pole!r}")
         if int(self.observer_order) != self.observer_order or not 1 <= self.observer_order <= 4:
             raise ValueError(f"observer_order must be 1..4, got {self.observer_order!r}")
+        n = self.track_ramp_steps
+        if int(n) != n or not 0 <= n < self.Np:
+            raise ValueError(f"track_ramp_steps must be a whole number in 0..Np-1 "
+                             f"(0: no tracking mode), got {n!r} with Np = {self.Np}")
+        if n and (self.Nu > 2 or self.preview):
+            raise ValueError("the tracking mode (track_ramp_steps > 0) needs Nu <= 2 and no "
+                             "preview: it plans from the reference's rate, in closed form")
+        if not (math.isfinite(self.track_rate_mpa_s) and self.track_rate_mpa_s > 0.0):
+            raise ValueError(f"track_rate_mpa_s must be a finite number > 0 MPa/s, "
+                             f"got {self.track_rate_mpa_s!r}")
 
     def T(self) -> np.ndarray:
         """The observer polynomial ``T = (1 - observer_pole z^-1)^observer_order``."""
@@ -120,6 +149,29 @@ class GPCSettings:
         for _ in range(self.observer_order if self.observer_pole > 0 else 0):
             t = np.convolve(t, [1.0, -self.observer_pole])
         return t
+
+
+def _gain_rows(F1: np.ndarray, F2: np.ndarray, G: np.ndarray, D: np.ndarray,
+               H: np.ndarray) -> tuple[list[list[float]], list[list[float]], np.ndarray,
+                                       list[float], list[float], list[list[float]]]:
+    """The closed-form law's precomputed rows for ``DU = D v - c`` (levels ``v``).
+
+    ``fv = D'M (G y_f + F2 Du_f - W) - D'H[:, 0] u_prev``, ``M = 2 F1'``: returns
+    ``D'M G``, ``D'M F2``, ``D'M``, its row sums, ``D'H[:, 0]`` and ``D'H D``.
+    """
+    M = 2.0 * F1.T
+    PW = D.T @ M
+    return ((PW @ G).tolist(), (PW @ F2).tolist(), PW, PW.sum(axis=1).tolist(),
+            (D.T @ H[:, 0]).tolist(), (D.T @ H @ D).tolist())
+
+
+class _TrackGains:
+    """The tracking mode's rows (``_gain_rows``) and its ramp term ``pt``."""
+
+    def __init__(self, PG: list[list[float]], PF2: list[list[float]], PW: np.ndarray,
+                 pw: list[float], pu: list[float], hv: list[list[float]]) -> None:
+        self.PG, self.PF2, self.PW, self.pw, self.pu, self.hv = PG, PF2, PW, pw, pu, hv
+        self.pt: list[float] = [0.0, 0.0]
 
 
 class GPC:
@@ -178,21 +230,25 @@ class GPC:
         self.pred = predictor(model, s.Np, s.Nu, N1, s.T())
         self._t_tail = self.pred.T[1:].tolist()
         F1, F2, G = self.pred.F1, self.pred.F2, self.pred.G
-        Gamma = s.gamma * np.eye(s.Nu)
-        self.H = 2.0 * (F1.T @ F1 + Gamma)                   # eq 37
-        M = 2.0 * F1.T
+        self.H = 2.0 * (F1.T @ F1 + s.gamma * np.eye(s.Nu))  # eq 37
         # level coordinates: DU = D v - c,  c = [u_prev, 0, ...]
         D = np.eye(s.Nu) - np.eye(s.Nu, k=-1)
         self._D = D
         self.Hv = D.T @ self.H @ D
-        self._PG = (D.T @ M @ G).tolist()
-        self._PF2 = (D.T @ M @ F2).tolist()
-        self._PW = D.T @ M
-        self._pw = self._PW.sum(axis=1).tolist()
+        self._PG, self._PF2, self._PW, self._pw, self._pu, self._hv = _gain_rows(
+            F1, F2, G, D, self.H)
+        self._track: _TrackGains | None = None
+        n = s.track_ramp_steps
+        if n:
+            # two levels u(k), u(k+n) on a straight line: DU over the first n + 1 moves
+            F1t = predictor(model, s.Np, n + 1, N1, s.T()).F1
+            Dt = np.zeros((n + 1, 2))
+            Dt[0, 0] = 1.0
+            Dt[1:, 0], Dt[1:, 1] = -1.0 / n, 1.0 / n
+            Ht = 2.0 * (F1t.T @ F1t + s.gamma * np.eye(n + 1))
+            self._track = _TrackGains(*_gain_rows(F1t, F2, G, Dt, Ht))
         self._N1 = N1
         self.set_rate_horizon(getattr(self, "rate_horizon_s", math.inf))
-        self._pu = (D.T @ self.H[:, 0]).tolist()
-        self._hv = self.Hv.tolist()
         self._na1 = G.shape[1]
         self._nb = F2.shape[1]
         self._fast = s.Nu <= 2 and not s.preview
@@ -211,6 +267,8 @@ class GPC:
                                horizon_s)
         # the ramp's part of the gradient, per unit rate
         self._pt = (self._PW @ self._tau).tolist()
+        if self._track is not None:
+            self._track.pt = (self._track.PW @ self._tau).tolist()
 
     def reset(self) -> None:
         """Forget the past: the next step starts from rest at its measurement."""
@@ -296,21 +354,24 @@ class GPC:
             # fv = D'M (G y_f + F2 Du_f - W) - D'H[:, 0] u_prev, from precomputed rows
             r = self._transform(pressure_ref_mpa)
             yp, dup = self._yp, self._dup
-            g0, f0 = self._PG[0], self._PF2[0]
+            PG, PF2, pw, pu, h, pt = self._PG, self._PF2, self._pw, self._pu, self._hv, self._pt
+            tr = self._track
+            if tr is not None and abs(self.reference_rate) > s.track_rate_mpa_s:
+                PG, PF2, pw, pu, h, pt = tr.PG, tr.PF2, tr.pw, tr.pu, tr.hv, tr.pt
+            g0, f0 = PG[0], PF2[0]
             fv0 = (sum(map(mul, g0, yp)) + sum(map(mul, f0, dup))
-                   - r * self._pw[0] - up * self._pu[0])
+                   - r * pw[0] - up * pu[0])
             rate = self._rate(pressure_ref_mpa) if self.reference_rate != 0.0 else 0.0
             if rate:
-                fv0 -= rate * self._pt[0]
-            h = self._hv
+                fv0 -= rate * pt[0]
             if len(h) == 1:
                 u = min(max(-fv0 / h[0][0], 0.0), 1.0)
             else:
-                g1, f1 = self._PG[1], self._PF2[1]
+                g1, f1 = PG[1], PF2[1]
                 fv1 = (sum(map(mul, g1, yp)) + sum(map(mul, f1, dup))
-                       - r * self._pw[1] - up * self._pu[1])
+                       - r * pw[1] - up * pu[1])
                 if rate:
-                    fv1 -= rate * self._pt[1]
+                    fv1 -= rate * pt[1]
                 u = box2(h[0][0], h[0][1], h[1][1], fv0, fv1)[0]
         else:
             qp = self.qp(pressure_ref_mpa)

@@ -15,6 +15,7 @@ import math
 
 from ehb.control.base import ChannelController, PedalInput, PwmCommand
 from ehb.control.coast import CoastStop
+from ehb.control.gpc import GPC
 from ehb.control.prediction import PredictionSettings, ReferenceRate
 from ehb.control.supervisor import HOLD, MOTOR, VALVE, ErrorDeadZone
 from ehb.maps import InputMap
@@ -56,6 +57,12 @@ class MotorValveController:
     sensor_zero_mpa : float
         Subtracted from every reading before anything else sees it: the
         pressure sensor's zero error (``ehb.ident.zero``, docs/model.md §29).
+
+    With ``prediction`` and a motor GPC in its tracking mode
+    (``GPCSettings.track_ramp_steps``), a running motor is not stopped by eq
+    40's hold while the reference rises faster than the channel's
+    ``track_rate_mpa_s``: the channel may ask for ``u = 0`` (the idle PWM), and
+    a reference that rises on keeps the motor from restarting every few steps.
     """
 
     def __init__(self, motor: ChannelController, valve: ChannelController,
@@ -87,6 +94,11 @@ class MotorValveController:
                              "motor once; a dead zone without latch_motor would stop it again "
                              "after one step: use latch_motor=True (as gpc-dz) or no dead zone")
         self._rate = ReferenceRate(prediction, motor.dt_s) if prediction is not None else None
+        ms = motor.settings if isinstance(motor, GPC) else None
+        #: the rate above which a running motor rides through eq 40's hold (None: never)
+        self.track_rate_mpa_s: float | None = (
+            ms.track_rate_mpa_s if prediction is not None and ms is not None
+            and ms.track_ramp_steps else None)
         # the channels that take the reference's rate (the GPC), found once
         self._rate_channels = tuple(ch for ch in (motor, valve) if hasattr(ch, "reference_rate"))
         if prediction is not None:
@@ -125,6 +137,10 @@ class MotorValveController:
         # eq 40 remembers its own decision: a bleed's valve (below) is the coast stop's
         before = HOLD if self._bled else self.mode
         mode = self.supervisor.mode(ref_dz, pressure_mpa, before)
+        if (mode == HOLD and before == MOTOR and self._rate is not None
+                and self.track_rate_mpa_s is not None
+                and self._rate.rate > self.track_rate_mpa_s):
+            mode = MOTOR                        # the tracking mode rides through the hold
         sup = self.supervisor
         if mode != before and mode != HOLD and sup.confirm > 1:
             # a marginal start must be asked for on `confirm` steps in a row

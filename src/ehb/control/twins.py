@@ -40,6 +40,10 @@ from ehb.control.supervisor import HOLD, MOTOR, VALVE
 from ehb.jit import jitable, pmax, pmin
 from ehb.maps import output_slope, output_z
 
+#: the GPC's rows' first slots in ``cf``, designed and tracking mode, as plain ints
+_PW0, _PU0, _PT0 = int(Ch.PW0), int(Ch.PU0), int(Ch.PT0)
+_TPW0, _TPU0, _TPT0 = int(Ch.TPW0), int(Ch.TPU0), int(Ch.TPT0)
+
 #: whether the running interpreter's ``sum`` of floats is compensated (3.12+)
 COMPENSATED_SUM = sys.version_info >= (3, 12)
 
@@ -178,10 +182,14 @@ def gpc_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: float,
             h[i] = h[i - 1]
         h[0] = yt
     up = cs[St.U_PREV]
+    # the tracking mode's rows while the reference moves (GPC._track), else the designed
+    r0, npw0, npu0, npt0, nlev = 0, _PW0, _PU0, _PT0, cf[Ch.NU]
+    if cf[Ch.TRACK] > 0.0 and abs(cs[St.RATE]) > cf[Ch.TRACK]:
+        r0, npw0, npu0, npt0, nlev = int(cf[Ch.NU]), _TPW0, _TPU0, _TPT0, 2.0
     # fv = D'M (G y_f + F2 Du_f - W) - D'H[:, 0] u_prev   (eq 37, level coordinates)
     r = _transform(cf, pressure_ref_mpa)
-    fv0 = (py_sum_dot(m, 0, 0, h, 0, na1) + py_sum_dot(m, 0, na1, h, na1, nb)
-           - r * cf[Ch.PW0] - up * cf[Ch.PU0])
+    fv0 = (py_sum_dot(m, r0, 0, h, 0, na1) + py_sum_dot(m, r0, na1, h, na1, nb)
+           - r * cf[npw0] - up * cf[npu0])
     # a predicted ramp reference (GPC._rate): d ln r/dt = rate/r on the log channel
     rate = 0.0
     if cs[St.RATE] != 0.0:
@@ -191,15 +199,19 @@ def gpc_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: float,
         elif cf[Ch.WA] != 0.0:            # dz/dt = g'(r) dr/dt
             rate = rate * output_slope(cf[Ch.WA], cf[Ch.WPSI], pressure_ref_mpa)
     if rate != 0.0:
-        fv0 -= rate * cf[Ch.PT0]
-    if cf[Ch.NU] == 1.0:
+        fv0 -= rate * cf[npt0]
+    if nlev == 1.0:
         u = pmin(pmax(-fv0 / cf[Ch.H00], 0.0), 1.0)
     else:
-        fv1 = (py_sum_dot(m, 1, 0, h, 0, na1) + py_sum_dot(m, 1, na1, h, na1, nb)
-               - r * cf[Ch.PW1] - up * cf[Ch.PU1])
+        # PW1, PU1, PT1 follow PW0, PU0, PT0 (and the T- slots theirs); H after them
+        fv1 = (py_sum_dot(m, r0 + 1, 0, h, 0, na1) + py_sum_dot(m, r0 + 1, na1, h, na1, nb)
+               - r * cf[npw0 + 1] - up * cf[npu0 + 1])
         if rate != 0.0:
-            fv1 -= rate * cf[Ch.PT1]
-        u = box2(cf[Ch.H00], cf[Ch.H01], cf[Ch.H11], fv0, fv1)[0]
+            fv1 -= rate * cf[npt0 + 1]
+        if r0 == 0:
+            u = box2(cf[Ch.H00], cf[Ch.H01], cf[Ch.H11], fv0, fv1)[0]
+        else:
+            u = box2(cf[Ch.TH00], cf[Ch.TH01], cf[Ch.TH11], fv0, fv1)[0]
     if nb:
         # Du_f(k) = Du(k) - t1 Du_f(k-1) - ...   (Du_f = Du/T)
         duf = u - up
@@ -299,6 +311,9 @@ def split_step(sf: Any, ss: Any,
         vcs[St.RATE] = rate
     prev = int(ss[Sp.MODE])
     mode = dead_zone_mode(sf, ref_dz, pressure_mpa, prev)
+    if (mode == HOLD and prev == MOTOR and sf[Sp.PRED] != 0.0 and mcf[Ch.KIND] == GPC_KIND
+            and mcf[Ch.TRACK] > 0.0 and ss[Sp.R_RATE] > mcf[Ch.TRACK]):
+        mode = MOTOR                  # the tracking mode rides through the hold
     confirm = int(sf[Sp.CONFIRM])
     if mode != prev and mode != HOLD and confirm > 1:
         # a marginal start must be asked for on `confirm` steps in a row

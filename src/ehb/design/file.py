@@ -32,7 +32,9 @@ WRITER = "ehb design MODEL.toml --out FILE.toml"
 CONTROLLER = "gpc-dz"
 
 _CHANNEL_KEYS = ("Np", "Nu", "gamma", "observer_pole", "observer_order", "hold_start",
-                 "floor_mpa")
+                 "floor_mpa", "track_ramp_steps", "track_rate_mpa_s")
+#: keys a controller file may lack (files written before them): their defaults
+_OPTIONAL_KEYS = {"track_ramp_steps": 0, "track_rate_mpa_s": 1.0}
 
 
 class DesignFileError(ModelFileError):
@@ -75,7 +77,11 @@ def _channel_toml(name: str, s: GPCSettings, what: str) -> list[str]:
             f"observer_pole = {_f(s.observer_pole)}  # T = (1 - pole z^-1)^order (0: T = 1)",
             f"observer_order = {s.observer_order}",
             f"hold_start = {'true' if s.hold_start else 'false'}  # past input y/K on a restart",
-            f"floor_mpa = {_f(s.floor_mpa)}  # log channel: pressures below taken as this"]
+            f"floor_mpa = {_f(s.floor_mpa)}  # log channel: pressures below taken as this",
+            f"track_ramp_steps = {s.track_ramp_steps}  # tracking mode: while the reference "
+            "moves, two levels this many steps apart (0: off)",
+            f"track_rate_mpa_s = {_f(s.track_rate_mpa_s)}  # the reference's rate above which "
+            "it moves, MPa/s"]
 
 
 def design_toml(d: ControllerDesign) -> str:
@@ -124,10 +130,15 @@ def _channel(r: Reader) -> GPCSettings:
     if not isinstance(hold, bool):
         raise r.fail("hold_start", f"must be true or false, got {hold!r}")
     try:
+        track_n = (r.integer("track_ramp_steps") if "track_ramp_steps" in r.table
+                   else int(_OPTIONAL_KEYS["track_ramp_steps"]))
+        track_rate = (r.number("track_rate_mpa_s") if "track_rate_mpa_s" in r.table
+                      else float(_OPTIONAL_KEYS["track_rate_mpa_s"]))
         return GPCSettings(Np=r.integer("Np", 1), Nu=r.integer("Nu", 1), gamma=r.number("gamma"),
                            observer_pole=r.number("observer_pole"),
                            observer_order=r.integer("observer_order", 1), hold_start=hold,
-                           floor_mpa=r.number("floor_mpa"))
+                           floor_mpa=r.number("floor_mpa"), track_ramp_steps=track_n,
+                           track_rate_mpa_s=track_rate)
     except ValueError as exc:
         if isinstance(exc, ModelFileError):
             raise

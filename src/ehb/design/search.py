@@ -65,6 +65,10 @@ VALVE_GRID: dict[str, tuple[float, ...]] = {"Np": (1, 2, 3, 5), "gamma": (0.001,
 #: with ``--predict``: the searched ramp horizon and dead-zone lead (s)
 PREDICTION_GRID: dict[str, tuple[float, ...]] = {"horizon_s": (0.03, 0.06, 0.1, 0.15),
                                                   "lead_s": (0.03, 0.06)}
+#: with ``--predict``, last: the motor channel's tracking mode tried on the best pair
+#: (``GPCSettings.track_ramp_steps``; 10 steps chosen on the family's ``design``
+#: split, docs/model.md §25), kept where it costs less
+TRACK_GRID: tuple[int, ...] = (10,)
 
 
 @dataclass(frozen=True)
@@ -186,7 +190,9 @@ class Candidate:
         """The candidate as a flat table row (``ehb design``'s table and ``--json``)."""
         m, v, p = self.motor, self.valve, self.prediction
         return {"motor_np": m.Np, "motor_nu": m.Nu, "motor_gamma": m.gamma,
-                "motor_observer_pole": m.observer_pole, "valve_np": v.Np, "valve_gamma": v.gamma,
+                "motor_observer_pole": m.observer_pole,
+                "motor_track_ramp_steps": m.track_ramp_steps,
+                "valve_np": v.Np, "valve_gamma": v.gamma,
                 "prediction_horizon_s": None if p is None else p.horizon_s,
                 "prediction_lead_s": None if p is None else p.lead_s,
                 "cost": self.cost, "cost_nominal": self.per_model[0],
@@ -370,7 +376,8 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     valves = valve_grid if valve_grid is not None else valve_candidates()
     preds = ([replace(prediction, horizon_s=float(g["horizon_s"]), lead_s=float(g["lead_s"]))
               for g in _grid(PREDICTION_GRID, {})] if prediction is not None else [])
-    total = len(motors) + len(valves) + len(preds)
+    tracks = [n for n in TRACK_GRID if n] if prediction is not None else []
+    total = len(motors) + len(valves) + len(preds) + len(tracks)
     tried: dict[tuple[GPCSettings, GPCSettings], Candidate] = {}
     done = 0
     for ms in motors:
@@ -391,6 +398,14 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     for ps in preds:                     # then the prediction's horizon and lead
         if ps != prediction:
             others.append(ev.score(ranked_so_far.motor, ranked_so_far.valve, ps))
+        done += 1
+        if progress is not None:
+            progress(done, total)
+    best = min([*tried.values(), *others], key=lambda c: c.cost)
+    for n in tracks:                     # then the motor channel's tracking mode
+        if best.motor.Nu <= 2 and n < best.motor.Np:
+            others.append(ev.score(replace(best.motor, track_ramp_steps=n), best.valve,
+                                   best.prediction))
         done += 1
         if progress is not None:
             progress(done, total)
