@@ -224,17 +224,22 @@ def test_a_bad_controller_file_names_the_field(models, tmp_path: Path, old: str,
         load_design(tmp_path / "cut.toml")
 
 
-def test_a_predicting_design_tries_the_tracking_mode(models, tmp_path: Path) -> None:
-    """With prediction the search tries the best pair with the motor channel's tracking
-    mode (``TRACK_GRID``) and ranks it by the same cost; without, it never does. The
-    mode travels in the controller file; a file written before it reads as off."""
+def test_a_tracking_design_tries_the_tracking_mode(models, tmp_path: Path) -> None:
+    """With ``track`` (and prediction) the search tries the best pair with the motor
+    channel's tracking mode (``TRACK_GRID``) last and ranks it by the same cost; the other
+    candidates are the search's without it; without ``track`` it never does, and
+    ``track`` without prediction is refused. The mode travels in the controller file; a
+    file written before it reads as off."""
     from ehb.control.prediction import PredictionSettings
     from ehb.design.search import TRACK_GRID
 
     grid = dict(motor_grid=[MOTOR_GPC], valve_grid=[VALVE_GPC])
-    plain = design(models, **grid)
-    assert {c.motor.track_ramp_steps for c in plain.ranked} == {0}
-    res = design(models, prediction=PredictionSettings(), **grid)
+    predicting = design(models, prediction=PredictionSettings(), **grid)
+    assert {c.motor.track_ramp_steps for c in predicting.ranked} == {0}
+    with pytest.raises(ValueError, match="needs a prediction"):
+        design(models, track=True, **grid)
+    res = design(models, prediction=PredictionSettings(), track=True, **grid)
+    assert [c for c in res.ranked if not c.motor.track_ramp_steps] == list(predicting.ranked)
     tracked = [c for c in res.ranked if c.motor.track_ramp_steps]
     assert [c.motor.track_ramp_steps for c in tracked] == list(TRACK_GRID)
     assert res.best.cost == min(c.cost for c in res.ranked)
@@ -254,6 +259,24 @@ def test_a_predicting_design_tries_the_tracking_mode(models, tmp_path: Path) -> 
 
 
 # ----------------------------------------------------------------- the command line
+
+def test_design_cli_tracks_only_with_predict(model_toml: Path, tmp_path: Path,
+                                             capsys) -> None:
+    """``ehb design --predict --track`` ranks the tracking candidate (the table's
+    ``track`` column, ``motor_track_ramp_steps`` in ``--json``); ``--track`` alone is
+    refused with the reason, before anything is written."""
+    from ehb.design.search import TRACK_GRID
+
+    out = tmp_path / "ct.toml"
+    assert main(["design", str(model_toml), "--predict", "--track", "--json", "--out",
+                 str(out)]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert {c["motor_track_ramp_steps"] for c in got["candidates"]} == {0, *TRACK_GRID}
+    assert load_design(out).motor.track_ramp_steps == got["chosen"]["motor_track_ramp_steps"]
+    bad = tmp_path / "never.toml"
+    assert main(["design", str(model_toml), "--track", "--out", str(bad)]) == 2
+    assert "--track needs --predict" in capsys.readouterr().err
+    assert not bad.exists()
 
 def test_design_cli_writes_the_file_simulate_uses(models, model_toml: Path, tmp_path: Path,
                                                   capsys) -> None:

@@ -67,6 +67,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     ds.add_argument("--predict", action="store_true",
                     help="the designed controller predicts the reference from its own rate "
                          "(no preview; the file gets a [prediction] table)")
+    ds.add_argument("--track", action="store_true",
+                    help="with --predict: also try the motor channel's tracking mode (two "
+                         "input levels on a line while the reference moves; kept if it costs "
+                         "less; docs/model.md, reference prediction)")
     ds.add_argument("--json", action="store_true",
                     help="print the design (chosen settings, every candidate) as one JSON object")
     ds.add_argument("--quiet", action="store_true", help="no progress line")
@@ -139,6 +143,9 @@ def cmd_design(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     sha = sha256_of(args.models)
+    if args.track and not args.predict:
+        raise UsageError("--track needs --predict: the tracking mode plans from the "
+                         "reference's rate, which only the prediction measures")
 
     def progress(done: int, total: int) -> None:
         if not args.quiet and not args.json and sys.stderr.isatty():
@@ -149,7 +156,8 @@ def cmd_design(args: argparse.Namespace) -> int:
 
         result = design(models, np_=args.np, nu=args.nu, gamma=args.gamma, noise_mpa=args.noise,
                         seed=args.seed, progress=progress,
-                        prediction=PredictionSettings() if args.predict else None)
+                        prediction=PredictionSettings() if args.predict else None,
+                        track=args.track)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if not args.quiet and not args.json and sys.stderr.isatty():

@@ -234,7 +234,8 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                      help=f"with --predict: the motor GPC's tracking mode, two input levels N "
                           f"steps apart while the reference moves faster than "
                           f"{off.track_rate_mpa_s:g} MPa/s ({off.track_ramp_steps}: off; ehb "
-                          f"design --predict chooses it; docs/model.md, reference prediction)")
+                          f"design --predict --track tries it; docs/model.md, reference "
+                          f"prediction)")
     sim.add_argument("--preview", action="store_true",
                      help="GPCs see the future reference (default: held constant)")
     sim.add_argument("--predict", action="store_true",

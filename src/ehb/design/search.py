@@ -65,8 +65,8 @@ VALVE_GRID: dict[str, tuple[float, ...]] = {"Np": (1, 2, 3, 5), "gamma": (0.001,
 #: with ``--predict``: the searched ramp horizon and dead-zone lead (s)
 PREDICTION_GRID: dict[str, tuple[float, ...]] = {"horizon_s": (0.03, 0.06, 0.1, 0.15),
                                                   "lead_s": (0.03, 0.06)}
-#: with ``--predict``, last: the motor channel's tracking mode tried on the best pair
-#: (``GPCSettings.track_ramp_steps``; 10 steps chosen on the family's ``design``
+#: with ``--predict --track``, last: the motor channel's tracking mode tried on the best
+#: pair (``GPCSettings.track_ramp_steps``; 10 steps chosen on the family's ``design``
 #: split, docs/model.md §25), kept where it costs less
 TRACK_GRID: tuple[int, ...] = (10,)
 
@@ -331,7 +331,7 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
            valve_grid: list[GPCSettings] | None = None,
            progress: Callable[[int, int], None] | None = None,
            worst_share: float = W_WORST,
-           prediction: PredictionSettings | None = None) -> DesignResult:
+           prediction: PredictionSettings | None = None, track: bool = False) -> DesignResult:
     """Tune the ``gpc-dz`` pair for ``models`` (module notes).
 
     Parameters
@@ -356,6 +356,11 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     prediction : PredictionSettings, optional
         The reference prediction the designed controller predicts with
         (``ehb.control.prediction``); every candidate runs with it.
+    track : bool
+        With ``prediction``: last, try the best pair with the motor channel's
+        tracking mode (:data:`TRACK_GRID`, ``GPCSettings.track_ramp_steps``),
+        ranked by the same cost (``ehb design --predict --track``). The other
+        candidates are those of the same search without it.
 
     Returns
     -------
@@ -368,6 +373,9 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
             fixed[key] = val
     if not 0.0 <= worst_share <= 1.0:
         raise ValueError(f"worst_share must lie in [0, 1], got {worst_share!r}")
+    if track and prediction is None:
+        raise ValueError("the tracking mode plans from the reference's rate: track=True "
+                         "needs a prediction (ehb design --predict --track)")
     uncertainty = tuple(uncertainty)
     ev = _Evaluator(models, uncertainty, maneuvers, noise_mpa, seed, worst_share, prediction)
     motors = motor_grid if motor_grid is not None else motor_candidates(fixed)
@@ -376,7 +384,7 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     valves = valve_grid if valve_grid is not None else valve_candidates()
     preds = ([replace(prediction, horizon_s=float(g["horizon_s"]), lead_s=float(g["lead_s"]))
               for g in _grid(PREDICTION_GRID, {})] if prediction is not None else [])
-    tracks = [n for n in TRACK_GRID if n] if prediction is not None else []
+    tracks = [n for n in TRACK_GRID if n] if track else []
     total = len(motors) + len(valves) + len(preds) + len(tracks)
     tried: dict[tuple[GPCSettings, GPCSettings], Candidate] = {}
     done = 0

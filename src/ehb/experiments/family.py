@@ -1,4 +1,4 @@
-"""The family benchmark: the whole chain on held-out plant variants, eight controllers.
+"""The family benchmark: the whole chain on held-out plant variants, nine controllers.
 
 For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
 (evaluation seeds: the benchmark judges on these only; ``split="design"`` runs
@@ -10,7 +10,7 @@ the same chain on the variants to tune on, ``bench/family.py --split design``)
    -> ``PlantModels.from_stages``);
 3. the design on those models (``ehb.design.design(models).controller()``);
 4. the runs: every maneuver of :func:`~ehb.experiments.family_maneuvers.maneuver_set`
-   with eight controllers on the variant's physical plant, sensor noise seed
+   with nine controllers on the variant's physical plant, sensor noise seed
    ``RUN_SEED_OFFSET + i`` (never the bench record's noise):
 
    * ``gpc-dz (designed)``: step 3's controller;
@@ -24,6 +24,9 @@ the same chain on the variants to tune on, ``bench/family.py --split design``)
    * ``gpc-dz+pred+rise (designed)``: the same, the stop with its full-power
      rise (``CoastSettings(full_rise=True)``, ``--full-rise``): full motor PWM
      until the stop;
+   * ``gpc-dz+pred+track (designed)``: the predicting pair designed with the
+     motor channel's tracking mode tried (``ehb design --predict --track``;
+     ``GPCSettings.track_ramp_steps``), kept where the design's cost falls;
    * ``gpc-dz (shipped)``: ``gpc_from_models(identified_models(PlantParams()),
      dead_zone=True)``, designed on the nominal plant and run on the variant;
    * ``pid-dz``: ``ehb.sim.controllers.pid(params, dead_zone=True)``;
@@ -43,7 +46,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -80,7 +83,9 @@ STOPPING = "gpc-dz+stop (designed)"
 BOTH = "gpc-dz+pred+stop (designed)"
 #: the predicting pair with the coast stop's full-power rise (``--full-rise``)
 RISING = "gpc-dz+pred+rise (designed)"
-DESIGNS = (DESIGNED, PREDICTING, STOPPING, BOTH, RISING)
+#: the predicting pair designed with the tracking mode tried (``ehb design --predict --track``)
+TRACKING = "gpc-dz+pred+track (designed)"
+DESIGNS = (DESIGNED, PREDICTING, STOPPING, BOTH, RISING, TRACKING)
 CONTROLLERS = (*DESIGNS, SHIPPED, "pid-dz", "relay")
 
 
@@ -132,29 +137,37 @@ def designed_controllers(models: PlantModels,
                          wanted: Sequence[str] = DESIGNS) -> dict[str, Controller | str]:
     """``ehb design``'s pairs on ``models`` that ``wanted`` names (of :data:`DESIGNS`):
     as designed, with reference prediction (designed again with it), each of the
-    two with the coast stop, and the predicting one with the stop's full-power
-    rise. Each is built on its own: one that cannot be (no
-    coast gain in the models, say) is its error text, the others are built."""
+    two with the coast stop, the predicting one with the stop's full-power
+    rise, and the predicting one designed with the tracking mode tried. Each is
+    built on its own: one that cannot be (no coast gain in the models, say) is
+    its error text, the others are built."""
     from ehb.control.coast import CoastSettings
     from ehb.control.prediction import PredictionSettings
     from ehb.design import DesignResult, design
 
     out: dict[str, Controller | str] = {}
-    # one search with and one without prediction, each run once (a failed one too)
-    searches: dict[bool, DesignResult | str] = {}
+    # one search with and one without prediction, each run once (a failed one too); the
+    # predicting one tries the tracking mode last if TRACKING is wanted, and the other
+    # predicting pairs take its best candidate without it (the same search's others)
+    track = TRACKING in wanted
+    searches: dict[str, DesignResult | str] = {}
     for name in DESIGNS:
         if name not in wanted:
             continue
-        predicting = name in (PREDICTING, BOTH, RISING)
+        predicting = name in (PREDICTING, BOTH, RISING, TRACKING)
         stop: bool | CoastSettings = (CoastSettings(full_rise=True) if name == RISING
                                       else name in (STOPPING, BOTH))
+        key = "pred" if predicting else "plain"
         try:
-            if predicting not in searches:
-                searches[predicting] = design(
-                    models, prediction=PredictionSettings() if predicting else None)
+            if key not in searches:
+                searches[key] = design(models, prediction=PredictionSettings() if predicting
+                                       else None, track=predicting and track)
         except Exception as exc:  # noqa: BLE001 - recorded, the other designs go on
-            searches[predicting] = f"design failed: {_error_text(exc)}"
-        found = searches[predicting]
+            searches[key] = f"design failed: {_error_text(exc)}"
+        found = searches[key]
+        if predicting and name != TRACKING and not isinstance(found, str):
+            found = replace(found, ranked=tuple(c for c in found.ranked
+                                                if not c.motor.track_ramp_steps))
         if isinstance(found, str):
             out[name] = found
             continue
