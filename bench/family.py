@@ -1,10 +1,10 @@
-"""The family benchmark: eight controllers on held-out variants of the ``wide`` family.
+"""The family benchmark: nine controllers on held-out variants of the ``wide`` family.
 
 For each evaluation variant (``ehb.plant.family.sample("wide", N, split="eval")``):
 the virtual bench, identification of both stages, the design on those models,
 and every maneuver of the benchmark with ``gpc-dz (designed)`` (also with
-reference prediction, with the coast stop, with both, and with both and the
-stop's full-power rise), ``gpc-dz (shipped)``,
+reference prediction, with the coast stop, with both, with both and the
+stop's full-power rise, and predicting with the tracking mode), ``gpc-dz (shipped)``,
 ``pid-dz`` and the relay (``ehb.experiments.family``; what is run
 and how each metric is defined: docs/family-bench.md). Prints issue 13's target
 table, the table by maneuver group (p50/p95/max over variants), how many
