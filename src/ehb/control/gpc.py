@@ -335,7 +335,8 @@ class GPC:
         return self.pred.F2 @ np.array(self._dup) + self.pred.G @ np.array(self._yp)
 
     def qp(self, pressure_ref_mpa: float) -> QP:
-        """The current step's QP in DU as data (after ``_observe``)."""
+        """The current step's QP in DU as data (after ``_observe``): the designed law's
+        (the tracking mode's two levels are solved in closed form in ``step``)."""
         s = self.settings
         W = self._reference(pressure_ref_mpa)
         f = 2.0 * self.pred.F1.T @ (self.free_response() - W)
