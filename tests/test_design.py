@@ -240,6 +240,11 @@ def test_a_tracking_design_tries_the_tracking_mode(models, tmp_path: Path) -> No
         design(models, track=True, **grid)
     res = design(models, prediction=PredictionSettings(), track=True, **grid)
     assert [c for c in res.ranked if not c.motor.track_ramp_steps] == list(predicting.ranked)
+    short = design(models, prediction=PredictionSettings(), track=True,
+                   motor_grid=[replace(MOTOR_GPC, Np=8)], valve_grid=[VALVE_GPC])
+    assert sorted(c.motor.track_ramp_steps for c in short.ranked)[-1] == 7   # inside Np = 8
+    with pytest.raises(ValueError, match="needs Nu <= 2"):
+        design(models, nu=3, prediction=PredictionSettings(), track=True, **grid)
     tracked = [c for c in res.ranked if c.motor.track_ramp_steps]
     assert [c.motor.track_ramp_steps for c in tracked] == list(TRACK_GRID)
     assert res.best.cost == min(c.cost for c in res.ranked)

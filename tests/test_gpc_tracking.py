@@ -106,6 +106,8 @@ def test_a_holding_reference_keeps_the_designed_law() -> None:
     {"track_ramp_steps": 13},                      # not below Np = 13
     {"track_ramp_steps": -1},
     {"track_ramp_steps": 2.5},
+    {"track_ramp_steps": 10.0},                    # a float, not a step count
+    {"track_ramp_steps": True},
     {"track_ramp_steps": 5, "Nu": 3},
     {"track_ramp_steps": 5, "preview": True},
     {"track_rate_mpa_s": 0.0},
@@ -121,17 +123,22 @@ def models():
     return identified_models(PlantParams())
 
 
-def test_the_compiled_twin_tracks_bit_for_bit(models) -> None:
-    """The compiled loop runs the tracking mode (its rows after the designed ones) and
-    the motor's ride-through as ``simulate`` does, to the bit, on the built-in sine."""
+@pytest.mark.parametrize("nu", [1, 2])
+def test_the_compiled_twin_tracks_bit_for_bit(models, nu: int) -> None:
+    """The compiled loop runs the tracking mode (its rows after the designed ``Nu``
+    ones), its hysteresis and the motor's ride-through as ``simulate`` does, to the bit,
+    on the built-in sine."""
     sine = make_maneuver("sine")
-    c = gpc_from_models(models, dead_zone=True, motor=TRACK, prediction=PredictionSettings())
+    c = gpc_from_models(models, dead_zone=True, motor=replace(TRACK, Nu=nu),
+                        prediction=PredictionSettings())
     a = simulate(sine, c, PlantParams(), seed=3)
     b = run_compiled(sine, pack_controller(c), Plant(PlantParams()), 3, c.name)
     for f in ("pressure", "motor_pwm", "valve_pwm"):
         assert np.array_equal(getattr(a, f), getattr(b, f)), f
-    plain = gpc_from_models(models, dead_zone=True, prediction=PredictionSettings())
+    plain = gpc_from_models(models, dead_zone=True, motor=replace(MOTOR_GPC, Nu=nu),
+                            prediction=PredictionSettings())
     assert not np.array_equal(a.motor_pwm, simulate(sine, plain, PlantParams(), seed=3).motor_pwm)
+    assert c.name == "gpc-dz+pred+track" and plain.name == "gpc-dz+pred"
 
 
 def test_a_rising_reference_keeps_the_motor_on_through_the_hold(models) -> None:
@@ -154,7 +161,23 @@ def test_a_rising_reference_keeps_the_motor_on_through_the_hold(models) -> None:
     assert with_track[5] == MOTOR and all(m == MOTOR for m in with_track[10:])
     without = modes(MOTOR_GPC, PredictionSettings())
     assert without[5] == MOTOR and HOLD in without[10:]
-    assert MOTOR not in modes(TRACK, None)[11:]         # no rate known: the motor stops
+    with pytest.raises(ValueError, match="give it a prediction"):
+        gpc_from_models(models, dead_zone=True, motor=TRACK)  # no rate: nothing to track
+
+
+def test_the_mode_starts_above_the_threshold_and_ends_below_half_of_it() -> None:
+    """In at |rate| > 1 MPa/s, out at < TRACK_LEAVE (0.5) of it: a rate hovering near
+    the threshold does not flick the law; a falling reference counts by its size."""
+    from ehb.control.gpc import TRACK_LEAVE
+
+    assert TRACK_LEAVE == 0.5
+    g = GPC(PAPER_EQ17, TRACK)
+    seen = []
+    for k, rate in enumerate((0.9, 1.2, 0.8, 0.6, 0.4, 0.8, 1.0, 1.1, -1.5, -0.4)):
+        g.reference_rate = rate
+        g.step(0.01 * k, 3.0, 1.0)
+        seen.append(g.tracking)
+    assert seen == [False, True, True, True, False, False, False, True, True, False]
 
 
 def test_the_command_line_tracks_with_predict_only(capsys) -> None:

@@ -21,6 +21,7 @@ from ehb.cli_common import UsageError, nonneg_float, np_arg, nu_arg, seed_arg
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN
 from ehb.design.search import (
     MOTOR_GRID,
+    TRACK_GRID,
     VALVE_GRID,
     W_EFFORT,
     W_OVERSHOOT,
@@ -116,7 +117,8 @@ def design_json(result: DesignResult, model_path: str, sha: str, out: str | None
         "cost_weights": {"t90_ratio": 1.0, "overshoot_pct": W_OVERSHOOT, "rms_mpa": W_RMS,
                          "motor_starts": W_STARTS, "valve_switches": W_SWITCHES,
                          "effort_s": W_EFFORT, "worst_share": W_WORST},
-        "grid": {"motor": MOTOR_GRID, "valve": VALVE_GRID},
+        "grid": {"motor": MOTOR_GRID, "valve": VALVE_GRID,
+                 "track_ramp_steps": list(TRACK_GRID)},    # tried with --track
     }
 
 

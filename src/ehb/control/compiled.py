@@ -2,7 +2,8 @@
 
 :func:`pack_controller` reads every number from a built
 :class:`~ehb.control.split.MotorValveController` (its settings, the GPC's
-precomputed rows ``_PG``, ``_PF2``, ``_pw``, ``_pu``, ``_hv``, the T tail, the
+precomputed rows ``_PG``, ``_PF2``, ``_pw``, ``_pu``, ``_hv`` and the tracking
+mode's (``_track``), the T tail, the
 maps' tables, the prediction's settings) into a :class:`CompiledController`;
 the slot enums ``Ch``, ``St``, ``Sp`` name where each number sits. Nothing is
 designed anew here. The twins that run on these arrays are in
@@ -77,6 +78,7 @@ class St(IntEnum):
     INTEGRAL = 2  # PID
     DERIV = 3     # PID: filtered derivative
     RATE = 4      # GPC: the reference's rate (GPC.reference_rate), set by the split
+    TRACKING = 5  # GPC: 1 while the tracking mode plans (GPC.tracking)
 
 
 N_ST = len(St)

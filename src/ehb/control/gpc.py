@@ -30,14 +30,17 @@ the reference through ``g`` (and a reference's rate through ``g'``), so the
 law works where the model is linear. Without it ``z = y``.
 
 Tracking mode (ours, docs/model.md §25; off by default): with
-``track_ramp_steps = n > 0``, while the reference's rate (``reference_rate``,
-from ``ehb.control.prediction``) exceeds ``track_rate_mpa_s`` in size, the
-channel plans two input levels, ``u(k)`` and ``u(k + n)``, with the input on a
-straight line between them and held after (``n = 1`` is the classic
-``Nu = 2``): ``DU = D_n v - c`` over the first ``n + 1`` moves, ``D_n`` the
-interpolation's increments. The same past and model, other gain rows: a
-holding reference (a step, a hold) keeps the designed settings, a moving one
-gets a plan that can rise with it.
+``track_ramp_steps = n > 0``, once the reference's rate (``reference_rate``,
+from ``ehb.control.prediction``) exceeds ``track_rate_mpa_s`` in size and
+until it falls below ``TRACK_LEAVE`` of it, the channel plans two input
+levels, ``u(k)`` and ``u(k + n)``, with the input on a straight line between
+them and held after (``n = 1`` is the classic ``Nu = 2``): ``DU = D_n v - c``
+over the first ``n + 1`` moves, ``D_n`` the interpolation's increments. The
+same past and model, other gain rows: a holding reference (a step, a hold)
+keeps the designed settings, a moving one gets a plan that can rise with it.
+``Gamma = gamma I`` weighs each of the ``n + 1`` increments, so the line's
+slope is weighed ``gamma (v1 - v0)^2 / n``: less than a second level of
+``Nu = 2`` at the same ``gamma``.
 
 Noise (the motor PWM must not chatter on sensor noise): the observer polynomial
 ``T = (1 - observer_pole z^-1)^observer_order`` filters the past in the
@@ -48,6 +51,7 @@ response to the reference is unchanged.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from operator import mul
@@ -61,11 +65,14 @@ from ehb.maps import OutputMap
 
 # the CARIMA predictor moved to ehb.control.carima; importable from here as before
 __all__ = ["GPC", "GPCSettings", "NP_MAX", "NP_MIN", "NU_MAX", "NU_MIN", "Predictor",
-           "diophantine", "predictor"]
+           "TRACK_LEAVE", "diophantine", "predictor"]
 
 #: the horizons' limits, checked by ``GPCSettings`` and by the CLI's ``--np``/``--nu``
 NP_MIN, NP_MAX = 1, 200
 NU_MIN, NU_MAX = 1, 5
+#: the tracking mode starts when ``|rate|`` exceeds ``track_rate_mpa_s`` and ends when it
+#: falls below this fraction of it: a rate near the threshold does not flick the law
+TRACK_LEAVE = 0.5
 
 
 @dataclass(frozen=True)
@@ -133,12 +140,15 @@ class GPCSettings:
         if int(self.observer_order) != self.observer_order or not 1 <= self.observer_order <= 4:
             raise ValueError(f"observer_order must be 1..4, got {self.observer_order!r}")
         n = self.track_ramp_steps
-        if int(n) != n or not 0 <= n < self.Np:
+        if isinstance(n, bool) or not isinstance(n, numbers.Integral) or not 0 <= n < self.Np:
             raise ValueError(f"track_ramp_steps must be a whole number in 0..Np-1 "
-                             f"(0: no tracking mode), got {n!r} with Np = {self.Np}")
+                             f"(0..{self.Np - 1} with Np = {self.Np}), got {n!r}: the tracking "
+                             f"mode's second level lies inside the horizon (0 turns the mode "
+                             f"off; ehb simulate --track N)")
         if n and (self.Nu > 2 or self.preview):
             raise ValueError("the tracking mode (track_ramp_steps > 0) needs Nu <= 2 and no "
-                             "preview: it plans from the reference's rate, in closed form")
+                             "preview: it plans from the reference's rate, in closed form "
+                             "(track_ramp_steps = 0 turns it off; ehb simulate --track 0)")
         if not (math.isfinite(self.track_rate_mpa_s) and self.track_rate_mpa_s > 0.0):
             raise ValueError(f"track_rate_mpa_s must be a finite number > 0 MPa/s, "
                              f"got {self.track_rate_mpa_s!r}")
@@ -279,6 +289,8 @@ class GPC:
         #: the reference's rate (MPa/s) the next step predicts it with over the horizon
         #: (``MotorValveController`` with a predictor sets it; 0: held constant)
         self.reference_rate = 0.0
+        #: whether the last step planned in the tracking mode
+        self.tracking = False
 
     # -- one step ------------------------------------------------------------------
     def _transform(self, pressure_mpa: float) -> float:
@@ -357,8 +369,13 @@ class GPC:
             yp, dup = self._yp, self._dup
             PG, PF2, pw, pu, h, pt = self._PG, self._PF2, self._pw, self._pu, self._hv, self._pt
             tr = self._track
-            if tr is not None and abs(self.reference_rate) > s.track_rate_mpa_s:
-                PG, PF2, pw, pu, h, pt = tr.PG, tr.PF2, tr.pw, tr.pu, tr.hv, tr.pt
+            if tr is not None:
+                # in above the threshold, out below TRACK_LEAVE of it (no flicker near it)
+                rate_abs = abs(self.reference_rate)
+                self.tracking = rate_abs > s.track_rate_mpa_s * (
+                    TRACK_LEAVE if self.tracking else 1.0)
+                if self.tracking:
+                    PG, PF2, pw, pu, h, pt = tr.PG, tr.PF2, tr.pw, tr.pu, tr.hv, tr.pt
             g0, f0 = PG[0], PF2[0]
             fv0 = (sum(map(mul, g0, yp)) + sum(map(mul, f0, dup))
                    - r * pw[0] - up * pu[0])

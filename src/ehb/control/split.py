@@ -61,8 +61,10 @@ class MotorValveController:
     With ``prediction`` and a motor GPC in its tracking mode
     (``GPCSettings.track_ramp_steps``), a running motor is not stopped by eq
     40's hold while the reference rises faster than the channel's
-    ``track_rate_mpa_s``: the channel may ask for ``u = 0`` (the idle PWM), and
-    a reference that rises on keeps the motor from restarting every few steps.
+    ``track_rate_mpa_s``: the motor latch already keeps it on below the (led)
+    reference, so this keeps the channel's own input on while the pressure is
+    above it by less than the valve band, and a reference that rises on does
+    not stop and restart the motor every few steps.
     """
 
     def __init__(self, motor: ChannelController, valve: ChannelController,

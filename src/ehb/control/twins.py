@@ -14,7 +14,8 @@ a closed loop (``ehb.sim.compiled``, ``ehb.design.surrogate``):
 * :func:`gpc_step` is ``GPC.step`` on its closed-form path (``Nu <= 2``, no
   preview; ``control/gpc.py``): the T-filter of the past (``y_f = y/T``,
   ``Du_f = Du/T``), the hold start, the box QP of eq 37 in level coordinates
-  (``qp.box2`` itself, compiled in), the predicted ramp reference's term;
+  (``qp.box2`` itself, compiled in), the predicted ramp reference's term, and
+  the tracking mode's rows (``GPC._track``, after the designed ones in ``m``);
 * :func:`reference_rate` is ``ReferenceRate.update`` (``control/prediction.py``):
   the median of the last differences of the reference, for ``--predict``.
 
@@ -35,6 +36,7 @@ import sys
 from typing import Any
 
 from ehb.control.compiled import GPC_KIND, MAX_WINDOW, R_DIFFS0, Ch, Sp, St
+from ehb.control.gpc import TRACK_LEAVE
 from ehb.control.qp import box2
 from ehb.control.supervisor import HOLD, MOTOR, VALVE
 from ehb.jit import jitable, pmax, pmin
@@ -184,8 +186,13 @@ def gpc_step(cf: Any, cs: Any, h: Any, m: Any, tt: Any, pressure_ref_mpa: float,
     up = cs[St.U_PREV]
     # the tracking mode's rows while the reference moves (GPC._track), else the designed
     r0, npw0, npu0, npt0, nlev = 0, _PW0, _PU0, _PT0, cf[Ch.NU]
-    if cf[Ch.TRACK] > 0.0 and abs(cs[St.RATE]) > cf[Ch.TRACK]:
-        r0, npw0, npu0, npt0, nlev = int(cf[Ch.NU]), _TPW0, _TPU0, _TPT0, 2.0
+    if cf[Ch.TRACK] > 0.0:
+        # in above the threshold, out below TRACK_LEAVE of it
+        on = abs(cs[St.RATE]) > cf[Ch.TRACK] * (TRACK_LEAVE if cs[St.TRACKING] != 0.0
+                                                 else 1.0)
+        cs[St.TRACKING] = 1.0 if on else 0.0
+        if on:
+            r0, npw0, npu0, npt0, nlev = int(cf[Ch.NU]), _TPW0, _TPU0, _TPT0, 2.0
     # fv = D'M (G y_f + F2 Du_f - W) - D'H[:, 0] u_prev   (eq 37, level coordinates)
     r = _transform(cf, pressure_ref_mpa)
     fv0 = (py_sum_dot(m, r0, 0, h, 0, na1) + py_sum_dot(m, r0, na1, h, na1, nb)

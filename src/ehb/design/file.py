@@ -34,7 +34,8 @@ CONTROLLER = "gpc-dz"
 _CHANNEL_KEYS = ("Np", "Nu", "gamma", "observer_pole", "observer_order", "hold_start",
                  "floor_mpa", "track_ramp_steps", "track_rate_mpa_s")
 #: keys a controller file may lack (files written before them): their defaults
-_OPTIONAL_KEYS = {"track_ramp_steps": 0, "track_rate_mpa_s": 1.0}
+_OPTIONAL_KEYS = {"track_ramp_steps": GPCSettings().track_ramp_steps,
+                  "track_rate_mpa_s": GPCSettings().track_rate_mpa_s}
 
 
 class DesignFileError(ModelFileError):

@@ -192,6 +192,7 @@ class Candidate:
         return {"motor_np": m.Np, "motor_nu": m.Nu, "motor_gamma": m.gamma,
                 "motor_observer_pole": m.observer_pole,
                 "motor_track_ramp_steps": m.track_ramp_steps,
+                "motor_track_rate_mpa_s": m.track_rate_mpa_s,
                 "valve_np": v.Np, "valve_gamma": v.gamma,
                 "prediction_horizon_s": None if p is None else p.horizon_s,
                 "prediction_lead_s": None if p is None else p.lead_s,
@@ -359,8 +360,9 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     track : bool
         With ``prediction``: last, try the best pair with the motor channel's
         tracking mode (:data:`TRACK_GRID`, ``GPCSettings.track_ramp_steps``),
-        ranked by the same cost (``ehb design --predict --track``). The other
-        candidates are those of the same search without it.
+        ranked by the same cost (``ehb design --predict --track``), its second
+        level at most ``Np - 1`` steps on. The other candidates are those of the
+        same search without it.
 
     Returns
     -------
@@ -376,6 +378,9 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     if track and prediction is None:
         raise ValueError("the tracking mode plans from the reference's rate: track=True "
                          "needs a prediction (ehb design --predict --track)")
+    if track and nu is not None and nu > 2:
+        raise ValueError(f"the tracking mode plans two levels in closed form: it needs "
+                         f"Nu <= 2, not --nu {nu}")
     uncertainty = tuple(uncertainty)
     ev = _Evaluator(models, uncertainty, maneuvers, noise_mpa, seed, worst_share, prediction)
     motors = motor_grid if motor_grid is not None else motor_candidates(fixed)
@@ -411,8 +416,10 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
             progress(done, total)
     best = min([*tried.values(), *others], key=lambda c: c.cost)
     for n in tracks:                     # then the motor channel's tracking mode
-        if best.motor.Nu <= 2 and n < best.motor.Np:
-            others.append(ev.score(replace(best.motor, track_ramp_steps=n), best.valve,
+        # its second level inside the horizon: at most Np - 1 steps on (Np >= 2 here)
+        n_in = min(n, best.motor.Np - 1)
+        if n_in >= 1:
+            others.append(ev.score(replace(best.motor, track_ramp_steps=n_in), best.valve,
                                    best.prediction))
         done += 1
         if progress is not None:

@@ -225,7 +225,8 @@ if HAVE_NUMBA and USE_NUMBA:
     _interp = numba.njit(cache=True)(_interp)
     # the controller's twins are compiled into the loop: its cache goes when they change
     _loop_fn = njit_cached(_loop, depends=("ehb.control.compiled", "ehb.control.twins", "ehb.maps",
-                                           "ehb.control.qp", "ehb.jit"), nogil=True)
+                                           "ehb.control.qp", "ehb.jit", "ehb.control.gpc"),
+                          nogil=True)
 else:  # pragma: no cover - without numba the same code runs as Python
     _loop_fn = _loop
 

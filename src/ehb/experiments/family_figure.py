@@ -80,7 +80,7 @@ def plot_family(runs: list[VariantRun]) -> Any:
         ax.set_title(title, fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
     ax.set_xticks(range(len(names)))
-    # "gpc-dz+pred+stop (designed)": the name over its kind, so eight labels fit side by side
+    # "gpc-dz+pred+stop (designed)": the name over its kind, so nine labels fit side by side
     ax.set_xticklabels([n.replace(" (", "\n(") for n in names], fontsize=8)
     fig.suptitle(f"{len(runs)} held-out variants of '{FAMILY}' ({SPLIT} split): each dot a "
                  "run, the bar the median", fontsize=10)

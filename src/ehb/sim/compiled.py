@@ -98,7 +98,7 @@ def _compile(fn: Any) -> Any:
     # handed to a twin cost an atomic count up and down, about 300 ns a control step;
     # the cache is dropped when a twin compiled into the loop changes
     return njit_cached(fn, depends=("ehb.control.compiled", "ehb.control.twins", "ehb.maps",
-                                    "ehb.control.qp", "ehb.jit",
+                                    "ehb.control.qp", "ehb.jit", "ehb.control.gpc",
                                     "ehb.plant.embed",
                                     "ehb.plant.kernel"), nogil=True, _nrt=False)
 

@@ -191,7 +191,8 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     ``VALVE_GPC``); ``preview`` gives both the future reference; ``prediction``
     predicts it from its own rate instead (``ehb.control.prediction``, no
     preview; the name gets ``+pred``; behind the dead zone the valve then latches as
-    the motor does). ``coast_stop`` (``True`` or its
+    the motor does); a motor setting with the tracking mode (``track_ramp_steps``)
+    needs it, and the name gets ``+track``. ``coast_stop`` (``True`` or its
     ``CoastSettings``) ends a step's rise early where the pressure on its way
     lands on the reference (``ehb.control.coast``; the models need their coast
     gain; the name gets ``+stop``, or ``+rise`` with ``full_rise``: the motor at full
@@ -202,6 +203,10 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
                          "prediction, not both")
     ms = motor if motor is not None else MOTOR_GPC
     vs = valve if valve is not None else VALVE_GPC
+    if prediction is None and (ms.track_ramp_steps or vs.track_ramp_steps):
+        raise ValueError("the GPC's tracking mode (track_ramp_steps > 0) plans from the "
+                         "reference's rate: give it a prediction (--predict, or the "
+                         "controller file's [prediction] table), or set track_ramp_steps = 0")
     if preview is not None:
         ms, vs = replace(ms, preview=True), replace(vs, preview=True)
     if self_tuning:
@@ -216,6 +221,8 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     name = ("st" if self_tuning else "") + "gpc" + ("-dz" if dead_zone else "")
     if prediction is not None:
         name += "+pred"
+    if ms.track_ramp_steps:
+        name += "+track"
     stop = None
     if coast_stop is not False:
         stop = coast_stop_of(models, coast_stop if coast_stop is not True else None)
