@@ -40,7 +40,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from ehb.control.gpc import GPC, GPCSettings
+from ehb.control.gpc import GPCSettings
 from ehb.control.prediction import PredictionSettings
 from ehb.control.selftuning import SelfTuningGPC
 from ehb.lti import ARXModel
@@ -55,63 +55,45 @@ DEFAULT_MANEUVERS = ("step-5", "step-8", "step-12", "ramp-10", "sine-1hz", "sine
 COLUMNS = ("rms_after_1s_mpa", "overshoot_pct", "motor_starts")
 
 
-class GainTuningGPC(GPC):
+class GainTuningGPC(SelfTuningGPC):
     """A GPC whose input gain ``k`` (``b -> k b``) a one-parameter FFRLS follows.
 
     ``A(q) z(k) = k B(q) u(k-1-d)``: the regressor is ``psi = B(q) u(k-1-d)``
     with the identified ``b``, the target ``A(q) z(k)`` with the identified
-    ``a``. An update needs a pressure above 0.3 MPa and ``|psi| > 1e-4``.
+    ``a``. An update needs a pressure above 0.3 MPa and ``|psi| > 1e-4``. The
+    signal history and the step are ``SelfTuningGPC``'s; only what is learnt
+    differs.
     """
 
     def __init__(self, model: ARXModel, settings: GPCSettings, output_map: OutputMap | None,
                  lambda_f: float, every: int = 5, band: tuple[float, float] = (0.5, 2.0)) -> None:
-        self.stored = model
+        super().__init__(model, settings, output_map=output_map)
         self.estimator = FFRLS(np.array([1.0]), lambda_f=lambda_f, P0=1.0, trace_max=10.0)
         self.every, self.band = every, band
-        self.accepted = 0
-        self._since = 0
-        super().__init__(model, settings, output="linear", output_map=output_map)
 
     @property
     def k(self) -> float:
         return float(self.estimator.theta[0])
 
-    def reset(self) -> None:
-        """Forget the signal history (not what has been learnt)."""
-        super().reset()
-        self._hy: list[float] = []
-        self._hu: list[float] = []
-
-    def _learn(self, pressure_mpa: float, z: float) -> None:
+    def _learn(self, pressure_mpa: float, y: float) -> None:
         m = self.stored
         na, nb, d = m.na, m.nb, m.delay_samples
-        if len(self._hy) < na or len(self._hu) < nb + d + 1 or pressure_mpa < 0.3:
+        hy, hu = self._hist_y, self._hist_u
+        if len(hy) < na or len(hu) < nb + d + 1 or pressure_mpa < 0.3:
             return
-        target = z + sum(float(m.a[i]) * self._hy[-1 - i] for i in range(na))
-        psi = sum(float(m.b[j]) * self._hu[-1 - d - j] for j in range(nb))
+        target = y + sum(float(m.a[i]) * hy[-1 - i] for i in range(na))
+        psi = sum(float(m.b[j]) * hu[-1 - d - j] for j in range(nb))
         if abs(psi) < 1e-4:
             return
         self.estimator.update(np.array([psi]), target)
         lo, hi = self.band
         self.estimator.theta[0] = min(max(self.estimator.theta[0], lo), hi)
         self.accepted += 1
-        self._since += 1
-        if self._since >= self.every:
-            self._since = 0
+        self._since_recompute += 1
+        if self._since_recompute >= self.every:
+            self._since_recompute = 0
             theta = np.concatenate([np.asarray(m.a, float), self.k * np.asarray(m.b, float)])
             self.set_model(ARXModel.from_theta(theta, na, d, m.ts_s))
-
-    def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float) -> float:
-        z = self._transform(pressure_mpa)
-        self._learn(pressure_mpa, z)
-        u = super().step(t_s, pressure_ref_mpa, pressure_mpa)
-        self._hy.append(z)
-        self._hu.append(u)
-        keep = self.stored.nb + self.stored.delay_samples + 2
-        if len(self._hu) > keep:
-            del self._hu[0]
-            del self._hy[0]
-        return u
 
 
 def _with_motor(controller, motor):  # noqa: ANN001, ANN202 - a MotorValveController
