@@ -80,8 +80,10 @@ def plot_family(runs: list[VariantRun]) -> Any:
         ax.set_title(title, fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
     ax.set_xticks(range(len(names)))
-    # "gpc-dz+pred+stop (designed)": the name over its kind, so nine labels fit side by side
-    ax.set_xticklabels([n.replace(" (", "\n(") for n in names], fontsize=8)
+    # "gpc-dz+pred+stop (designed)": the controller, its options and its kind on three
+    # lines, so that nine labels fit side by side
+    ax.set_xticklabels([n.replace("gpc-dz+", "gpc-dz\n+").replace(" (", "\n(")
+                        for n in names], fontsize=8)
     fig.suptitle(f"{len(runs)} held-out variants of '{FAMILY}' ({SPLIT} split): each dot a "
                  "run, the bar the median", fontsize=10)
     fig.tight_layout()
