@@ -25,6 +25,19 @@ CHECKS: dict[str, list[tuple[str, dict[str, tuple[float, float]]]]] = {
          {"os": (0.0, 50.0), "rms": (0.0, 2.0)}),
         (r"pid-dz: 8 MPa step overshoot % median (?P<os>[\d.]+)", {"os": (0.0, 100.0)}),
     ],
+    # bounds: the design keeps the tracking mode on this unit, which leaves the step as
+    # it was and follows the sine better (docs/model.md §25; README's family table: p95
+    # RMS on `sine` 0.52 -> 0.29 MPa over 50 such units)
+    "follow_a_pedal.py": [
+        (r"ehb design --predict --track: .*tracking mode (?P<n>\d+) steps",
+         {"n": (10.0, 10.0)}),
+        (r"step +--predict +RMS error after 1 s (?P<a>[\d.]+) MPa, overshoot (?P<oa>[\d.]+) %"
+         r"(?s:.*)step +--predict --track +RMS error after 1 s (?P<b>[\d.]+) MPa, overshoot "
+         r"(?P<ob>[\d.]+) %", {"a": (0.0, 0.3), "b": (0.0, 0.3), "oa": (0.0, 5.0),
+                               "ob": (0.0, 5.0)}),
+        (r"sine +--predict +RMS error after 1 s (?P<a>[\d.]+) MPa(?s:.*)sine +--predict --track "
+         r"+RMS error after 1 s (?P<b>[\d.]+) MPa", {"a": (0.25, 1.0), "b": (0.0, 0.25)}),
+    ],
     "user_plant.py": [
         (r"pressurising model: .*fit (?P<fit_p>[\d.]+) %.*fit (?P<fit_r>[\d.]+) %",
          {"fit_p": (80.0, 100.0), "fit_r": (80.0, 100.0)}),
