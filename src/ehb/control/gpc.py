@@ -53,7 +53,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from operator import mul
 
 import numpy as np
@@ -237,7 +237,12 @@ class GPC:
         sg = model.static_gain() if abs(float(np.sum(model.A()))) > 1e-12 else 0.0
         self._gain = sg if math.isfinite(sg) else 0.0
         N1 = model.delay_samples + 1
-        self.pred = predictor(model, s.Np, s.Nu, N1, s.T())
+        n = s.track_ramp_steps
+        # one predictor for both plans: the first Nu columns of F1 are the designed law's,
+        # the first n + 1 the tracking mode's (F2 and G do not depend on the moves)
+        full = predictor(model, s.Np, max(s.Nu, n + 1), N1, s.T())
+        self.pred = (full if full.F1.shape[1] == s.Nu
+                     else replace(full, F1=np.ascontiguousarray(full.F1[:, :s.Nu])))
         self._t_tail = self.pred.T[1:].tolist()
         F1, F2, G = self.pred.F1, self.pred.F2, self.pred.G
         self.H = 2.0 * (F1.T @ F1 + s.gamma * np.eye(s.Nu))  # eq 37
@@ -248,10 +253,9 @@ class GPC:
         self._PG, self._PF2, self._PW, self._pw, self._pu, self._hv = _gain_rows(
             F1, F2, G, D, self.H)
         self._track: _TrackGains | None = None
-        n = s.track_ramp_steps
         if n:
             # two levels u(k), u(k+n) on a straight line: DU over the first n + 1 moves
-            F1t = predictor(model, s.Np, n + 1, N1, s.T()).F1
+            F1t = np.ascontiguousarray(full.F1[:, :n + 1])
             Dt = np.zeros((n + 1, 2))
             Dt[0, 0] = 1.0
             Dt[1:, 0], Dt[1:, 1] = -1.0 / n, 1.0 / n
