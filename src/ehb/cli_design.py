@@ -145,9 +145,6 @@ def cmd_design(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     sha = sha256_of(args.models)
-    if args.track and not args.predict:
-        raise UsageError("--track needs --predict: the tracking mode plans from the "
-                         "reference's rate, which only the prediction measures")
 
     def progress(done: int, total: int) -> None:
         if not args.quiet and not args.json and sys.stderr.isatty():

@@ -161,9 +161,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     models = load_models_arg(args.models)
     design = load_design_arg(args.design, args.models)
     motor_gpc, valve_gpc = gpc_settings_args(args, design)
-    if args.track and not (args.predict or (design is not None and design.prediction)):
-        raise UsageError("--track needs --predict: the tracking mode plans from the "
-                         "reference's rate, which only the prediction measures")
     controller = args.controller or (DEFAULT_MODEL_CONTROLLER if models is not None else "pid")
     try:
         maneuver = simulate_maneuver(args.maneuver, args.reference, args.duration, args.target)

@@ -376,8 +376,9 @@ def design(models: PlantModels, *, np_: int | None = None, nu: int | None = None
     if not 0.0 <= worst_share <= 1.0:
         raise ValueError(f"worst_share must lie in [0, 1], got {worst_share!r}")
     if track and prediction is None:
-        raise ValueError("the tracking mode plans from the reference's rate: track=True "
-                         "needs a prediction (ehb design --predict --track)")
+        raise ValueError("the tracking mode plans from the reference's rate, which only the "
+                         "prediction measures: --track needs --predict (track=True needs a "
+                         "prediction)")
     if track and nu is not None and nu > 2:
         raise ValueError(f"the tracking mode plans two levels in closed form: it needs "
                          f"Nu <= 2, not --nu {nu}")

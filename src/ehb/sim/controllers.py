@@ -205,8 +205,9 @@ def gpc_from_models(models: PlantModels, dead_zone: bool = False, self_tuning: b
     vs = valve if valve is not None else VALVE_GPC
     if prediction is None and (ms.track_ramp_steps or vs.track_ramp_steps):
         raise ValueError("the GPC's tracking mode (track_ramp_steps > 0) plans from the "
-                         "reference's rate: give it a prediction (--predict, or the "
-                         "controller file's [prediction] table), or set track_ramp_steps = 0")
+                         "reference's rate, which only the prediction measures: --track "
+                         "needs --predict; give it a prediction (or the controller file's "
+                         "[prediction] table), or set track_ramp_steps = 0")
     if preview is not None:
         ms, vs = replace(ms, preview=True), replace(vs, preview=True)
     if self_tuning:
