@@ -96,14 +96,14 @@ class GainTuningGPC(SelfTuningGPC):
             self.set_model(ARXModel.from_theta(theta, na, d, m.ts_s))
 
 
-def _with_motor(controller, motor):  # noqa: ANN001, ANN202 - a MotorValveController
-    """``controller`` with ``motor`` as its motor channel (same rate horizon)."""
-    motor.set_rate_horizon(controller.motor.rate_horizon_s)
-    controller.motor = motor
-    controller._rate_channels = tuple(ch for ch in (controller.motor, controller.valve)
-                                      if hasattr(ch, "reference_rate"))
-    controller.reset()
-    return controller
+def _with_motor(c, motor):  # noqa: ANN001, ANN202 - a MotorValveController
+    """The pair ``c`` with ``motor`` as its motor channel, built anew by the constructor
+    (which sets the channels' rate horizon and what depends on the motor)."""
+    from ehb.control.split import MotorValveController
+
+    return MotorValveController(motor, c.valve, c.supervisor, c.motor_map, c.valve_map,
+                                c.name, c.motor_idle_at_dead_zone, c.prediction, c.coast_stop,
+                                c.sensor_zero_mpa)
 
 
 def run_one(args: tuple[int, str, float, tuple[str, ...]]) -> dict:
@@ -113,7 +113,7 @@ def run_one(args: tuple[int, str, float, tuple[str, ...]]) -> dict:
     from ehb.experiments.family_maneuvers import full_pwm_time_s, maneuver_set, run_metrics
     from ehb.ident.bench import BenchSettings, run_bench
     from ehb.ident.identify import identify_depressurize, identify_pressurize
-    from ehb.sim.controllers import PlantModels
+    from ehb.sim.controllers import PlantModels, gpc_from_models
     from ehb.sim.loop import simulate
 
     index, split, gain_lambda, keys = args
@@ -125,8 +125,9 @@ def run_one(args: tuple[int, str, float, tuple[str, ...]]) -> dict:
     for kind in KINDS:
         c = dr.controller()
         m = c.motor
-        if kind == "ffrls":
-            c = _with_motor(c, SelfTuningGPC(m.model, m.settings, output_map=m.output_map))
+        if kind == "ffrls":                # stgpc-dz on the designed settings
+            c = gpc_from_models(models, dead_zone=True, self_tuning=True, motor=dr.motor,
+                                valve=dr.valve, prediction=dr.chosen_prediction)
         elif kind == "gain":
             c = _with_motor(c, GainTuningGPC(m.model, m.settings, m.output_map, gain_lambda))
         built[kind] = c
