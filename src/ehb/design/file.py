@@ -33,9 +33,8 @@ CONTROLLER = "gpc-dz"
 
 _CHANNEL_KEYS = ("Np", "Nu", "gamma", "observer_pole", "observer_order", "hold_start",
                  "floor_mpa", "track_ramp_steps", "track_rate_mpa_s")
-#: keys a controller file may lack (files written before them): their defaults
-_OPTIONAL_KEYS = {"track_ramp_steps": GPCSettings().track_ramp_steps,
-                  "track_rate_mpa_s": GPCSettings().track_rate_mpa_s}
+#: what a controller file written before the tracking mode's keys reads as (mode off)
+_NO_TRACK = GPCSettings()
 
 
 class DesignFileError(ModelFileError):
@@ -132,9 +131,9 @@ def _channel(r: Reader) -> GPCSettings:
         raise r.fail("hold_start", f"must be true or false, got {hold!r}")
     try:
         track_n = (r.integer("track_ramp_steps") if "track_ramp_steps" in r.table
-                   else int(_OPTIONAL_KEYS["track_ramp_steps"]))
+                   else _NO_TRACK.track_ramp_steps)
         track_rate = (r.number("track_rate_mpa_s") if "track_rate_mpa_s" in r.table
-                      else float(_OPTIONAL_KEYS["track_rate_mpa_s"]))
+                      else _NO_TRACK.track_rate_mpa_s)
         return GPCSettings(Np=r.integer("Np", 1), Nu=r.integer("Nu", 1), gamma=r.number("gamma"),
                            observer_pole=r.number("observer_pole"),
                            observer_order=r.integer("observer_order", 1), hold_start=hold,
