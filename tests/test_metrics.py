@@ -9,7 +9,7 @@ import pytest
 from ehb.params import PlantParams
 from ehb.sim import compute_metrics, make_maneuver, simulate
 from ehb.sim.controllers import make_controller
-from ehb.sim.metrics import _starts, overshoot, step_times
+from ehb.sim.metrics import count_starts, overshoot, step_times
 
 
 def _check_against_step_info(t: np.ndarray, y: np.ndarray, target: float) -> None:
@@ -45,8 +45,8 @@ def test_pid_step_against_step_info(params: PlantParams) -> None:
 
 def test_counts_by_hand() -> None:
     u = np.array([0, 0, 0.4, 0.5, 0, 0.3, 0, 0, 1.0, 1.0])
-    assert _starts(u) == 3
-    assert _starts(np.array([0.5, 0.0, 0.2])) == 2
+    assert count_starts(u) == 3
+    assert count_starts(np.array([0.5, 0.0, 0.2])) == 2
 
 
 def test_energy_and_errors_from_the_run(params: PlantParams) -> None:

@@ -19,18 +19,8 @@ from pathlib import Path
 
 from ehb.cli_common import UsageError, nonneg_float, np_arg, nu_arg, seed_arg
 from ehb.control.gpc import NP_MAX, NP_MIN, NU_MAX, NU_MIN
-from ehb.design.search import (
-    MOTOR_GRID,
-    TRACK_GRID,
-    VALVE_GRID,
-    W_EFFORT,
-    W_OVERSHOOT,
-    W_RMS,
-    W_STARTS,
-    W_SWITCHES,
-    W_WORST,
-    DesignResult,
-)
+from ehb.design.cost import W_EFFORT, W_OVERSHOOT, W_RMS, W_STARTS, W_SWITCHES
+from ehb.design.search import MOTOR_GRID, TRACK_GRID, VALVE_GRID, W_WORST, DesignResult
 from ehb.design.surrogate import NOISE_MPA
 from ehb.io import jsonable
 

@@ -55,7 +55,8 @@ class Metrics:
         return dataclasses.asdict(self)
 
 
-def _starts(u: np.ndarray) -> int:
+def count_starts(u: np.ndarray) -> int:
+    """Off -> on transitions of a command (a run that starts on counts one)."""
     on = u > 0.0
     return int(np.count_nonzero(on[1:] & ~on[:-1]) + (1 if on.size and on[0] else 0))
 
@@ -182,8 +183,8 @@ def compute_metrics(result: SimResult, maneuver: Maneuver, *, measured: bool = F
         rms_error_mpa=float(np.sqrt(np.mean(err ** 2))),
         max_abs_error_mpa=float(np.max(np.abs(err))),
         iae_mpa_s=float(np.sum(np.abs(err[1:])) * dt),
-        motor_starts=_starts(result.motor_pwm[:-1]),
-        valve_switches=_starts(result.valve_pwm[:-1]),
+        motor_starts=count_starts(result.motor_pwm[:-1]),
+        valve_switches=count_starts(result.valve_pwm[:-1]),
         motor_on_time_s=float(np.count_nonzero(result.motor_pwm[:-1] > 0) * dt),
         valve_on_time_s=float(np.count_nonzero(result.valve_pwm[:-1] > 0) * dt),
         energy_j=e_m + e_v, energy_motor_j=e_m, energy_valve_j=e_v,
