@@ -408,3 +408,24 @@ def test_params_file_binary_or_a_folder(tmp_path, content: bytes | None, capsys)
         p.write_bytes(content)
         words = ["not UTF-8"]
     refused(["simulate", "--params", str(p), "--duration", "0.3"], capsys, str(p), *words)
+
+
+def test_damaged_unfinalised_mf4_leaves_no_copy_behind(tmp_path, record: Dataset, capsys,
+                                                      monkeypatch) -> None:
+    # asammdf copies a file whose identification block flags it unfinalised (ASAM MDF 4.1,
+    # id_unfin_flags at byte 60) into the temporary folder before parsing it; when the
+    # parse then fails, its copy used to stay there, one file per refused record
+    import struct
+    import tempfile
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    data = bytearray(write_mf4_dataset(tmp_path / "ok.mf4", record).read_bytes())
+    data[60:62] = struct.pack("<H", 1)
+    path = tmp_path / "cut.mf4"
+    path.write_bytes(bytes(data[:200]))
+    refused(["identify", str(path), "--stage", "pressurize"], capsys, "cut.mf4",
+            "not a readable MDF file")
+    left = sorted(p.name for p in scratch.iterdir())
+    assert not left, f"left in the temporary folder: {left}"

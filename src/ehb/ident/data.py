@@ -17,8 +17,12 @@ channel, and the fix.
 
 from __future__ import annotations
 
+import gc
+import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -162,10 +166,36 @@ def read_mf4(path: Path, mapping: dict[str, str]) -> Dataset:
     from asammdf import MDF
 
     src = str(path)
-    try:
-        mdf = MDF(str(path))
-    except Exception as exc:
-        raise DataError(f"{src}: not a readable MDF file ({exc})") from None
+    # asammdf copies an unfinalised file into its temporary folder and leaves the copy
+    # behind when the file then fails to parse; a folder of our own is removed either way
+    with tempfile.TemporaryDirectory(prefix="ehb-mdf-") as scratch:
+        problem: str | None = None
+        hook = sys.unraisablehook
+        # the half-built reader of a file that failed to parse closes itself when freed
+        # and raises there on attributes it never set: nothing to show the user
+        sys.unraisablehook = _quiet_mdf_cleanup(hook)
+        try:
+            try:
+                mdf = MDF(str(path), temporary_folder=scratch)
+            except Exception as exc:
+                problem = str(exc) or type(exc).__name__
+            if problem is not None:
+                gc.collect()
+        finally:
+            sys.unraisablehook = hook
+        if problem is not None:
+            raise DataError(f"{src}: not a readable MDF file ({problem})")
+        return _read_mdf_channels(mdf, mapping, src)
+
+
+def _quiet_mdf_cleanup(hook: Any) -> Any:
+    def quiet(unraisable: Any) -> None:
+        if not getattr(unraisable.object, "__qualname__", "").startswith("MDF4."):
+            hook(unraisable)
+    return quiet
+
+
+def _read_mdf_channels(mdf: Any, mapping: dict[str, str], src: str) -> Dataset:
     try:
         names = set(mdf.channels_db)
         cols: dict[str, np.ndarray] = {}
