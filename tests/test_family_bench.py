@@ -151,6 +151,48 @@ def test_run_metrics_on_a_step() -> None:
     assert math.isnan(run_metrics(r, dataclasses.replace(fm, t90_target_mpa=None))["t90_ratio"])
 
 
+def test_overshoot_as_read_takes_the_sensor_zero_error_out() -> None:
+    # exact case: a 2 MPa step held perfectly on the reading of a sensor 0.094 MPa low
+    # (a zero below 0, unseen at rest): the true pressure sits 0.094 MPa, 4.7 % of the
+    # step, above the reference; what the controller reads sits on it
+    t = np.arange(1501) * 1e-3
+    ref = np.where(t >= 0.1, 2.0, 0.0)
+    y = np.where(t >= 0.1, 2.094, 0.0)
+    fm = FamilyManeuver("step-2", "steps", step(2.0, duration_s=1.5))
+    m = run_metrics(_result(t, ref, y), fm, zero_error_mpa=-0.094)
+    assert m["overshoot_pct"] == pytest.approx(4.7, abs=1e-9)
+    assert m["overshoot_seen_pct"] == pytest.approx(0.0, abs=1e-9)
+    same = run_metrics(_result(t, ref, y), fm)          # no zero error: the same number
+    assert same["overshoot_seen_pct"] == pytest.approx(same["overshoot_pct"], abs=1e-12)
+    with pytest.raises(ValueError, match="zero_error_mpa"):
+        run_metrics(_result(t, ref, y), fm, zero_error_mpa=math.nan)
+
+
+def test_each_run_is_judged_on_what_its_controller_reads(monkeypatch) -> None:
+    # design variant 7 of 'wide' reads 0.086 MPa at rest: the designed controller
+    # measures that zero on its bench record and subtracts it, the PID and the relay
+    # subtract nothing, so each run's zero error is the offset less its own correction
+    import ehb.experiments.family as fam
+
+    seen: dict[str, float] = {}
+    real = fam.run_metrics
+
+    def spy(result, fm, t90_full_s=None, zero_error_mpa=0.0):
+        seen[result.controller] = zero_error_mpa
+        return real(result, fm, t90_full_s, zero_error_mpa)
+
+    monkeypatch.setattr(fam, "run_metrics", spy)
+    offset = variant("wide", 7, split="design").params.sensor.pressure_offset_mpa
+    assert offset > 0.05
+    fm = FamilyManeuver("step-2", "steps", step(2.0, duration_s=1.0))
+    run = run_variant(7, maneuvers=(fm,), controllers=(DESIGNED, "pid-dz", "relay"),
+                      split="design")
+    assert not run.errors
+    assert seen["pid-dz"] == seen["relay"] == offset
+    designed = next(v for k, v in seen.items() if k not in ("pid-dz", "relay"))
+    assert abs(designed) < 0.02 < offset - abs(designed)
+
+
 def test_bad_counts_are_refused() -> None:
     with pytest.raises(ValueError, match="whole number >= 1"):
         run_family(0)
@@ -215,6 +257,7 @@ def test_targets_by_hand() -> None:
     yes, no = True, False
     #                  designed, pid-dz, relay
     expected = {"overshoot": (yes, yes, no),                 # <= 1 % (max <= 2 %)
+                "  the same, as read": (yes, yes, no),       # the same limits
                 "t90 / full-PWM": (yes, yes, no),            # <= 1.15
                 "RMS error after 1 s, 1 Hz": (yes, no, no),  # <= 0.20 MPa
                 "RMS error after 1 s, `sine`": (yes, no, no),

@@ -29,6 +29,14 @@ Per-run metrics (on the true wheel pressure; ``nan`` where one does not apply):
 
 * ``overshoot_pct``: ``ehb.sim.metrics.overshoot`` in % of the change into the
   hold (steps; also staircase, ramps and pedal maneuvers, which hold);
+* ``overshoot_seen_pct``: the same on the pressure as the controller reads it,
+  ``y + e0``, without the sensor's noise; ``e0`` is the sensor's zero error
+  that the controller's zero correction leaves (``run_metrics``'s
+  ``zero_error_mpa``). A zero below 0 reads as 0 at rest and is not seen
+  (docs/model.md §29): such a sensor holds ``y`` above the reference by
+  ``-e0`` when the reading is on it, which ``overshoot_pct`` counts and no
+  controller on that sensor can see. The difference of the two is the
+  sensor's share;
 * ``t90_ratio``: t90 / the variant's full-PWM t90 (``time_optimal_t90``), steps
   to 5, 8 and 12 MPa (``inf`` if the run never reaches 90 % of the step);
 * ``rms_after_1s_mpa``: ``sqrt(mean((y - yr)^2))`` over the samples with t >= 1 s;
@@ -52,7 +60,7 @@ from ehb.pedal.profiles import PEDAL_MANEUVERS
 from ehb.results import SimResult
 from ehb.sim.limits import UnreachableTarget, time_optimal_t90
 from ehb.sim.maneuvers import Maneuver, pedal_maneuver, sine, staircase, step
-from ehb.sim.metrics import compute_metrics
+from ehb.sim.metrics import compute_metrics, overshoot
 
 STEP_TARGETS_MPA = (2.0, 5.0, 8.0, 12.0)
 #: the steps whose rise is judged against the variant's full-PWM rise (issue 13)
@@ -70,7 +78,7 @@ RMS_FROM_S = 1.0
 
 #: the metrics of every run, in table order
 METRICS = ("overshoot_pct", "t90_ratio", "rms_after_1s_mpa", "motor_starts",
-           "valve_switches", "energy_j")
+           "valve_switches", "energy_j", "overshoot_seen_pct")
 #: maneuver groups, in table order
 GROUPS = ("steps", "staircase", "ramps", "sines", "sine", "pedal")
 
@@ -193,14 +201,20 @@ def _or_nan(x: float | None) -> float:
 
 
 def run_metrics(result: SimResult, fm: FamilyManeuver,
-                t90_full_s: float | None = None) -> dict[str, float]:
+                t90_full_s: float | None = None,
+                zero_error_mpa: float = 0.0) -> dict[str, float]:
     """The benchmark's metrics of one run (module notes); keys ``METRICS``.
 
     ``t90_full_s`` is the variant's full-PWM t90 for ``fm.t90_target_mpa``
     (``time_optimal_t90``); without it, or on a maneuver without a t90 target,
-    ``t90_ratio`` is ``nan``.
+    ``t90_ratio`` is ``nan``. ``zero_error_mpa`` is what the controller reads
+    over the true pressure, noise aside: the sensor's offset less the zero the
+    controller subtracts (``overshoot_seen_pct``).
     """
+    if not math.isfinite(zero_error_mpa):
+        raise ValueError(f"zero_error_mpa must be a finite number, got {zero_error_mpa!r}")
     m = compute_metrics(result, fm.maneuver)
+    seen = overshoot(result.t, result.pressure_ref, result.pressure + zero_error_mpa)[1]
     ratio = math.nan
     if fm.t90_target_mpa is not None and t90_full_s is not None and math.isfinite(t90_full_s):
         # a run that never reaches 90 % of the step is infinitely slow, not left out
@@ -212,4 +226,5 @@ def run_metrics(result: SimResult, fm: FamilyManeuver,
         "motor_starts": float(m.motor_starts),
         "valve_switches": float(m.valve_switches),
         "energy_j": m.energy_j,
+        "overshoot_seen_pct": _or_nan(seen),
     }

@@ -8,7 +8,9 @@ every metric is better smaller).
 :func:`targets` judges issue 13's targets on the p95 over variants:
 
 * overshoot on steps to 2, 5, 8, 12 MPa: the largest p95 of the four steps
-  <= 1 % of the step, their largest max <= 2 %;
+  <= 1 % of the step, their largest max <= 2 %; and the same on the pressure
+  as the controller reads it (``overshoot_seen_pct``), which takes the
+  sensor's zero error, unseen where it is below 0, out of the judgement;
 * t90 / full-PWM t90 on steps to 5, 8, 12 MPa: largest p95 <= 1.15;
 * RMS error after 1 s on the 1 Hz sine <= 0.20 MPa, on ``sine`` <= 0.15 MPa,
   on the 10 and 20 MPa/s ramps (variants that can follow) <= 0.15 MPa;
@@ -42,11 +44,15 @@ METRIC_HEADS = {
     "motor_starts": "motor starts",
     "valve_switches": "valve switch",
     "energy_j": "energy J",
+    "overshoot_seen_pct": "os seen %",
 }
 STEP_KEYS = tuple(f"step-{t:g}" for t in STEP_TARGETS_MPA)
 T90_KEYS = tuple(f"step-{t:g}" for t in T90_TARGETS_MPA)
 SINE_1HZ = "sine-1hz"
 RAMP_KEYS = ("ramp-10", "ramp-20")
+#: the overshoot row again, on the pressure as the controller reads it (not a target of
+#: the issue's: the same numbers with the sensor's unseen zero error taken out)
+SEEN_ROW = "  the same, as read (sensor zero error out)"
 
 
 def fmt(x: float) -> str:
@@ -156,6 +162,13 @@ def targets(table: Table) -> list[TargetRow]:
         met[c] = _le(p95, 1.0) and _le(mx, 2.0)
     out.append(TargetRow("overshoot, steps to 2, 5, 8, 12 MPa (% of step)",
                          "<= 1 (max <= 2)", value, shown, met))
+    value, shown, met = {}, {}, {}
+    for c in names:
+        p95 = _p95(table, c, STEP_KEYS, "overshoot_seen_pct")
+        mx = _max(table, c, STEP_KEYS, "overshoot_seen_pct")
+        value[c], shown[c] = p95, f"{fmt(p95)} (max {fmt(mx)})"
+        met[c] = _le(p95, 1.0) and _le(mx, 2.0)
+    out.append(TargetRow(SEEN_ROW, "<= 1 (max <= 2)", value, shown, met))
 
     def simple(metric: str, keys: Sequence[str], label: str, limit: float) -> None:
         v = {c: _p95(table, c, keys, metric) for c in names}
