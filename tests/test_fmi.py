@@ -178,3 +178,46 @@ def test_controller_fmu_on_a_model_file_and_its_design(fmus, tmp_path, capsys) -
     assert main(["fmu", "export", "controller", "--out", str(tmp_path / "x.fmu"),
                  "--design", str(c_toml)]) == 2
     assert "needs --models" in capsys.readouterr().err
+
+
+def test_controller_fmu_keeps_a_designs_prediction_and_tracking_mode(fmus, tmp_path) -> None:
+    """A controller file of ``ehb design --predict --track`` (reference prediction, the
+    motor channel's tracking mode on) exported with its model file: on the built-in
+    ``sine`` the co-simulation gives the commands that ``ehb simulate --models --design``
+    gives with that file, and they differ from the same file with the mode off (an FMU
+    that dropped the mode, or the prediction, would give those)."""
+    from dataclasses import replace
+
+    from ehb.control.prediction import PredictionSettings
+    from ehb.design import design, design_of, load_design, write_design
+    from ehb.ident.modelfile import sha256_of
+    from ehb.sim.controllers import MOTOR_GPC, VALVE_GPC
+    from ehb.sim.model_file import controller_from_models, load_plant_models
+
+    m_toml, c_toml, fmu = tmp_path / "m.toml", tmp_path / "c.toml", tmp_path / "c.fmu"
+    assert main(["identify", "--bench", "--out", str(m_toml)]) == 0
+    models = load_plant_models(m_toml)
+    res = design(models, motor_grid=[MOTOR_GPC], valve_grid=[VALVE_GPC],
+                 prediction=PredictionSettings())
+    d = design_of(res, m_toml.name, sha256_of(m_toml))
+    d = replace(d, motor=replace(d.motor, track_ramp_steps=10))
+    write_design(c_toml, d)
+    d = load_design(c_toml)
+    assert d.prediction is not None and d.motor.track_ramp_steps == 10
+    assert main(["fmu", "export", "controller", "--out", str(fmu), "--models", str(m_toml),
+                 "--design", str(c_toml)]) == 0
+    params = PlantParams()
+    m = make_maneuver("sine", duration_s=1.5)
+    co = cosimulate(fmus["plant"], fmu, m, params)
+
+    def run(motor):
+        ctrl = controller_from_models("gpc-dz", models, motor_gpc=motor, valve_gpc=d.valve,
+                                      prediction=d.prediction)
+        return ctrl.name, simulate(m, ctrl, params)
+
+    name, ref = run(d.motor)
+    assert "+track" in name
+    np.testing.assert_allclose(co.motor_pwm, ref.motor_pwm, atol=1e-12)
+    np.testing.assert_allclose(co.valve_pwm, ref.valve_pwm, atol=1e-12)
+    _, off = run(replace(d.motor, track_ramp_steps=0))
+    assert not np.allclose(off.motor_pwm, ref.motor_pwm)
