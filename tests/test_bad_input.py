@@ -429,3 +429,17 @@ def test_damaged_unfinalised_mf4_leaves_no_copy_behind(tmp_path, record: Dataset
             "not a readable MDF file")
     left = sorted(p.name for p in scratch.iterdir())
     assert not left, f"left in the temporary folder: {left}"
+
+
+def test_simulate_refuses_bad_input_before_making_its_out_folder(tmp_path, capsys) -> None:
+    # a missing model file, a controller file without its model file and a reference
+    # file that is not there are refused before --out's folder is made: no empty folder
+    # is left behind to look like a run's output
+    cases = [(["--models", str(tmp_path / "none.toml")], "does not exist"),
+             (["--design", str(tmp_path / "c.toml")], "needs --models"),
+             (["--reference", str(tmp_path / "none.csv"), "--maneuver", "step"],
+              "not both")]
+    for i, (argv, words) in enumerate(cases):
+        out = tmp_path / f"run{i}"
+        refused(["simulate", *argv, "--out", str(out)], capsys, words)
+        assert not out.exists(), argv

@@ -156,14 +156,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             print(f"  {name}")
         return 0
     params = load_params(args.params)
-    if args.out is not None:
-        out_dir(args.out)                    # a bad --out fails before the run, not after
     models = load_models_arg(args.models)
     design = load_design_arg(args.design, args.models)
     motor_gpc, valve_gpc = gpc_settings_args(args, design)
     controller = args.controller or (DEFAULT_MODEL_CONTROLLER if models is not None else "pid")
     try:
         maneuver = simulate_maneuver(args.maneuver, args.reference, args.duration, args.target)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.out is not None:
+        # a bad --out fails before the run, not after; bad input above leaves no folder
+        out_dir(args.out)
+    try:
         from ehb.cli_fmu import plant_fmu_arg
 
         with plant_fmu_arg(args) as plant_fmu:
