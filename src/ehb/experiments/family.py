@@ -10,27 +10,11 @@ the same chain on the variants to tune on, ``bench/family.py --split design``)
    -> ``PlantModels.from_stages``);
 3. the design on those models (``ehb.design.design(models).controller()``);
 4. the runs: every maneuver of :func:`~ehb.experiments.family_maneuvers.maneuver_set`
-   with nine controllers on the variant's physical plant, sensor noise seed
-   ``RUN_SEED_OFFSET + i`` (never the bench record's noise):
-
-   * ``gpc-dz (designed)``: step 3's controller;
-   * ``gpc-dz+pred (designed)``: the same settings, predicting the reference
-     from its own rate (``ehb.control.prediction``, ``--predict``; no preview);
-   * ``gpc-dz+stop (designed)``: step 3's controller with the coast stop
-     (``ehb.control.coast``): a step's rise ends early, where the pressure on
-     its way lands on the reference, with the coast gain identified on the
-     variant's bench record (``ehb.ident.coast``);
-   * ``gpc-dz+pred+stop (designed)``: the predicting pair with the coast stop;
-   * ``gpc-dz+pred+rise (designed)``: the same, the stop with its full-power
-     rise (``CoastSettings(full_rise=True)``, ``--full-rise``): full motor PWM
-     until the stop;
-   * ``gpc-dz+pred+track (designed)``: the predicting pair designed with the
-     motor channel's tracking mode tried (``ehb design --predict --track``;
-     ``GPCSettings.track_ramp_steps``), kept where the design's cost falls;
-   * ``gpc-dz (shipped)``: ``gpc_from_models(identified_models(PlantParams()),
-     dead_zone=True)``, designed on the nominal plant and run on the variant;
-   * ``pid-dz``: ``ehb.sim.controllers.pid(params, dead_zone=True)``;
-   * ``relay``: ``ehb.control.relay.Relay``, the full-power bound.
+   with the nine controllers of ``ehb.experiments.family_controllers`` (the
+   pair of step 3 as designed, with reference prediction, the coast stop, its
+   full rise and the tracking mode; the shipped GPC, ``pid-dz`` and the relay)
+   on the variant's physical plant, sensor noise seed ``RUN_SEED_OFFSET + i``
+   (never the bench record's noise).
 
 Runs go through the compiled loop (``ehb.sim.compiled.run_compiled``) where
 the controller has a compiled twin, else through ``ehb.sim.simulate``: the two
@@ -46,12 +30,26 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ehb.control.base import Controller
-from ehb.control.relay import Relay
+from ehb.experiments.family_controllers import (  # noqa: F401 - the names stay importable here
+    BOTH,
+    CONTROLLERS,
+    DESIGNED,
+    DESIGNS,
+    PREDICTING,
+    RISING,
+    SHIPPED,
+    STOPPING,
+    TRACKING,
+    build_controllers,
+    designed_controller,
+    designed_controllers,
+    error_text,
+)
 from ehb.experiments.family_maneuvers import (
     METRICS,
     FamilyManeuver,
@@ -65,7 +63,7 @@ from ehb.params import PlantParams
 from ehb.plant import Plant
 from ehb.plant.family import variant
 from ehb.results import SimResult
-from ehb.sim.controllers import PlantModels, gpc_from_models, identified_models, pid
+from ehb.sim.controllers import PlantModels
 
 FAMILY = "wide"
 #: the benchmark judges: it runs evaluation variants only
@@ -73,20 +71,6 @@ SPLIT = "eval"
 #: the closed-loop runs' sensor-noise seed is this plus the variant index
 #: (the bench record of variant i is seeded with i)
 RUN_SEED_OFFSET = 1000
-DESIGNED = "gpc-dz (designed)"
-SHIPPED = "gpc-dz (shipped)"
-#: the designed pair predicting the reference from its rate (``--predict``, no preview)
-PREDICTING = "gpc-dz+pred (designed)"
-#: the designed pair with the coast stop (``ehb.control.coast``)
-STOPPING = "gpc-dz+stop (designed)"
-#: the predicting pair with the coast stop: prediction for ramps and sines, the stop for steps
-BOTH = "gpc-dz+pred+stop (designed)"
-#: the predicting pair with the coast stop's full-power rise (``--full-rise``)
-RISING = "gpc-dz+pred+rise (designed)"
-#: the predicting pair designed with the tracking mode tried (``ehb design --predict --track``)
-TRACKING = "gpc-dz+pred+track (designed)"
-DESIGNS = (DESIGNED, PREDICTING, STOPPING, BOTH, RISING, TRACKING)
-CONTROLLERS = (*DESIGNS, SHIPPED, "pid-dz", "relay")
 
 
 @dataclass(frozen=True)
@@ -121,63 +105,6 @@ class VariantRun:
     errors: dict[str, str] = field(default_factory=dict)
 
 
-def _error_text(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
-def designed_controller(models: PlantModels) -> Controller:
-    """The GPC pair ``ehb design`` tunes on ``models`` (its best candidate)."""
-    from ehb.design import design
-
-    return design(models).controller()
-
-
-def designed_controllers(models: PlantModels,
-                         wanted: Sequence[str] = DESIGNS) -> dict[str, Controller | str]:
-    """``ehb design``'s pairs on ``models`` that ``wanted`` names (of :data:`DESIGNS`):
-    as designed, with reference prediction (designed again with it), each of the
-    two with the coast stop, the predicting one with the stop's full-power
-    rise, and the predicting one designed with the tracking mode tried. Each is
-    built on its own: one that cannot be (no coast gain in the models, say) is
-    its error text, the others are built."""
-    from ehb.control.coast import CoastSettings
-    from ehb.control.prediction import PredictionSettings
-    from ehb.design import DesignResult, design
-
-    out: dict[str, Controller | str] = {}
-    # one search with and one without prediction, each run once (a failed one too); the
-    # predicting one tries the tracking mode last if TRACKING is wanted, and the other
-    # predicting pairs take its best candidate without it (the same search's others)
-    track = TRACKING in wanted
-    searches: dict[str, DesignResult | str] = {}
-    for name in DESIGNS:
-        if name not in wanted:
-            continue
-        predicting = name in (PREDICTING, BOTH, RISING, TRACKING)
-        stop: bool | CoastSettings = (CoastSettings(full_rise=True) if name == RISING
-                                      else name in (STOPPING, BOTH))
-        key = "pred" if predicting else "plain"
-        try:
-            if key not in searches:
-                searches[key] = design(models, prediction=PredictionSettings() if predicting
-                                       else None, track=predicting and track)
-        except Exception as exc:  # noqa: BLE001 - recorded, the other designs go on
-            searches[key] = f"design failed: {_error_text(exc)}"
-        found = searches[key]
-        if predicting and name != TRACKING and not isinstance(found, str):
-            found = replace(found, ranked=tuple(c for c in found.ranked
-                                                if not c.motor.track_ramp_steps))
-        if isinstance(found, str):
-            out[name] = found
-            continue
-        try:
-            out[name] = found.controller(coast_stop=stop)
-        except Exception as exc:  # noqa: BLE001 - this one only (no coast gain, say)
-            out[name] = f"design failed: {_error_text(exc)}"
-    return out
-
-
 def _simulate(fm: FamilyManeuver, controller: Controller, params: PlantParams, plant: Plant,
               seed: int) -> SimResult:
     """One run: the compiled loop where the controller has a twin, else ``simulate``."""
@@ -193,28 +120,6 @@ def _simulate(fm: FamilyManeuver, controller: Controller, params: PlantParams, p
         if cc is not None:
             return run_compiled(fm.maneuver, cc, plant, seed, controller.name)
     return simulate(fm.maneuver, controller, params, seed=seed, plant=plant)
-
-
-def _controllers(params: PlantParams, models: PlantModels | None, wanted: Sequence[str],
-                 errors: dict[str, str]) -> dict[str, Controller]:
-    """The ``wanted`` controllers built for ``params``; a failure is recorded in ``errors``."""
-    out: dict[str, Controller] = {}
-    if any(name in wanted for name in DESIGNS) and models is not None:
-        for name, built in designed_controllers(models, wanted).items():
-            if isinstance(built, str):
-                errors[name] = built
-            else:
-                out[name] = built
-    if SHIPPED in wanted:
-        try:
-            out[SHIPPED] = gpc_from_models(identified_models(PlantParams()), dead_zone=True)
-        except Exception as exc:  # noqa: BLE001
-            errors[SHIPPED] = _error_text(exc)
-    if "pid-dz" in wanted:
-        out["pid-dz"] = pid(params, dead_zone=True)
-    if "relay" in wanted:
-        out["relay"] = Relay()
-    return out
 
 
 def run_variant(index: int, family: str = FAMILY,
@@ -264,8 +169,8 @@ def run_variant(index: int, family: str = FAMILY,
         except Exception as exc:  # noqa: BLE001 - recorded; the fixed controllers go on
             for name in DESIGNS:
                 if name in controllers:
-                    errors[name] = f"identification failed: {_error_text(exc)}"
-    built = _controllers(params, models, controllers, errors)              # the design
+                    errors[name] = f"identification failed: {error_text(exc)}"
+    built = build_controllers(params, models, controllers, errors)              # the design
     t90_full = {fm.key: full_pwm_time_s(params, 0.9 * fm.t90_target_mpa)
                 for fm in mans if fm.t90_target_mpa is not None}
     slope = full_pwm_slope(params)
@@ -288,7 +193,7 @@ def run_variant(index: int, family: str = FAMILY,
                     raise FloatingPointError("numeric blow-up: the pressure is not finite")
                 per[fm.key] = run_metrics(result, fm, t90_full.get(fm.key), zero_left)
             except Exception as exc:  # noqa: BLE001 - recorded, the benchmark goes on
-                errors[f"{name}/{fm.key}"] = _error_text(exc)
+                errors[f"{name}/{fm.key}"] = error_text(exc)
         metrics[name] = per
     return VariantRun(index, dict(v.draws), slope, t90_full,
                       {fm.key: cannot_follow(slope, fm) for fm in mans
@@ -298,7 +203,7 @@ def run_variant(index: int, family: str = FAMILY,
 
 def _failed(index: int, exc: BaseException) -> VariantRun:
     """A variant whose task failed as a whole: no numbers, the error under ``"variant"``."""
-    return VariantRun(index, {}, math.nan, {}, {}, {}, {"variant": _error_text(exc)})
+    return VariantRun(index, {}, math.nan, {}, {}, {}, {"variant": error_text(exc)})
 
 
 def run_family(n_variants: int, workers: int = 1, family: str = FAMILY,
