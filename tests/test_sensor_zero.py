@@ -4,7 +4,8 @@ with them (docs/model.md §29).
 References: the median and the 84.13th percentile of a normal N(mu, sd^2) are mu
 and mu + sd (``scipy.stats.norm.ppf``); the mean of a normal noise clipped at 0
 from mu = 0 is the half-normal's sd / sqrt(2 pi); known-parameter recovery on
-records drawn with a known zero and noise; the compiled twin against the Python
+records drawn with a known zero and noise, above 0 and below it (where the clipped
+readings are fitted as censored ones, Tobin 1958); the compiled twin against the Python
 controller (``tests/test_compiled_loop.py``'s bound).
 """
 
@@ -82,6 +83,25 @@ def test_a_calibrated_quantised_sensor_is_never_corrected() -> None:
     # a zero of 0.06 MPa (ten steps) is corrected on every seed
     zs = [sensor_zero(_rest_record(0.06, 0.02, resolution=0.0061, seed=s)) for s in range(50)]
     assert all(z is not None and abs(z.correction_mpa - 0.06) <= 0.0061 for z in zs)
+
+
+@pytest.mark.parametrize(("zero", "sd"), [(-0.03, 0.03), (-0.02, 0.02)])
+def test_a_zero_below_0_is_fitted_on_the_readings_above_it(zero: float, sd: float) -> None:
+    # known-parameter recovery: a sensor reading `zero` low with noise `sd` (the built-in
+    # sensor's 12-bit step) reads 0 at rest on norm.cdf(-zero / sd) = 84 % of its 300
+    # readings; the censored normal fit (Tobin 1958; scipy.stats.CensoredData) on the
+    # rest recovers both, 50 seeds: the mean within 0.003 MPa (its standard error about
+    # 0.001), each within 0.035 MPa, every one corrected (below 0: subtracted, the
+    # readings raised)
+    assert norm.cdf(-zero / sd) == pytest.approx(0.841, abs=1e-3)
+    zs = [sensor_zero(_rest_record(zero, sd, resolution=0.0061, seed=s)) for s in range(50)]
+    got = np.array([z.zero_mpa for z in zs if z is not None])
+    noise = np.array([z.noise_mpa for z in zs if z is not None])
+    assert got.size == 50
+    assert abs(got.mean() - zero) <= 0.003
+    assert np.all(np.abs(got - zero) <= 0.035)
+    assert abs(noise.mean() - sd) <= 0.1 * sd
+    assert all(z is not None and z.correction_mpa == z.zero_mpa < 0.0 for z in zs)
 
 
 def test_a_zero_inside_the_noise_is_not_corrected() -> None:

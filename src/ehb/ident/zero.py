@@ -7,13 +7,25 @@ takes the readings before the first motor or valve command, at least
 ``min_rest_s`` of them, and gives their median, the noise and their number.
 
 The sensor cannot read below 0: it clips there, as a brake pressure sensor's
-output does. So a zero error below 0 reads as 0 at rest and is not seen, and
-a calibrated sensor's noise reads as its upper half only: its mean, 0.008 MPa
-for the built-in sensor's 0.02 MPa noise, is the clipping, not a zero error.
-The median and the upper quantiles are not touched by that clipping while
-the zero is at or above 0, so the zero is the median and the noise the
-distance from it to the 84th percentile (one standard deviation of a normal
-noise).
+output does. So a calibrated sensor's noise reads as its upper half only: its
+mean, 0.008 MPa for the built-in sensor's 0.02 MPa noise, is the clipping,
+not a zero error. The median and the upper quantiles are not touched by that
+clipping while the zero is at or above 0, so the zero is the median and the
+noise the distance from it to the 84th percentile (one standard deviation of
+a normal noise).
+
+A zero below 0 makes more than half the readings 0. Where they are so by
+more than ``CLIP_SIGMAS`` binomial standard deviations (``n0 > n/2 + 3
+sqrt(n)/2``; a calibrated sensor's share is a half) and at least
+``MIN_ABOVE`` readings lie above 0, the zero and the noise are the maximum
+likelihood fit of a normal to the readings censored as the sensor makes them
+(``scipy.stats.norm.fit`` on ``scipy.stats.CensoredData``; Tobin 1958): a
+reading of 0 is a value below half a step of the readings (it rounds to 0,
+or below it and clips), one of ``k`` steps a value within half a step of
+``k`` steps. Where fewer readings lie above 0, the zero is below 0 by more
+than the noise shows, and it is not seen: the median, 0, is kept. So a
+sensor reading 0.03 MPa low with a 0.03 MPa noise is measured; one reading
+0.09 MPa low with a 0.01 MPa noise reads 0 throughout and is not.
 
 A controller that knows the zero subtracts it from every reading
 (``MotorValveController(sensor_zero_mpa=...)``, docs/model.md §29). Without
@@ -26,8 +38,7 @@ noise, more than three standard errors of a median (``3 sqrt(pi/2) sd /
 sqrt(n)``) from 0, and more than one step of the readings (the smallest
 difference between two of them: a median of quantised readings lands on a
 step; the test is at one and a half steps), and 0 otherwise, so a calibrated
-sensor is left exactly as it reads. Only a zero above 0 is measured and
-corrected.
+sensor is left exactly as it reads.
 """
 
 from __future__ import annotations
@@ -50,6 +61,10 @@ SE_MEDIAN = math.sqrt(math.pi / 2.0)
 #: the wheels. A noise above this (MPa) is not a working pressure sensor: eq 40's floor
 #: would be 2.5 times it (``ehb.sim.controllers.dead_zone_for``)
 MAX_NOISE_MPA = 0.2
+#: more readings at 0 than half by this many binomial standard deviations: a zero below 0
+CLIP_SIGMAS = 3.0
+#: the fewest readings above 0 that a zero below 0 is fitted on
+MIN_ABOVE = 10
 
 
 @dataclass(frozen=True)
@@ -59,9 +74,11 @@ class SensorZero:
     Attributes
     ----------
     zero_mpa : float
-        The median reading at rest, MPa.
+        The zero: the median reading at rest, or, below 0, the censored fit's
+        mean (module notes), MPa.
     noise_mpa : float
-        The noise: the 84th percentile of the readings less their median, MPa.
+        The noise: the 84th percentile of the readings less their median, or the
+        censored fit's standard deviation, MPa.
     samples : int
         How many readings it is measured on.
     step_mpa : float
@@ -116,8 +133,36 @@ def sensor_zero(ds: Dataset, min_rest_s: float = MIN_REST_S) -> SensorZero | Non
     if abs(median) > MAX_ZERO_MPA or noise > MAX_NOISE_MPA:
         return None
     values = np.unique(y)
-    step = float(np.min(np.diff(values))) if values.size > 1 else 0.0
-    return SensorZero(median, noise, int(k), min(step, MAX_ZERO_MPA))
+    step = min(float(np.min(np.diff(values))) if values.size > 1 else 0.0, MAX_ZERO_MPA)
+    below = _zero_below(y, step)
+    if below is not None:
+        median, noise = below
+    return SensorZero(median, noise, int(k), step)
+
+
+def _zero_below(y: np.ndarray, step: float) -> tuple[float, float] | None:
+    """The zero and the noise of readings ``y`` clipped at 0 more than half the time
+    (module notes), or ``None`` where that is not so or too few lie above 0."""
+    n = y.size
+    at_zero = y <= 0.0
+    n0 = int(np.count_nonzero(at_zero))
+    above = y[~at_zero]
+    if n0 <= 0.5 * n + CLIP_SIGMAS * 0.5 * math.sqrt(n) or above.size < MIN_ABOVE:
+        return None
+    from scipy.stats import CensoredData, norm
+
+    steps = above / step if step > 0.0 else None
+    if steps is not None and np.allclose(steps, np.round(steps), rtol=0.0, atol=1e-6):
+        k = np.round(steps)
+        data = CensoredData(left=np.full(n0, 0.5 * step),
+                            interval=np.column_stack([(k - 0.5) * step, (k + 0.5) * step]))
+    else:                               # readings not on one grid: taken as they are
+        data = CensoredData(uncensored=above, left=np.zeros(n0))
+    with np.errstate(divide="ignore"):  # log(0) of far-out cells while the fit searches
+        loc, scale = norm.fit(data)
+    if not (math.isfinite(loc) and math.isfinite(scale)) or loc >= 0.0:
+        return None
+    return max(float(loc), -MAX_ZERO_MPA), min(float(scale), MAX_NOISE_MPA)
 
 
 def zero_lines(stage: str, z: SensorZero) -> list[str]:
@@ -125,8 +170,10 @@ def zero_lines(stage: str, z: SensorZero) -> list[str]:
     return ["", f"[{stage}.sensor_zero]",
             "# the pressure sensor at rest before the record's first command; a controller",
             "# subtracts the zero where it stands out of the noise (docs/model.md §29)",
-            f"zero_mpa = {_f(z.zero_mpa)}  # median reading at rest, MPa",
-            f"noise_mpa = {_f(z.noise_mpa)}  # 84th percentile less the median, MPa",
+            f"zero_mpa = {_f(z.zero_mpa)}  # median reading at rest (below 0: the "
+            "censored fit), MPa",
+            f"noise_mpa = {_f(z.noise_mpa)}  # 84th percentile less the median (below 0: "
+            "the fit's sd), MPa",
             f"samples = {z.samples}  # readings it is measured on",
             f"step_mpa = {_f(z.step_mpa)}  # the smallest difference of two readings, MPa"]
 
