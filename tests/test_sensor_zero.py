@@ -79,6 +79,9 @@ def test_a_calibrated_quantised_sensor_is_never_corrected() -> None:
     zs = [sensor_zero(_rest_record(0.0, 0.02, resolution=0.0061, seed=s)) for s in range(200)]
     assert all(z is not None and z.correction_mpa == 0.0 for z in zs)
     assert any(z is not None and z.zero_mpa > 0.0 for z in zs)        # the case arises
+    # rounding makes more than half its readings 0 (norm.cdf(0.00305 / 0.02) = 56 %), yet
+    # the zero and the noise stay the median's and the percentiles': no fit is taken
+    assert all(z is not None and z.zero_mpa >= 0.0 for z in zs)
     assert all(z is not None and z.step_mpa == pytest.approx(0.0061) for z in zs)
     # a zero of 0.06 MPa (ten steps) is corrected on every seed
     zs = [sensor_zero(_rest_record(0.06, 0.02, resolution=0.0061, seed=s)) for s in range(50)]
@@ -102,6 +105,54 @@ def test_a_zero_below_0_is_fitted_on_the_readings_above_it(zero: float, sd: floa
     assert np.all(np.abs(got - zero) <= 0.035)
     assert abs(noise.mean() - sd) <= 0.1 * sd
     assert all(z is not None and z.correction_mpa == z.zero_mpa < 0.0 for z in zs)
+
+
+def test_the_fits_standard_error_is_its_spread_over_seeds() -> None:
+    # the observed information's standard error of the fitted zero (the Hessian of the
+    # censored log-likelihood) against the spread of the fit over 200 seeds: within 20 %
+    import ehb.ident.zero as zmod
+
+    seen: list[tuple[float, float]] = []
+    real = zmod._loc_standard_error
+
+    def spy(*args):
+        se = real(*args)
+        seen.append((args[0], se))
+        return se
+
+    zmod._loc_standard_error = spy
+    try:
+        for s in range(200):
+            sensor_zero(_rest_record(-0.03, 0.03, resolution=0.0061, seed=s))
+    finally:
+        zmod._loc_standard_error = real
+    locs = np.array([x for x, _ in seen])
+    ses = np.array([e for _, e in seen])
+    assert locs.size == 200
+    assert float(np.median(ses)) == pytest.approx(float(np.std(locs)), rel=0.2)
+
+
+def test_what_is_not_noise_at_rest_is_not_fitted() -> None:
+    # a record that starts while the pressure still bleeds off (0.3 exp(-t / 8 ms) on a
+    # sensor 0.05 MPa low): all its readings above 0 come first, and it is no zero
+    rec = _rest_record(-0.05, 0.01, resolution=0.0061)
+    y = rec.pressure.copy()
+    y[:300] = np.clip(0.0061 * np.round((y[:300] + 0.3 * np.exp(-rec.t[:300] / 0.008))
+                                        / 0.0061), 0.0, None)
+    z = sensor_zero(Dataset(rec.t, rec.motor_pwm, rec.valve_pwm, y))
+    assert z is not None and z.zero_mpa == 0.0 and z.correction_mpa == 0.0
+    # 285 readings of 0 and 15 spikes of 0.2-0.25 MPa spread over the rest: no noise of a
+    # size that leaves 95 % at 0 gives them
+    y = np.r_[np.zeros(300), np.full(50, 1.0)]
+    y[np.arange(15) * 20] = np.linspace(0.2, 0.25, 15)
+    z = sensor_zero(Dataset(rec.t, rec.motor_pwm, rec.valve_pwm, y))
+    assert z is not None and z.zero_mpa == 0.0 and z.correction_mpa == 0.0
+    # a sensor that reads below 0 does not clip: its median is its zero, as before
+    rec = _rest_record(-0.03, 0.02, resolution=0.0061)
+    free = np.round((-0.03 + 0.02 * np.random.default_rng(0).standard_normal(350))
+                    / 0.0061) * 0.0061
+    z = sensor_zero(Dataset(rec.t, rec.motor_pwm, rec.valve_pwm, free))
+    assert z is not None and z.zero_mpa == float(np.median(free[:300]))
 
 
 def test_a_zero_inside_the_noise_is_not_corrected() -> None:

@@ -16,16 +16,28 @@ a normal noise).
 
 A zero below 0 makes more than half the readings 0. Where they are so by
 more than ``CLIP_SIGMAS`` binomial standard deviations (``n0 > n/2 + 3
-sqrt(n)/2``; a calibrated sensor's share is a half) and at least
-``MIN_ABOVE`` readings lie above 0, the zero and the noise are the maximum
-likelihood fit of a normal to the readings censored as the sensor makes them
-(``scipy.stats.norm.fit`` on ``scipy.stats.CensoredData``; Tobin 1958): a
-reading of 0 is a value below half a step of the readings (it rounds to 0,
-or below it and clips), one of ``k`` steps a value within half a step of
-``k`` steps. Where fewer readings lie above 0, the zero is below 0 by more
-than the noise shows, and it is not seen: the median, 0, is kept. So a
-sensor reading 0.03 MPa low with a 0.03 MPa noise is measured; one reading
-0.09 MPa low with a 0.01 MPa noise reads 0 throughout and is not.
+sqrt(n)/2``) and at least ``MIN_ABOVE`` readings lie above 0, the zero and
+the noise are the maximum-likelihood fit of a normal to the readings censored
+as the sensor makes them (``scipy.stats.norm.fit`` on
+``scipy.stats.CensoredData``; the Tobit model, Tobin 1958): a reading of 0 is
+a value below half a step of the readings (it rounds to 0, or below it and
+clips), one of ``k`` steps a value within half a step of ``k`` steps. The fit
+is taken only where the readings are a noise at rest and the fit stands out:
+
+* the readings above 0 come as often in the rest's second half as in its
+  first (within three standard deviations: a record that starts while the
+  pressure still bleeds off has them all first), and none lies more than five
+  fitted standard deviations above the fitted zero (spikes);
+* the fitted zero is below 0 by more than three of its own standard errors
+  (from the observed information: the log-likelihood's Hessian) and one and a
+  half steps. Rounding alone puts a little more than half a calibrated
+  sensor's readings at 0 (56 % for the built-in sensor), and this keeps such
+  a sensor on its median, as it reads;
+* a sensor with readings below 0 does not clip: its median is its zero.
+
+Elsewhere the median and the percentile noise are kept. So a sensor reading
+0.03 MPa low with a 0.03 MPa noise is measured; one reading 0.09 MPa low with
+a 0.01 MPa noise reads 0 throughout and is not (its zero stays 0).
 
 A controller that knows the zero subtracts it from every reading
 (``MotorValveController(sensor_zero_mpa=...)``, docs/model.md §29). Without
@@ -38,7 +50,8 @@ noise, more than three standard errors of a median (``3 sqrt(pi/2) sd /
 sqrt(n)``) from 0, and more than one step of the readings (the smallest
 difference between two of them: a median of quantised readings lands on a
 step; the test is at one and a half steps), and 0 otherwise, so a calibrated
-sensor is left exactly as it reads.
+sensor is left exactly as it reads. A fitted zero below 0 has passed its own
+test, on its own standard error, which is wider.
 """
 
 from __future__ import annotations
@@ -142,27 +155,74 @@ def sensor_zero(ds: Dataset, min_rest_s: float = MIN_REST_S) -> SensorZero | Non
 
 def _zero_below(y: np.ndarray, step: float) -> tuple[float, float] | None:
     """The zero and the noise of readings ``y`` clipped at 0 more than half the time
-    (module notes), or ``None`` where that is not so or too few lie above 0."""
+    (module notes); ``None`` where that is not so, too few lie above 0, the readings
+    above 0 are not a stationary noise, or the fit does not stand out of its own
+    standard error (the median and its noise are kept then)."""
     n = y.size
+    if np.any(y < 0.0):
+        return None                     # a sensor that reads below 0: its median is its zero
     at_zero = y <= 0.0
     n0 = int(np.count_nonzero(at_zero))
     above = y[~at_zero]
-    if n0 <= 0.5 * n + CLIP_SIGMAS * 0.5 * math.sqrt(n) or above.size < MIN_ABOVE:
+    m = above.size
+    if n0 <= 0.5 * n + CLIP_SIGMAS * 0.5 * math.sqrt(n) or m < MIN_ABOVE:
+        return None
+    # noise at rest comes as often in the rest's second half as in its first (the
+    # difference of the two counts has a standard deviation of sqrt(m)); a record that
+    # starts while pressure still bleeds off has all of it first
+    first = int(np.count_nonzero(~at_zero[:n // 2]))
+    if abs(2 * first - m) > CLIP_SIGMAS * math.sqrt(m) + 1:
         return None
     from scipy.stats import CensoredData, norm
 
     steps = above / step if step > 0.0 else None
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
+    cut = 0.0
     if steps is not None and np.allclose(steps, np.round(steps), rtol=0.0, atol=1e-6):
         k = np.round(steps)
-        data = CensoredData(left=np.full(n0, 0.5 * step),
-                            interval=np.column_stack([(k - 0.5) * step, (k + 0.5) * step]))
+        lo, hi, cut = (k - 0.5) * step, (k + 0.5) * step, 0.5 * step
+        data = CensoredData(left=np.full(n0, cut), interval=np.column_stack([lo, hi]))
     else:                               # readings not on one grid: taken as they are
         data = CensoredData(uncensored=above, left=np.zeros(n0))
     with np.errstate(divide="ignore"):  # log(0) of far-out cells while the fit searches
-        loc, scale = norm.fit(data)
-    if not (math.isfinite(loc) and math.isfinite(scale)) or loc >= 0.0:
+        loc, scale = (float(x) for x in norm.fit(data))
+    if not (math.isfinite(loc) and math.isfinite(scale) and -MAX_ZERO_MPA <= loc < 0.0
+            and 0.0 < scale <= MAX_NOISE_MPA):
         return None
-    return max(float(loc), -MAX_ZERO_MPA), min(float(scale), MAX_NOISE_MPA)
+    if above.max() > loc + 5.0 * scale:
+        return None                     # a reading that no noise of this size gives
+    se = _loc_standard_error(loc, scale, n0, cut, above, lo, hi)
+    if not loc < -max(CLIP_SIGMAS * se, 1.5 * step):
+        return None                     # inside its own uncertainty: the median stays
+    return loc, scale
+
+
+def _loc_standard_error(loc: float, scale: float, n0: int, cut: float, above: np.ndarray,
+                        lo: np.ndarray | None, hi: np.ndarray | None) -> float:
+    """The censored fit's standard error of its mean: from the observed information,
+    the negative log-likelihood's Hessian in (mean, sd) by central differences."""
+    from scipy.stats import norm
+
+    def nll(mu: float, sd: float) -> float:
+        ll = n0 * float(norm.logcdf((cut - mu) / sd))
+        if lo is not None and hi is not None:
+            cells = norm.cdf((hi - mu) / sd) - norm.cdf((lo - mu) / sd)
+            ll += float(np.sum(np.log(np.maximum(cells, 1e-300))))
+        else:
+            ll += float(np.sum(norm.logpdf((above - mu) / sd))) - above.size * math.log(sd)
+        return -ll
+
+    h = 1e-3 * scale
+    f0 = nll(loc, scale)
+    hmm = (nll(loc + h, scale) - 2.0 * f0 + nll(loc - h, scale)) / h ** 2
+    hss = (nll(loc, scale + h) - 2.0 * f0 + nll(loc, scale - h)) / h ** 2
+    hms = (nll(loc + h, scale + h) - nll(loc + h, scale - h)
+           - nll(loc - h, scale + h) + nll(loc - h, scale - h)) / (4.0 * h ** 2)
+    det = hmm * hss - hms ** 2
+    if not (det > 0.0 and hss > 0.0):
+        return math.inf                 # not a maximum: nothing is taken from the fit
+    return math.sqrt(hss / det)
 
 
 def zero_lines(stage: str, z: SensorZero) -> list[str]:
