@@ -410,6 +410,9 @@ def test_params_file_binary_or_a_folder(tmp_path, content: bytes | None, capsys)
     refused(["simulate", "--params", str(p), "--duration", "0.3"], capsys, str(p), *words)
 
 
+# asammdf's half-built reader raises in its own clean-up when freed: that must not reach
+# the user's stderr (under pytest it would be a PytestUnraisableExceptionWarning)
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")
 def test_damaged_unfinalised_mf4_leaves_no_copy_behind(tmp_path, record: Dataset, capsys,
                                                       monkeypatch) -> None:
     # asammdf copies a file whose identification block flags it unfinalised (ASAM MDF 4.1,
@@ -432,13 +435,17 @@ def test_damaged_unfinalised_mf4_leaves_no_copy_behind(tmp_path, record: Dataset
 
 
 def test_simulate_refuses_bad_input_before_making_its_out_folder(tmp_path, capsys) -> None:
-    # a missing model file, a controller file without its model file and a reference
-    # file that is not there are refused before --out's folder is made: no empty folder
-    # is left behind to look like a run's output
+    # bad input is refused without leaving an empty --out folder that looks like a run's
+    # output: a missing model file, a controller file without its model file, a reference
+    # file with a maneuver, and options that only the run itself refuses
     cases = [(["--models", str(tmp_path / "none.toml")], "does not exist"),
              (["--design", str(tmp_path / "c.toml")], "needs --models"),
              (["--reference", str(tmp_path / "none.csv"), "--maneuver", "step"],
-              "not both")]
+              "not both"),
+             # refused in the run itself, after the folder was made: it is taken away again
+             (["--brake-assist"], "needs a pedal maneuver"),
+             (["--plant-fmu", str(tmp_path / "none.fmu")], "does not exist"),
+             (["--track", "5"], "not pid")]
     for i, (argv, words) in enumerate(cases):
         out = tmp_path / f"run{i}"
         refused(["simulate", *argv, "--out", str(out)], capsys, words)

@@ -45,7 +45,7 @@ from ehb.params import PlantParams
 from ehb.plant.family import variant
 from ehb.results import SimResult
 from ehb.sim import simulate
-from ehb.sim.maneuvers import step
+from ehb.sim.maneuvers import Maneuver, step
 
 
 def _result(t: np.ndarray, ref: np.ndarray, y: np.ndarray) -> SimResult:
@@ -159,27 +159,43 @@ def test_overshoot_as_read_takes_the_sensor_zero_error_out() -> None:
     ref = np.where(t >= 0.1, 2.0, 0.0)
     y = np.where(t >= 0.1, 2.094, 0.0)
     fm = FamilyManeuver("step-2", "steps", step(2.0, duration_s=1.5))
-    m = run_metrics(_result(t, ref, y), fm, zero_error_mpa=-0.094)
+    m = run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=-0.094)
     assert m["overshoot_pct"] == pytest.approx(4.7, abs=1e-9)
     assert m["overshoot_seen_pct"] == pytest.approx(0.0, abs=1e-9)
     same = run_metrics(_result(t, ref, y), fm)          # no zero error: the same number
     assert same["overshoot_seen_pct"] == pytest.approx(same["overshoot_pct"], abs=1e-12)
-    with pytest.raises(ValueError, match="zero_error_mpa"):
-        run_metrics(_result(t, ref, y), fm, zero_error_mpa=math.nan)
+    # the sensor clips at 0: back at rest after a hold at 2 MPa it reads 0, not -0.094,
+    # so the release into the hold at 0 shows no overshoot past it; a zero the
+    # controller subtracts (0.094 MPa, read high) is taken off the reading the same way
+    ref2 = np.where((t >= 0.1) & (t < 0.8), 2.0, 0.0)
+    y2 = np.where((t >= 0.1) & (t < 0.8), 2.094, 0.0)
+    down = FamilyManeuver("stair", "staircase", Maneuver(
+        "stair", np.array([0.0, 0.1, 0.1, 0.8, 0.8]), np.array([0.0, 0.0, 2.0, 2.0, 0.0]),
+        1.5))
+    m = run_metrics(_result(t, ref2, y2), down, sensor_offset_mpa=-0.094)
+    assert m["overshoot_seen_pct"] == pytest.approx(0.0, abs=1e-9)
+    m = run_metrics(_result(t, ref2, ref2), down, sensor_offset_mpa=0.094,
+                    sensor_zero_mpa=0.094)
+    assert m["overshoot_seen_pct"] == pytest.approx(0.0, abs=1e-9)
+    m = run_metrics(_result(t, ref2, ref2), down, sensor_offset_mpa=0.094)
+    assert m["overshoot_seen_pct"] == pytest.approx(4.7, abs=1e-9)     # not subtracted
+    with pytest.raises(ValueError, match="sensor_offset_mpa"):
+        run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=math.nan)
 
 
 def test_each_run_is_judged_on_what_its_controller_reads(monkeypatch) -> None:
     # design variant 7 of 'wide' reads 0.086 MPa at rest: the designed controller
     # measures that zero on its bench record and subtracts it, the PID and the relay
-    # subtract nothing, so each run's zero error is the offset less its own correction
+    # subtract nothing; each run's reading is judged with the sensor's offset and the
+    # controller's own correction
     import ehb.experiments.family as fam
 
-    seen: dict[str, float] = {}
+    seen: dict[str, tuple[float, float]] = {}
     real = fam.run_metrics
 
-    def spy(result, fm, t90_full_s=None, zero_error_mpa=0.0):
-        seen[result.controller] = zero_error_mpa
-        return real(result, fm, t90_full_s, zero_error_mpa)
+    def spy(result, fm, t90_full_s=None, sensor_offset_mpa=0.0, sensor_zero_mpa=0.0):
+        seen[result.controller] = (sensor_offset_mpa, sensor_zero_mpa)
+        return real(result, fm, t90_full_s, sensor_offset_mpa, sensor_zero_mpa)
 
     monkeypatch.setattr(fam, "run_metrics", spy)
     offset = variant("wide", 7, split="design").params.sensor.pressure_offset_mpa
@@ -188,9 +204,9 @@ def test_each_run_is_judged_on_what_its_controller_reads(monkeypatch) -> None:
     run = run_variant(7, maneuvers=(fm,), controllers=(DESIGNED, "pid-dz", "relay"),
                       split="design")
     assert not run.errors
-    assert seen["pid-dz"] == seen["relay"] == offset
+    assert seen["pid-dz"] == seen["relay"] == (offset, 0.0)
     designed = next(v for k, v in seen.items() if k not in ("pid-dz", "relay"))
-    assert abs(designed) < 0.02 < offset - abs(designed)
+    assert designed[0] == offset and abs(designed[1] - offset) < 0.02
 
 
 def test_bad_counts_are_refused() -> None:
@@ -268,6 +284,10 @@ def test_targets_by_hand() -> None:
     for row, (start, met) in zip(rows, expected.items(), strict=True):
         assert row.metric.startswith(start)
         assert tuple(row.met[c] for c in level) == met, row
+        assert row.informative == start.startswith("  the same")   # explains, not a target
+    text = format_targets(aggregate(runs))
+    seen_line = next(line for line in text.splitlines() if line.startswith("  the same"))
+    assert " ok" not in seen_line and " ok" in text
     motor = next(t for t in targets(aggregate(runs)) if t.metric.startswith("motor"))
     assert motor.value == {DESIGNED: 0.0, "pid-dz": 0.0, "relay": float(len(mans))}
 

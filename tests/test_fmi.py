@@ -183,9 +183,10 @@ def test_controller_fmu_on_a_model_file_and_its_design(fmus, tmp_path, capsys) -
 def test_controller_fmu_keeps_a_designs_prediction_and_tracking_mode(fmus, tmp_path) -> None:
     """A controller file of ``ehb design --predict --track`` (reference prediction, the
     motor channel's tracking mode on) exported with its model file: on the built-in
-    ``sine`` the co-simulation gives the commands that ``ehb simulate --models --design``
-    gives with that file, and they differ from the same file with the mode off (an FMU
-    that dropped the mode, or the prediction, would give those)."""
+    ``sine`` the co-simulation gives the commands of ``controller_from_models`` on that
+    model file with the controller file's settings as read back, and they differ from
+    the same settings with the mode off (an FMU that dropped the mode, or the
+    prediction, would give those)."""
     from dataclasses import replace
 
     from ehb.control.prediction import PredictionSettings

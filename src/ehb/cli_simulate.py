@@ -164,27 +164,33 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         maneuver = simulate_maneuver(args.maneuver, args.reference, args.duration, args.target)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    made = args.out is not None and not Path(args.out).exists()
     if args.out is not None:
         # a bad --out fails before the run, not after; bad input above leaves no folder
         out_dir(args.out)
     try:
-        from ehb.cli_fmu import plant_fmu_arg
+        try:
+            from ehb.cli_fmu import plant_fmu_arg
 
-        with plant_fmu_arg(args) as plant_fmu:
-            result, metrics = run_one(maneuver, controller, params, args.seed, args.dead_zone,
-                                      motor_gpc, args.preview, args.brake_assist,
-                                      models, args.fault or (), plant=plant_fmu,
-                                      valve_gpc=valve_gpc,
-                                      predict=_prediction_arg(args.predict, design),
-                                      coast_stop=coast_stop_arg(args))
-        if args.vehicle:
-            from ehb.sim.stopping import vehicle_metrics
-            from ehb.vehicle import VehicleParams
+            with plant_fmu_arg(args) as plant_fmu:
+                result, metrics = run_one(maneuver, controller, params, args.seed, args.dead_zone,
+                                          motor_gpc, args.preview, args.brake_assist,
+                                          models, args.fault or (), plant=plant_fmu,
+                                          valve_gpc=valve_gpc,
+                                          predict=_prediction_arg(args.predict, design),
+                                          coast_stop=coast_stop_arg(args))
+            if args.vehicle:
+                from ehb.sim.stopping import vehicle_metrics
+                from ehb.vehicle import VehicleParams
 
-            metrics.update(vehicle_metrics(result, VehicleParams(road=args.road),
-                                           args.speed_kmh))
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+                metrics.update(vehicle_metrics(result, VehicleParams(road=args.road),
+                                               args.speed_kmh))
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    except BaseException:
+        if made and not any(Path(args.out).iterdir()):
+            Path(args.out).rmdir()          # a run refused or failed leaves no empty folder
+        raise
     if args.out is not None:
         written = write_run(Path(args.out), result, metrics)
         if not args.json:

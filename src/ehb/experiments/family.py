@@ -182,16 +182,16 @@ def run_variant(index: int, family: str = FAMILY,
         if ctrl is None:
             continue
         per: dict[str, dict[str, float]] = {}
-        # what this controller reads over the true pressure: the sensor's zero error
-        # less the zero it subtracts (a zero below 0 is not seen at rest; §29)
-        zero_left = (params.sensor.pressure_offset_mpa
-                     - float(getattr(ctrl, "sensor_zero_mpa", 0.0)))
+        # what this controller reads: the sensor's zero error (it clips at 0) less the
+        # zero it subtracts (a zero below 0 is not always seen at rest; §29)
+        offset = params.sensor.pressure_offset_mpa
+        zero = float(getattr(ctrl, "sensor_zero_mpa", 0.0))
         for fm in mans:                                                    # the runs
             try:
                 result = _simulate(fm, ctrl, params, plant, seed)
                 if not np.all(np.isfinite(result.pressure)):
                     raise FloatingPointError("numeric blow-up: the pressure is not finite")
-                per[fm.key] = run_metrics(result, fm, t90_full.get(fm.key), zero_left)
+                per[fm.key] = run_metrics(result, fm, t90_full.get(fm.key), offset, zero)
             except Exception as exc:  # noqa: BLE001 - recorded, the benchmark goes on
                 errors[f"{name}/{fm.key}"] = error_text(exc)
         metrics[name] = per

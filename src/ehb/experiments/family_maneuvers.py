@@ -30,13 +30,13 @@ Per-run metrics (on the true wheel pressure; ``nan`` where one does not apply):
 * ``overshoot_pct``: ``ehb.sim.metrics.overshoot`` in % of the change into the
   hold (steps; also staircase, ramps and pedal maneuvers, which hold);
 * ``overshoot_seen_pct``: the same on the pressure as the controller reads it,
-  ``y + e0``, without the sensor's noise; ``e0`` is the sensor's zero error
-  that the controller's zero correction leaves (``run_metrics``'s
-  ``zero_error_mpa``). A zero below 0 reads as 0 at rest and is not seen
-  (docs/model.md §29): such a sensor holds ``y`` above the reference by
-  ``-e0`` when the reading is on it, which ``overshoot_pct`` counts and no
-  controller on that sensor can see. The difference of the two is the
-  sensor's share;
+  without the sensor's noise: ``max(y + offset, 0) - zero``, with ``offset``
+  the sensor's zero error (it clips at 0) and ``zero`` the zero the controller
+  subtracts (``run_metrics``'s ``sensor_offset_mpa`` and ``sensor_zero_mpa``).
+  A zero below 0 that the bench record does not show (docs/model.md §29)
+  holds ``y`` above the reference by ``-offset`` when the reading is on it,
+  which ``overshoot_pct`` counts and no controller on that sensor can see.
+  The difference of the two is the sensor's share;
 * ``t90_ratio``: t90 / the variant's full-PWM t90 (``time_optimal_t90``), steps
   to 5, 8 and 12 MPa (``inf`` if the run never reaches 90 % of the step);
 * ``rms_after_1s_mpa``: ``sqrt(mean((y - yr)^2))`` over the samples with t >= 1 s;
@@ -202,19 +202,22 @@ def _or_nan(x: float | None) -> float:
 
 def run_metrics(result: SimResult, fm: FamilyManeuver,
                 t90_full_s: float | None = None,
-                zero_error_mpa: float = 0.0) -> dict[str, float]:
+                sensor_offset_mpa: float = 0.0,
+                sensor_zero_mpa: float = 0.0) -> dict[str, float]:
     """The benchmark's metrics of one run (module notes); keys ``METRICS``.
 
     ``t90_full_s`` is the variant's full-PWM t90 for ``fm.t90_target_mpa``
     (``time_optimal_t90``); without it, or on a maneuver without a t90 target,
-    ``t90_ratio`` is ``nan``. ``zero_error_mpa`` is what the controller reads
-    over the true pressure, noise aside: the sensor's offset less the zero the
-    controller subtracts (``overshoot_seen_pct``).
+    ``t90_ratio`` is ``nan``. ``sensor_offset_mpa`` is the sensor's zero error and
+    ``sensor_zero_mpa`` the zero the controller subtracts (``overshoot_seen_pct``).
     """
-    if not math.isfinite(zero_error_mpa):
-        raise ValueError(f"zero_error_mpa must be a finite number, got {zero_error_mpa!r}")
+    for name, x in (("sensor_offset_mpa", sensor_offset_mpa),
+                    ("sensor_zero_mpa", sensor_zero_mpa)):
+        if not math.isfinite(x):
+            raise ValueError(f"{name} must be a finite number, got {x!r}")
     m = compute_metrics(result, fm.maneuver)
-    seen = overshoot(result.t, result.pressure_ref, result.pressure + zero_error_mpa)[1]
+    read = np.maximum(result.pressure + sensor_offset_mpa, 0.0) - sensor_zero_mpa
+    seen = overshoot(result.t, result.pressure_ref, read)[1]
     ratio = math.nan
     if fm.t90_target_mpa is not None and t90_full_s is not None and math.isfinite(t90_full_s):
         # a run that never reaches 90 % of the step is infinitely slow, not left out

@@ -128,13 +128,16 @@ def format_table(table: Table, per_maneuver: bool = False,
 class TargetRow:
     """One of issue 13's targets, per controller: the measured value (the p95, or
     for motor starts the number of maneuvers over ``pid-dz``'s), as shown, and
-    whether it is met."""
+    whether it is met; or, ``informative``, a row judged by the same limits that
+    explains one (the overshoot as the controller reads it)."""
 
     metric: str
     target: str
     value: dict[str, float]
     shown: dict[str, str]
     met: dict[str, bool]
+    #: not one of the issue's targets: a row that explains one (shown without marks)
+    informative: bool = False
 
 
 def _p95(table: Table, name: str, keys: Sequence[str], metric: str) -> float:
@@ -168,7 +171,7 @@ def targets(table: Table) -> list[TargetRow]:
         mx = _max(table, c, STEP_KEYS, "overshoot_seen_pct")
         value[c], shown[c] = p95, f"{fmt(p95)} (max {fmt(mx)})"
         met[c] = _le(p95, 1.0) and _le(mx, 2.0)
-    out.append(TargetRow(SEEN_ROW, "<= 1 (max <= 2)", value, shown, met))
+    out.append(TargetRow(SEEN_ROW, "<= 1 (max <= 2)", value, shown, met, informative=True))
 
     def simple(metric: str, keys: Sequence[str], label: str, limit: float) -> None:
         v = {c: _p95(table, c, keys, metric) for c in names}
@@ -211,7 +214,8 @@ def format_targets(table: Table) -> str:
              + "".join(f" {c:>{w}s}" for c in names),
              "-" * (w0 + w1 + 1 + (w + 1) * len(names))]
     for r in rows_:
-        cells = "".join(f" {r.shown[c] + (' ok' if r.met[c] else ''):>{w}s}" for c in names)
+        cells = "".join(f" {r.shown[c] + (' ok' if r.met[c] and not r.informative else ''):>{w}s}"
+                        for c in names)
         lines.append(f"{r.metric:{w0}s} {r.target:{w1}s}{cells}")
     counts = []
     for c in names:
@@ -229,7 +233,8 @@ def targets_markdown(table: Table) -> str:
     lines = ["| metric (p95 over variants) | target | " + " | ".join(names) + " |",
              "|---|---|" + "---|" * len(names)]
     for r in targets(table):
-        cells = " | ".join(r.shown[c] + (" **met**" if r.met[c] else "") for c in names)
+        cells = " | ".join(r.shown[c] + (" **met**" if r.met[c] and not r.informative else "")
+                           for c in names)
         lines.append(f"| {r.metric} | {r.target} | {cells} |")
     counts = []
     for c in names:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import gc
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -168,24 +169,36 @@ def read_mf4(path: Path, mapping: dict[str, str]) -> Dataset:
     src = str(path)
     # asammdf copies an unfinalised file into its temporary folder and leaves the copy
     # behind when the file then fails to parse; a folder of our own is removed either way
-    with tempfile.TemporaryDirectory(prefix="ehb-mdf-") as scratch:
+    try:
+        folder = tempfile.TemporaryDirectory(prefix="ehb-mdf-", ignore_cleanup_errors=True)
+    except OSError as exc:
+        raise DataError(f"{src}: cannot make a temporary folder in {tempfile.gettempdir()} to "
+                        f"read it ({exc.strerror or exc}); set TMPDIR to a writable folder"
+                        ) from None
+    with folder as scratch:
         problem: str | None = None
-        hook = sys.unraisablehook
         # the half-built reader of a file that failed to parse closes itself when freed
-        # and raises there on attributes it never set: nothing to show the user
-        sys.unraisablehook = _quiet_mdf_cleanup(hook)
-        try:
+        # and raises there on attributes it never set: nothing to show the user (the
+        # hook is the process's: one reader at a time swaps it)
+        with _HOOK_LOCK:
+            hook = sys.unraisablehook
+            sys.unraisablehook = _quiet_mdf_cleanup(hook)
             try:
-                mdf = MDF(str(path), temporary_folder=scratch)
-            except Exception as exc:
-                problem = str(exc) or type(exc).__name__
-            if problem is not None:
-                gc.collect()
-        finally:
-            sys.unraisablehook = hook
+                try:
+                    mdf = MDF(str(path), temporary_folder=scratch)
+                except Exception as exc:
+                    problem = str(exc) or type(exc).__name__
+                if problem is not None:
+                    gc.collect()
+            finally:
+                sys.unraisablehook = hook
         if problem is not None:
             raise DataError(f"{src}: not a readable MDF file ({problem})")
         return _read_mdf_channels(mdf, mapping, src)
+
+
+#: held while ``read_mf4`` swaps the process's unraisable hook
+_HOOK_LOCK = threading.Lock()
 
 
 def _quiet_mdf_cleanup(hook: Any) -> Any:
