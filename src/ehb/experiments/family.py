@@ -170,7 +170,7 @@ def run_variant(index: int, family: str = FAMILY,
             for name in DESIGNS:
                 if name in controllers:
                     errors[name] = f"identification failed: {error_text(exc)}"
-    built = build_controllers(params, models, controllers, errors)              # the design
+    built = build_controllers(params, models, controllers, errors)         # the design
     t90_full = {fm.key: full_pwm_time_s(params, 0.9 * fm.t90_target_mpa)
                 for fm in mans if fm.t90_target_mpa is not None}
     slope = full_pwm_slope(params)

@@ -106,7 +106,7 @@ def designed_controllers(models: PlantModels,
 
 
 def build_controllers(params: PlantParams, models: PlantModels | None, wanted: Sequence[str],
-                 errors: dict[str, str]) -> dict[str, Controller]:
+                      errors: dict[str, str]) -> dict[str, Controller]:
     """The ``wanted`` controllers built for ``params``; a failure is recorded in ``errors``."""
     out: dict[str, Controller] = {}
     if any(name in wanted for name in DESIGNS) and models is not None:

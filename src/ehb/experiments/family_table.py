@@ -10,7 +10,8 @@ every metric is better smaller).
 * overshoot on steps to 2, 5, 8, 12 MPa: the largest p95 of the four steps
   <= 1 % of the step, their largest max <= 2 %; and the same on the pressure
   as the controller reads it (``overshoot_seen_pct``), which takes the
-  sensor's zero error, unseen where it is below 0, out of the judgement;
+  sensor's zero error, unseen where it is below 0, out of the judgement (an
+  ``informative`` row, not one of the issue's targets);
 * t90 / full-PWM t90 on steps to 5, 8, 12 MPa: largest p95 <= 1.15;
 * RMS error after 1 s on the 1 Hz sine <= 0.20 MPa, on ``sine`` <= 0.15 MPa,
   on the 10 and 20 MPa/s ramps (variants that can follow) <= 0.15 MPa;
