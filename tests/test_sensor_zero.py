@@ -273,3 +273,20 @@ def test_ehb_design_scores_without_the_zero() -> None:
     b = design(replace(models, sensor_zero_mpa=0.08), motor_grid=grid, valve_grid=vgrid)
     assert [c.cost for c in a.ranked] == [c.cost for c in b.ranked]
     assert b.controller().sensor_zero_mpa == 0.08      # the designed one subtracts it
+
+
+def test_ehb_identify_says_what_the_rest_told_of_the_sensor() -> None:
+    # the text a bench engineer reads (ehb.ident.report.describe): the zero and whether
+    # the controllers subtract it, or why it is not known
+    from ehb.ident.bench import run_bench
+    from ehb.ident.identify import identify_pressurize
+    from ehb.ident.report import describe
+
+    res = identify_pressurize(run_bench(PlantParams()))
+    assert "zero +0.0000 MPa (inside the noise, not subtracted)" in describe(res)
+    low = replace(res, sensor_zero=SensorZero(-0.03, 0.03, 300, 0.0061))
+    assert "zero -0.0300 MPa (subtracted by the controllers), noise 0.0300" in describe(low)
+    blind = replace(res, sensor_zero=SensorZero(0.0, 0.0, 300, 0.0))
+    assert "all 300 readings are 0" in describe(blind)
+    assert "reference gauge" in describe(blind)
+    assert "not measured" in describe(replace(res, sensor_zero=None))

@@ -27,9 +27,26 @@ def describe(res: StageResult) -> str:
             lines.append(f"  in z = g(y) = y + a psi (1 - exp(-y/psi)), a = {g.a:g}, "
                          f"psi = {g.psi_mpa:g} MPa (output map; fit without it "
                          f"{res.fit_percent_linear:.1f} %)")
+        lines.append("  " + sensor_line(res))
     else:
         lines.append(f"  (1 - z^-1) ln y(k) = {m.b[0]:+.5f} uv(k-1-d)")
     return "\n".join(lines)
+
+
+def sensor_line(res: StageResult) -> str:
+    """What the record's first rest says of the pressure sensor (docs/model.md §29)."""
+    z = res.sensor_zero
+    if z is None:
+        return ("sensor at rest: not measured (the record does not start with at least "
+                "0.1 s at rest, or reads pressure there)")
+    if z.zero_mpa == 0.0 and z.noise_mpa == 0.0:
+        return (f"sensor at rest: all {z.samples} readings are 0. It clips at 0, so neither "
+                "a zero below 0 nor its noise shows here: check the zero against a "
+                "reference gauge")
+    use = ("subtracted by the controllers" if z.correction_mpa != 0.0
+           else "inside the noise, not subtracted")
+    return (f"sensor at rest: zero {z.zero_mpa:+.4f} MPa ({use}), noise {z.noise_mpa:.4f} "
+            f"MPa, {z.samples} readings")
 
 
 def plot_fit(res: StageResult, path: str | Path) -> Path:
