@@ -158,21 +158,16 @@ def targets(table: Table) -> list[TargetRow]:
     names = [c for c in CONTROLLERS if c in table]
     out: list[TargetRow] = []
 
-    value, shown, met = {}, {}, {}
-    for c in names:
-        p95, mx = _p95(table, c, STEP_KEYS, "overshoot_pct"), _max(table, c, STEP_KEYS,
-                                                                   "overshoot_pct")
-        value[c], shown[c] = p95, f"{fmt(p95)} (max {fmt(mx)})"
-        met[c] = _le(p95, 1.0) and _le(mx, 2.0)
-    out.append(TargetRow("overshoot, steps to 2, 5, 8, 12 MPa (% of step)",
-                         "<= 1 (max <= 2)", value, shown, met))
-    value, shown, met = {}, {}, {}
-    for c in names:
-        p95 = _p95(table, c, STEP_KEYS, "overshoot_seen_pct")
-        mx = _max(table, c, STEP_KEYS, "overshoot_seen_pct")
-        value[c], shown[c] = p95, f"{fmt(p95)} (max {fmt(mx)})"
-        met[c] = _le(p95, 1.0) and _le(mx, 2.0)
-    out.append(TargetRow(SEEN_ROW, "<= 1 (max <= 2)", value, shown, met, informative=True))
+    def overshoot_row(metric: str, label: str, informative: bool = False) -> None:
+        value, shown, met = {}, {}, {}
+        for c in names:
+            p95, mx = _p95(table, c, STEP_KEYS, metric), _max(table, c, STEP_KEYS, metric)
+            value[c], shown[c] = p95, f"{fmt(p95)} (max {fmt(mx)})"
+            met[c] = _le(p95, 1.0) and _le(mx, 2.0)
+        out.append(TargetRow(label, "<= 1 (max <= 2)", value, shown, met, informative))
+
+    overshoot_row("overshoot_pct", "overshoot, steps to 2, 5, 8, 12 MPa (% of step)")
+    overshoot_row("overshoot_seen_pct", SEEN_ROW, informative=True)
 
     def simple(metric: str, keys: Sequence[str], label: str, limit: float) -> None:
         v = {c: _p95(table, c, keys, metric) for c in names}
