@@ -114,10 +114,10 @@ def _calibration_files(args: SpecArgs, data: dict[str, Any]
     from_cli = args.models is not None or args.controller_file is not None
     models = args.models if args.models is not None else data.get("models")
     design = args.controller_file if from_cli else data.get("controller_file")
-    unused = tuple(key for key, kept, flag in (("models", args.models is None, args.models),
-                                               ("controller_file", not from_cli,
-                                                args.controller_file))
-                   if key in data and not kept and flag is None)
+    # the spec file's model file goes only where --models names another; its controller
+    # file also where only --models is given
+    unused = (("controller_file",) if "controller_file" in data and args.models is not None
+              and args.controller_file is None else ())
     return models, design, unused
 
 
