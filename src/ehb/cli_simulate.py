@@ -15,7 +15,7 @@ import argparse
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ehb.cli_common import (
     UsageError,
@@ -169,24 +169,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         # a bad --out fails before the run, not after; bad input above leaves no folder
         out_dir(args.out)
     try:
-        try:
-            from ehb.cli_fmu import plant_fmu_arg
-
-            with plant_fmu_arg(args) as plant_fmu:
-                result, metrics = run_one(maneuver, controller, params, args.seed, args.dead_zone,
-                                          motor_gpc, args.preview, args.brake_assist,
-                                          models, args.fault or (), plant=plant_fmu,
-                                          valve_gpc=valve_gpc,
-                                          predict=_prediction_arg(args.predict, design),
-                                          coast_stop=coast_stop_arg(args))
-            if args.vehicle:
-                from ehb.sim.stopping import vehicle_metrics
-                from ehb.vehicle import VehicleParams
-
-                metrics.update(vehicle_metrics(result, VehicleParams(road=args.road),
-                                               args.speed_kmh))
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
+        result, metrics = _run(args, maneuver, controller, params, models, design, motor_gpc,
+                               valve_gpc)
     except BaseException:
         if made and not any(Path(args.out).iterdir()):
             Path(args.out).rmdir()          # a run refused or failed leaves no empty folder
@@ -201,6 +185,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         print_metrics(result.maneuver, result.controller, metrics)
     return 0
+
+
+def _run(args: argparse.Namespace, maneuver: Maneuver, controller: str, params: PlantParams,
+         models: PlantModels | None, design: ControllerDesign | None,
+         motor_gpc: GPCSettings | None, valve_gpc: GPCSettings | None
+         ) -> tuple[SimResult, dict[str, Any]]:
+    """The run of ``ehb simulate`` and its metrics; a ValueError becomes a UsageError."""
+    try:
+        from ehb.cli_fmu import plant_fmu_arg
+
+        with plant_fmu_arg(args) as plant_fmu:
+            result, metrics = run_one(maneuver, controller, params, args.seed, args.dead_zone,
+                                      motor_gpc, args.preview, args.brake_assist,
+                                      models, args.fault or (), plant=plant_fmu,
+                                      valve_gpc=valve_gpc,
+                                      predict=_prediction_arg(args.predict, design),
+                                      coast_stop=coast_stop_arg(args))
+        if args.vehicle:
+            from ehb.sim.stopping import vehicle_metrics
+            from ehb.vehicle import VehicleParams
+
+            metrics.update(vehicle_metrics(result, VehicleParams(road=args.road),
+                                           args.speed_kmh))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    return result, metrics
 
 
 def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
