@@ -450,3 +450,17 @@ def test_simulate_refuses_bad_input_before_making_its_out_folder(tmp_path, capsy
         out = tmp_path / f"run{i}"
         refused(["simulate", *argv, "--out", str(out)], capsys, words)
         assert not out.exists(), argv
+
+
+@pytest.mark.parametrize(("kw", "field"), [
+    ({"coast_pulses_s": (0.0,)}, "coast_pulses_s"),
+    ({"coast_to_mpa": (20.0,)}, "coast_to_mpa"),
+    ({"coast_to_mpa": (float("nan"),)}, "coast_to_mpa"),
+    ({"coast_rest_s": 0.1}, "coast_rest_s"),
+    ({"coast_repeats": 0}, "coast_repeats"),
+])
+def test_a_bad_coast_run_plan_is_named(kw: dict, field: str) -> None:
+    from ehb.ident.bench import BenchSettings
+
+    with pytest.raises(ValueError, match=f"bench {field} must"):
+        BenchSettings(**kw)

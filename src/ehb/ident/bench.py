@@ -15,7 +15,14 @@ and quantisation. Two experiments, run back to back in one recording:
   ``prbs_level`` at random multiples of the 20 ms carrier period for
   ``prbs_s`` (a two-level PRBS in PWM is one in the linearised input too).
   The motor stage gets no PRBS: with the pump's check valves the pressure
-  cannot follow a falling motor input, so steps from rest are its experiment.
+  cannot follow a falling motor input, so steps from rest are its experiment;
+* coast runs (not in the paper; off unless asked for, ``COAST_RUNS`` is the
+  plan the family benchmark and ``ehb identify --coast-runs`` use): from rest,
+  the motor at full PWM for each of ``coast_pulses_s``, or until the pressure
+  reaches each of ``coast_to_mpa``, then ``coast_rest_s`` with the motor off
+  and valve 6 closed (the coast), then a full release; ``coast_repeats``
+  times over. Their stops, from short pulses to a few MPa, are what the coast
+  gain's schedule (``ehb.ident.coast``, docs/model.md §28) is measured on.
 
 The plan is a list of steps (``_plan``: "run these duties for so long", "run
 the motor until the pressure reaches X"), drawn before anything runs (the
@@ -43,6 +50,9 @@ from ehb.plant.sensors import PressureSensor
 
 MOTOR_LEVELS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8,
                 0.85, 0.9, 0.95, 1.0)
+#: the coast runs of the design workflow's bench plan (``BenchSettings(**COAST_RUNS)``)
+COAST_RUNS: dict[str, Any] = {"coast_pulses_s": (0.03, 0.06),
+                              "coast_to_mpa": (0.25, 0.5, 1.0, 2.0, 4.0)}
 VALVE_LEVELS = (0.03, 0.06, 0.09, 0.12, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8,
                 0.9, 1.0)
 
@@ -62,12 +72,28 @@ class BenchSettings:
     prbs_level: float = 0.5
     prbs_runs: int = 3
     seed: int = 0
+    coast_pulses_s: tuple[float, ...] = ()
+    coast_to_mpa: tuple[float, ...] = ()
+    coast_rest_s: float = 0.4
+    coast_repeats: int = 2
 
     def __post_init__(self) -> None:
         for name in ("motor_levels", "valve_levels"):
             lv = getattr(self, name)
             if not lv or any(not 0.0 < x <= 1.0 for x in lv):
                 raise ValueError(f"bench {name} must be PWM levels in (0, 1]")
+        if any(not (math.isfinite(x) and 0.0 < x <= 1.0) for x in self.coast_pulses_s):
+            raise ValueError(f"bench coast_pulses_s must be times in (0, 1] s, got "
+                             f"{self.coast_pulses_s!r}")
+        if any(not (math.isfinite(x) and 0.0 < x < self.max_pressure_mpa)
+               for x in self.coast_to_mpa):
+            raise ValueError(f"bench coast_to_mpa must be pressures in (0, max_pressure_mpa = "
+                             f"{self.max_pressure_mpa:g}) MPa, got {self.coast_to_mpa!r}")
+        if not (math.isfinite(self.coast_rest_s) and 0.3 <= self.coast_rest_s <= 5.0):
+            raise ValueError(f"bench coast_rest_s must lie in [0.3, 5] s (the coast is measured "
+                             f"over 0.3 s), got {self.coast_rest_s!r}")
+        if not 1 <= self.coast_repeats <= 10:
+            raise ValueError(f"bench coast_repeats must lie in 1..10, got {self.coast_repeats!r}")
 
 
 class _Step(NamedTuple):
@@ -112,6 +138,14 @@ def _plan(s: BenchSettings) -> list[_Step]:
             level = 0.0 if level > 0 else s.prbs_level
             elapsed += hold
         steps.append(_Step("run", 0.0, 1.0, s.release_s))
+    for _ in range(s.coast_repeats if s.coast_pulses_s or s.coast_to_mpa else 0):
+        # from rest: full PWM, a stop, the coast with valve 6 closed, a release
+        rise = ([_Step("run", 1.0, 0.0, pulse) for pulse in s.coast_pulses_s]
+                + [_Step("until", 1.0, 0.0, pressure_mpa=p, limit_s=3.0, every_s=0.01)
+                   for p in s.coast_to_mpa])
+        for r in rise:
+            steps += [_Step("run", 0.0, 0.0, s.rest_s), r,
+                      _Step("run", 0.0, 0.0, s.coast_rest_s), _Step("run", 0.0, 1.0, s.release_s)]
     return steps
 
 
