@@ -326,3 +326,79 @@ def test_a_coast_that_would_carry_past_is_bled_before_the_band_opens_the_valve()
     cs = CoastStop(models.motor_model, models.motor_map, 1.0)
     cs.observe(3.0, 5.0)
     assert cs.bleed_pressure(5.0) is None                 # no stop, no bleed
+
+
+def _record_with_pulses(gains: dict[int, float], repeats: int = 2) -> Dataset:
+    """Full-input pulses of the given lengths (control steps) from rest, each stop's
+    coast landing at ``gains[length]`` times the model's and holding."""
+    y_parts, u_parts = [np.zeros(20)], [np.zeros(20)]
+    for _ in range(repeats):
+        for n_on, kappa in gains.items():
+            u_on = np.r_[np.zeros(10), np.ones(n_on)]
+            z = _full_response(np.r_[u_on, np.zeros(80)])
+            k = u_on.size
+            peak = max(z[k], float(np.max(z[k + 1:k + 61])))
+            y_parts.append(np.r_[z[:k + 1], np.full(59, z[k] + kappa * (peak - z[k]))])
+            u_parts.append(np.r_[u_on, np.zeros(60)])
+    y, u = np.concatenate(y_parts), np.concatenate(u_parts)
+    return Dataset(0.01 * np.arange(y.size), u, np.zeros_like(u), y)
+
+
+def _model_end(n_on: int) -> float:
+    u_on = np.r_[np.zeros(10), np.ones(n_on)]
+    z = _full_response(np.r_[u_on, np.zeros(80)])
+    return max(z[u_on.size], float(np.max(z[u_on.size + 1:u_on.size + 61])))
+
+
+def test_coast_schedule_recovers_a_known_gain_per_predicted_end() -> None:
+    # known-parameter recovery: pulses of 3 to 40 steps whose coasts land at a known
+    # share of the model's, a different one per length (as the family's: a short
+    # pulse's coast is a small share of what the linear model predicts)
+    gains = {3: 0.3, 8: 0.5, 20: 0.8, 40: 1.0}
+    got = coast_gain(_record_with_pulses(gains), MODEL, None)
+    assert got is not None and got.stops == 8
+    ends = [_model_end(n) for n in gains]
+    assert got.schedule_end_mpa == pytest.approx(ends, rel=1e-9)       # one knot per length
+    assert got.schedule_gain == pytest.approx(list(gains.values()), rel=1e-9)
+    assert got.ratio_min == pytest.approx(0.3) and got.ratio_max == pytest.approx(1.0)
+    # stops of one length (the bench plan's runs to 8 MPa) give the one gain only
+    one = coast_gain(_record_with_coasts(0.85), MODEL, None)
+    assert one is not None and one.schedule_end_mpa == () and one.schedule_gain == ()
+    # ends that do not span a factor 2: no schedule either
+    near = coast_gain(_record_with_pulses({30: 0.8, 40: 1.0}), MODEL, None)
+    assert near is not None and _model_end(40) < 2.0 * _model_end(30)
+    assert near.schedule_end_mpa == ()
+
+
+def test_the_full_rise_interpolates_the_schedule_in_ln_end() -> None:
+    # reference: numpy.interp on ln(end), held at the ends (what the docs state)
+    ends, gains = (1.5, 3.0, 8.0, 12.0), (0.3, 0.6, 0.9, 0.85)
+    full = CoastStop(MODEL, InputMap.dead_zone(0.0), 0.8, None,
+                     CoastSettings(full_rise=True), (ends, gains))
+    channel = CoastStop(MODEL, InputMap.dead_zone(0.0), 0.8, None, CoastSettings(),
+                        (ends, gains))
+    for e in (0.5, 1.5, 2.0, 3.0, 5.0, 8.0, 10.0, 12.0, 20.0):
+        want = float(np.interp(np.log(e), np.log(ends), gains))
+        assert full.gain_at(e) == pytest.approx(want, rel=1e-12)
+        assert channel.gain_at(e) == 0.8          # the channel's rise keeps the one gain
+    assert CoastStop(MODEL, InputMap.dead_zone(0.0), 0.8, None,
+                     CoastSettings(full_rise=True)).gain_at(5.0) == 0.8
+    for bad in (((1.0,), (0.5,)), ((3.0, 1.0), (0.5, 0.6)), ((1.0, 2.0), (0.5, 4.0)),
+                ((1.0, 2.0), (0.5,)), ((), ())):
+        with pytest.raises(ValueError, match="schedule"):
+            CoastStop(MODEL, InputMap.dead_zone(0.0), 0.8, None, None, bad)
+
+
+def test_the_schedule_sets_the_predicted_end() -> None:
+    # the end a stop predicts is y + gain(peak) (peak - y): with a schedule that is
+    # 0.5 at every end the full rise predicts half the one-gain coast of 1.0
+    one = CoastStop(MODEL, InputMap.dead_zone(0.0), 1.0, None, CoastSettings(full_rise=True))
+    half = CoastStop(MODEL, InputMap.dead_zone(0.0), 1.0, None, CoastSettings(full_rise=True),
+                     ((1e-3, 1e3), (0.5, 0.5)))
+    for cs in (one, half):
+        cs.observe(0.0, 5.0)
+        for _ in range(12):
+            cs.applied(1.0)
+            cs.observe(0.0, 5.0)
+    assert one.end_pressure_mpa() > 0.1
+    assert half.end_pressure_mpa() == pytest.approx(0.5 * one.end_pressure_mpa(), rel=1e-12)

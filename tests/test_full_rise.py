@@ -199,11 +199,11 @@ def test_the_second_rise_scales_the_coast_gain_by_the_first_coasts_shortfall() -
         runs = [p for k, p in enumerate(phases) if k == 0 or p != phases[k - 1]]
         assert runs == ["rise", "stop", "rise", "stop", "top-up"], runs
         ends[adapt] = float(np.max(z))
-        assert cs._gain == (1.0 - adapt) * cs.gain            # the floor (never up)
+        assert cs._scale == 1.0 - adapt                       # the floor (never up)
         cs.observe(float(z[-1]), 2.0 * ref)                   # a new step
-        assert cs._gain == cs.gain
+        assert cs._scale == 1.0
     assert ends[0.0] < ends[FULL_RISE.adapt] < aim
     assert aim - ends[FULL_RISE.adapt] < 0.75 * (aim - ends[0.0])
     # a plant as strong as its model: the first coast lands, nothing to scale
     _, _, _, cs = _rise_on(1.0, FULL_RISE, ref)
-    assert cs._gain == cs.gain
+    assert cs._scale == 1.0

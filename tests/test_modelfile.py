@@ -248,3 +248,62 @@ def test_named_gpc_controllers_take_the_users_path(monkeypatch) -> None:
     back = parse(seen[0])
     assert _bits(got.motor_model.theta) == _bits(back.stages["pressurize"].model.theta)
     assert _bits(got.valve_model.theta) == _bits(back.stages["depressurize"].model.theta)
+
+
+@pytest.fixture(scope="module")
+def coast_run_file():
+    """The default plant's bench record with the coast runs, its pressurising stage and
+    that stage as a model file (in memory)."""
+    from ehb.ident.bench import COAST_RUNS
+    from ehb.ident.identify import identify_depressurize, identify_pressurize
+    from ehb.ident.modelfile import model_file_from_results, provenance_of
+
+    ds = run_bench(PlantParams(), BenchSettings(seed=0, **COAST_RUNS))
+    press = identify_pressurize(ds)
+    prov = provenance_of(None, 1000.0, source="virtual bench (seed 0, coast runs)",
+                         sha256="0" * 64)
+    return ds, press, model_file_from_results([press, identify_depressurize(ds)], prov)
+
+
+def test_coast_runs_give_the_coast_gain_a_schedule(tmp_path: Path, coast_run_file) -> None:
+    ds, press, mf = coast_run_file
+    plain = run_bench(PlantParams(), BenchSettings(seed=0))
+    assert len(ds) > len(plain)                       # the coast runs follow the paper's plan
+    assert _bits(ds.pressure[:len(plain) - 1]) == _bits(plain.pressure[:len(plain) - 1])
+    c = press.coast
+    assert c is not None and len(c.schedule_end_mpa) >= 4
+    # the model over-predicts a short pulse's coast (docs/model.md §28): the gain
+    # at the lowest predicted end is below the one at the runs to 8 MPa
+    assert c.schedule_gain[0] < c.schedule_gain[-1]
+    assert c.schedule_end_mpa[-1] >= 2.0 * c.schedule_end_mpa[0]
+    back = load_models(write_models(tmp_path / "m.toml", mf))
+    assert back.stages["pressurize"].coast == c             # exact, schedule and all
+    models = load_plant_models(tmp_path / "m.toml")
+    assert models.motor_coast_schedule == (c.schedule_end_mpa, c.schedule_gain)
+
+
+@pytest.mark.parametrize(("edit", "field"), [
+    (lambda t: t.replace("schedule_gain = [", "schedule_gain = [9.0, ", 1),
+     "pressurize.coast.schedule_gain"),                          # more gains than ends
+    (lambda t: t.replace("schedule_gain = [", "schedule_gain = [-", 1),
+     "pressurize.coast.schedule_gain"),                          # a gain out of range
+    (lambda t: t.replace("schedule_end_mpa = [", "schedule_end_mpa = [99.0, ", 1)
+     .replace("schedule_gain = [", "schedule_gain = [0.5, ", 1),
+     "pressurize.coast.schedule_gain"),                          # ends not increasing
+    (lambda t: "\n".join(ln for ln in t.splitlines() if not ln.startswith("schedule_gain")),
+     "pressurize.coast.schedule_gain"),                          # ends without gains
+])
+def test_a_bad_schedule_is_named(tmp_path: Path, coast_run_file, edit, field: str) -> None:
+    text = models_toml(coast_run_file[2])
+    f = tmp_path / "bad.toml"
+    f.write_text(edit(text))
+    with pytest.raises(ModelFileError) as exc:
+        load_models(f)
+    assert f"{f}: {field} " in str(exc.value)
+
+
+def test_coast_runs_flag_is_for_the_bench_only(tmp_path: Path, capsys) -> None:
+    data = tmp_path / "r.csv"
+    data.write_text("t,motor_pwm,valve_pwm,pressure\n0,0,0,0\n0.001,0,0,0\n")
+    assert main(["identify", str(data), "--stage", "pressurize", "--coast-runs"]) == 2
+    assert "--coast-runs applies to --bench only" in capsys.readouterr().err

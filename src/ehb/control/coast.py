@@ -19,6 +19,11 @@ coast to the one measured on the bench record's own motor stops: a linear
 ARX model holds neither the check valves that keep the pressure after the
 stop nor the run-down's dependence on the load, and on the ``wide`` family
 it predicts the coast 8-47 % too large.
+With a schedule (a record with the bench plan's coast runs), the full rise
+takes ``kappa`` from it at the model's predicted end ``max_k y_free(k)``
+(:meth:`CoastStop.gain_at`): after a short run from rest the model's coast is
+several times too large, and one gain measured at 8 MPa stops cannot hold
+both ends.
 
 ``MotorValveController(coast_stop=...)`` applies it on an *approach*: the
 reference steady (it moved less than ``steady_mpa`` over ``steady_s``, or
@@ -60,6 +65,7 @@ input, ``A``, ``B``, ``d`` the model of eq 17.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from collections.abc import Iterable, Sequence
@@ -139,6 +145,24 @@ class CoastSettings:
                              "stopped at once")
 
 
+def check_schedule(ends: Sequence[float], gains: Sequence[float]) -> None:
+    """Raise ``ValueError`` unless ``ends``/``gains`` is a coast gain schedule (or both
+    are empty): at least two knots, the ends positive and increasing (MPa), the
+    gains in (0, ``MAX_GAIN``]."""
+    if not ends and not gains:
+        return
+    if len(ends) != len(gains) or len(ends) < 2:
+        raise ValueError(f"a coast gain schedule needs as many gains as ends, at least two: "
+                         f"got {len(ends)} ends and {len(gains)} gains")
+    if not all(math.isfinite(e) and e > 0.0 for e in ends) or any(
+            b <= a for a, b in zip(ends[:-1], ends[1:], strict=True)):
+        raise ValueError(f"the schedule's ends must be positive and increasing, got "
+                         f"{tuple(ends)!r}")
+    if not all(math.isfinite(g) and 0.0 < g <= MAX_GAIN for g in gains):
+        raise ValueError(f"the schedule's gains must lie in (0, {MAX_GAIN:g}], got "
+                         f"{tuple(gains)!r}")
+
+
 def free_response_peak(a: Sequence[float], b: Sequence[float], delay: int,
                        z_past: Iterable[float], u_past: Iterable[float], n: int,
                        u_now: float = 0.0) -> float:
@@ -190,6 +214,12 @@ class CoastStop:
         The stage's Wiener output map (``None``: linear in the pressure).
     settings : CoastSettings
         When it acts.
+    schedule : (ends, gains), optional
+        The coast gain scheduled on the model's predicted end
+        (``ehb.ident.coast``: knots in MPa, increasing, and the gain at each).
+        The full rise uses it (:meth:`gain_at`), since it is measured on stops
+        of full PWM from rest; the channel's rise keeps ``gain``. ``None``: the
+        one gain everywhere.
 
     Each control step: :meth:`observe` the reading and the reference, then
     :meth:`holds_motor` (the supervisor asks for the motor) or
@@ -201,9 +231,19 @@ class CoastStop:
 
     def __init__(self, model: ARXModel, motor_map: InputMap, gain: float,
                  output_map: OutputMap | None = None,
-                 settings: CoastSettings | None = None) -> None:
+                 settings: CoastSettings | None = None,
+                 schedule: tuple[Sequence[float], Sequence[float]] | None = None) -> None:
         if not (math.isfinite(gain) and 0.0 < gain <= MAX_GAIN):
             raise ValueError(f"coast gain must lie in (0, {MAX_GAIN:g}], got {gain!r}")
+        self.schedule: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        if schedule is not None:
+            ends, gains = (tuple(float(x) for x in schedule[0]),
+                           tuple(float(x) for x in schedule[1]))
+            check_schedule(ends, gains)
+            if not ends:
+                raise ValueError("an empty coast gain schedule: give None for the one gain")
+            self.schedule = (ends, gains)
+            self._log_ends = [math.log(e) for e in ends]
         self.model = model
         self.motor_map = motor_map
         self.gain = float(gain)
@@ -236,7 +276,7 @@ class CoastStop:
         self._again = False         # this step's rise had its second approach
         self._short_steps = 0       # shortened steps of the full rise so far
         self._end: float | None = None  # y_stop of this step, once computed
-        self._gain = self.gain      # the coast gain in use (adapt: this step's second rise)
+        self._scale = 1.0           # the coast gain's factor (adapt: this step's second rise)
         self._at_stop = (math.nan, math.nan)    # pressure and predicted end at the stop
 
     def observe(self, pressure_mpa: float, pressure_ref_mpa: float) -> None:
@@ -274,7 +314,7 @@ class CoastStop:
         self._spent = False
         self.stopped = self._topping = self._again = False
         self._short_steps = 0
-        self._gain = self.gain
+        self._scale = 1.0
 
     def applied(self, motor_pwm: float) -> None:
         """The motor PWM applied this step (after the decision)."""
@@ -290,10 +330,26 @@ class CoastStop:
             return self._end
         peak = peak_pressure_mpa(self._a, self._b, self.model.delay_samples, self.output_map,
                                  self._z, self._u, self._n, u_now)
-        end = self._y + self._gain * (peak - self._y)
+        end = self._y + self._scale * self.gain_at(peak) * (peak - self._y)
         if u_now == 0.0:
             self._end = end
         return end
+
+    def gain_at(self, peak_mpa: float) -> float:
+        """The coast gain for a stop whose model-predicted end is ``peak_mpa``: the
+        schedule's, interpolated in ``ln peak`` and held at its ends, with the full
+        rise (its stops are the schedule's own: full PWM from rest); the one gain
+        otherwise."""
+        if self.schedule is None or not self.settings.full_rise or not peak_mpa > 0.0:
+            return self.gain
+        x, ends, gains = math.log(peak_mpa), self._log_ends, self.schedule[1]
+        if x <= ends[0]:
+            return gains[0]
+        if x >= ends[-1]:
+            return gains[-1]
+        k = bisect.bisect_right(ends, x)
+        w = (x - ends[k - 1]) / (ends[k] - ends[k - 1])
+        return gains[k - 1] + w * (gains[k] - gains[k - 1])
 
     def _steady(self, ref: float) -> bool:
         if not self._valid:
@@ -334,7 +390,7 @@ class CoastStop:
                 # the first coast's shortfall: the second rise's coast, short too, is
                 # predicted with the gain scaled by it (down to 1 - adapt, never up)
                 seen = (end - y_stop) / (end_stop - y_stop)
-                self._gain = self.gain * max(1.0 - s.adapt, min(1.0, seen))
+                self._scale = max(1.0 - s.adapt, min(1.0, seen))
                 self._end = None
             self.stopped = False
             self._again = True

@@ -14,7 +14,22 @@ flow already in the brake tube, the motor's run-down). At each such stop
   controller sees them at that step,
 
 and returns the least-squares ratio ``kappa = sum(c_m c_p) / sum(c_p^2)``.
-``ehb.control.coast.CoastStop`` scales the model's coast by it. Stops whose
+``ehb.control.coast.CoastStop`` scales the model's coast by it.
+
+A record whose stops reach over a range of the model's predicted ends (the
+end ``e = y + c_p`` a stop predicts before any gain) gives the gain a
+*schedule* as well: the bench plan's coast runs (``ehb.ident.bench``, from
+30 ms pulses to stops at 4 MPa) stop where the model predicts ends of about 1
+to 8 MPa, the runs to 8 MPa at 10-15 MPa, and on the ``wide`` family the
+true coast is a tenth to a half of the model's at the low end and 0.7-1.0 of
+it at the high end (docs/model.md §28). The stops are
+sorted by ``e`` and grouped where consecutive ends lie within
+``SCHEDULE_GROUP`` (10 %) of each other; each group gives a knot at its mean
+``e`` (geometric) with the group's least-squares ratio. The schedule is kept
+when its knots span at least a factor ``SCHEDULE_SPAN`` (2) in ``e``; the runs
+to 8 MPa alone never do, so a record without coast runs has the one gain as
+before. The coast stop's full rise interpolates it in ``ln e``
+(``CoastStop``), since those stops are what it measures: full PWM from rest. Stops whose
 model coast is below ``min_coast_mpa`` (nothing to scale), where the motor
 starts again or the valve acts within ``settle_s`` are left out; fewer than
 ``min_stops`` stops, or a ratio outside (0, 3] (the coast stop's range: a
@@ -28,11 +43,12 @@ from typing import Any
 
 import numpy as np
 
-from ehb.control.coast import HORIZON_S, MAX_GAIN, peak_pressure_mpa
+from ehb.control.coast import HORIZON_S, MAX_GAIN, check_schedule, peak_pressure_mpa
 from ehb.ident.data import Dataset
 from ehb.lti import ARXModel
 from ehb.maps import InputMap, OutputMap
 from ehb.tomlfile import toml_float as _f
+from ehb.tomlfile import toml_floats as _fs
 
 
 @dataclass(frozen=True)
@@ -47,12 +63,47 @@ class CoastGain:
         How many motor stops it is measured on.
     ratio_min, ratio_max : float
         The smallest and largest ratio ``c_m / c_p`` of one stop.
+    schedule_end_mpa, schedule_gain : tuple of float
+        The schedule's knots (module notes): the model's predicted ends,
+        increasing, and the gain at each; both empty when the record has none.
     """
 
     gain: float
     stops: int
     ratio_min: float
     ratio_max: float
+    schedule_end_mpa: tuple[float, ...] = ()
+    schedule_gain: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        check_schedule(self.schedule_end_mpa, self.schedule_gain)
+
+
+#: consecutive predicted ends less than this apart in ln e (about 10 %) are one knot
+SCHEDULE_GROUP = 0.1
+#: a schedule's knots must span at least this factor in the predicted end
+SCHEDULE_SPAN = 2.0
+
+
+def _schedule(ends: np.ndarray, cp: np.ndarray,
+              cm: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The schedule's knots from the stops' predicted ends and coasts (module notes);
+    empty where they do not span ``SCHEDULE_SPAN``."""
+    order = np.argsort(ends, kind="stable")
+    le = np.log(ends[order])
+    groups: list[list[int]] = [[int(order[0])]]
+    for j in range(1, le.size):
+        if le[j] - le[j - 1] < SCHEDULE_GROUP:
+            groups[-1].append(int(order[j]))
+        else:
+            groups.append([int(order[j])])
+    knots = [float(np.exp(np.mean(np.log(ends[g])))) for g in groups]
+    gains = [float(cm[g] @ cp[g] / (cp[g] @ cp[g])) for g in groups]
+    keep = [k for k, g in enumerate(gains) if 0.0 < g <= MAX_GAIN]
+    knots, gains = [knots[k] for k in keep], [gains[k] for k in keep]
+    if len(knots) < 2 or knots[-1] < SCHEDULE_SPAN * knots[0]:
+        return (), ()
+    return tuple(knots), tuple(gains)
 
 
 def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
@@ -74,7 +125,7 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
     horizon = max(1, round(HORIZON_S / model.ts_s))     # as the coast stop's
     past = max(model.na, model.nb + model.delay_samples) + 1
     smooth = np.convolve(y, np.ones(5) / 5.0, mode="valid")   # smooth[i]: mean of y[i:i+5]
-    measured, predicted = [], []
+    measured, predicted, ends = [], [], []
     for k in np.flatnonzero((um[1:] == 0.0) & (um[:-1] > 0.0)) + 1:
         if k < past or k + settle > y.size:
             continue
@@ -88,6 +139,7 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
             continue
         measured.append(float(np.max(smooth[k:k + settle - 4])) - y[k])
         predicted.append(c_p)
+        ends.append(peak)
     if len(predicted) < min_stops:
         return None
     cm, cp = np.array(measured), np.array(predicted)
@@ -95,7 +147,8 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
     gain = float(cm @ cp / (cp @ cp))
     if not 0.0 < gain <= MAX_GAIN:
         return None
-    return CoastGain(gain, int(cp.size), float(ratio.min()), float(ratio.max()))
+    knots, gains = _schedule(np.array(ends), cp, cm)
+    return CoastGain(gain, int(cp.size), float(ratio.min()), float(ratio.max()), knots, gains)
 
 
 def coast_lines(stage: str, c: CoastGain) -> list[str]:
@@ -106,12 +159,16 @@ def coast_lines(stage: str, c: CoastGain) -> list[str]:
             f"gain = {_f(c.gain)}  # measured coast / the model's (least squares)",
             f"stops = {c.stops}  # motor stops it is measured on",
             f"ratio_min = {_f(c.ratio_min)}  # the smallest ratio of one stop",
-            f"ratio_max = {_f(c.ratio_max)}  # the largest"]
+            f"ratio_max = {_f(c.ratio_max)}  # the largest"] + ([
+                "# the gain scheduled on the model's predicted end (the coast runs' stops):",
+                "# the coast stop's full rise interpolates it in ln(end)",
+                f"schedule_end_mpa = {_fs(list(c.schedule_end_mpa))}",
+                f"schedule_gain = {_fs(list(c.schedule_gain))}"] if c.schedule_end_mpa else [])
 
 
 def read_coast(r: Any) -> CoastGain:
     """``[STAGE.coast]`` from a model file (``r``: its ``ehb.tomlfile.Reader``)."""
-    r.unknown({"gain", "stops", "ratio_min", "ratio_max"})
+    r.unknown({"gain", "stops", "ratio_min", "ratio_max", "schedule_end_mpa", "schedule_gain"})
     gain = r.number("gain")
     if not 0.0 < gain <= MAX_GAIN:
         raise r.fail("gain", f"must lie in (0, {MAX_GAIN:g}], got {gain!r}")
@@ -120,4 +177,13 @@ def read_coast(r: Any) -> CoastGain:
     if not lo - tol <= gain <= hi + tol:
         # the least-squares gain is a weighted mean of the stops' ratios
         raise r.fail("gain", f"= {gain!r} lies outside its stops' ratios [{lo!r}, {hi!r}]")
-    return CoastGain(gain, r.integer("stops", lo=1), lo, hi)
+    ends: tuple[float, ...] = ()
+    gains: tuple[float, ...] = ()
+    if "schedule_end_mpa" in r.table or "schedule_gain" in r.table:
+        ends = tuple(r.floats("schedule_end_mpa", min_len=2).tolist())
+        gains = tuple(r.floats("schedule_gain", min_len=2).tolist())
+        try:
+            check_schedule(ends, gains)
+        except ValueError as exc:
+            raise r.fail("schedule_gain", f"does not make a schedule: {exc}") from None
+    return CoastGain(gain, r.integer("stops", lo=1), lo, hi, ends, gains)

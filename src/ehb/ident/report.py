@@ -27,10 +27,29 @@ def describe(res: StageResult) -> str:
             lines.append(f"  in z = g(y) = y + a psi (1 - exp(-y/psi)), a = {g.a:g}, "
                          f"psi = {g.psi_mpa:g} MPa (output map; fit without it "
                          f"{res.fit_percent_linear:.1f} %)")
+        lines.append("  " + coast_line(res))
         lines.append("  " + sensor_line(res))
     else:
         lines.append(f"  (1 - z^-1) ln y(k) = {m.b[0]:+.5f} uv(k-1-d)")
     return "\n".join(lines)
+
+
+def coast_line(res: StageResult) -> str:
+    """What the record's motor stops say of the coast (docs/model.md §28)."""
+    c = res.coast
+    if c is None:
+        return ("coast after a stop: not measured (the record needs at least 3 motor stops "
+                "followed by a rest with valve 6 closed; the coast stop needs them)")
+    line = (f"coast after a stop: {c.gain:.3f} of the model's (least squares over {c.stops} "
+            f"stops, each {c.ratio_min:.2f}-{c.ratio_max:.2f})")
+    if c.schedule_end_mpa:
+        line += (f"; scheduled on the predicted end, {c.schedule_gain[0]:.2f} at "
+                 f"{c.schedule_end_mpa[0]:.1f} MPa to {c.schedule_gain[-1]:.2f} at "
+                 f"{c.schedule_end_mpa[-1]:.1f} MPa ({len(c.schedule_end_mpa)} knots)")
+    else:
+        line += ("; no schedule (the stops do not span the predicted ends: add the bench "
+                 "plan's coast runs, --coast-runs, docs/model.md §28)")
+    return line
 
 
 def sensor_line(res: StageResult) -> str:

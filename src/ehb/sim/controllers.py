@@ -97,6 +97,9 @@ class PlantModels:
     ``sensor_zero_mpa`` is what the controllers subtract from every reading
     (``ehb.ident.zero.SensorZero.correction_mpa``, docs/model.md §29; 0: none)
     and ``sensor_noise_mpa`` the sensor's noise at rest there (0: not measured).
+    ``motor_coast_schedule`` is the coast gain's schedule (knots and gains,
+    ``ehb.ident.coast``), which the coast stop's full rise uses; ``None``: the
+    record had no coast runs.
     """
 
     motor_model: ARXModel
@@ -107,6 +110,7 @@ class PlantModels:
     motor_coast_gain: float | None = None
     sensor_zero_mpa: float = 0.0
     sensor_noise_mpa: float = 0.0
+    motor_coast_schedule: tuple[tuple[float, ...], tuple[float, ...]] | None = None
 
     @classmethod
     def from_stages(cls, pressurize: StageResult, depressurize: StageResult) -> PlantModels:
@@ -119,13 +123,17 @@ class PlantModels:
                    *cls.measured(pressurize.coast, pressurize.sensor_zero))
 
     @staticmethod
-    def measured(coast: CoastGain | None,
-                 zero: SensorZero | None) -> tuple[float | None, float, float]:
-        """``motor_coast_gain``, ``sensor_zero_mpa`` and ``sensor_noise_mpa`` from what
-        the pressurising stage measured (``None``, 0 and 0 where it did not)."""
+    def measured(coast: CoastGain | None, zero: SensorZero | None
+                 ) -> tuple[float | None, float, float,
+                            tuple[tuple[float, ...], tuple[float, ...]] | None]:
+        """``motor_coast_gain``, ``sensor_zero_mpa``, ``sensor_noise_mpa`` and
+        ``motor_coast_schedule`` from what the pressurising stage measured (``None``,
+        0, 0 and ``None`` where it did not)."""
         return (None if coast is None else coast.gain,
                 0.0 if zero is None else zero.correction_mpa,
-                0.0 if zero is None else zero.noise_mpa)
+                0.0 if zero is None else zero.noise_mpa,
+                (coast.schedule_end_mpa, coast.schedule_gain)
+                if coast is not None and coast.schedule_end_mpa else None)
 
 
 @lru_cache(maxsize=8)
@@ -247,7 +255,7 @@ def coast_stop_of(models: PlantModels, settings: CoastSettings | None = None) ->
                          "identify a record with motor stops followed by a rest with valve 6 "
                          "closed (the bench plan's runs to 8 MPa have them)")
     return CoastStop(models.motor_model, models.motor_map, models.motor_coast_gain,
-                     models.motor_output_map, settings)
+                     models.motor_output_map, settings, models.motor_coast_schedule)
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
