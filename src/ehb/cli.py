@@ -11,6 +11,7 @@
                  [--method ls|rls] [--json]
     ehb identify DATA --out FILE.toml [--stage ...]   (both stages into a model file)
     ehb identify --bench [--out DIR|FILE.toml] [--json] [--params FILE] [--seed N]
+                 [--coast-runs]
     ehb rcp plant|controller --interface I --channel C ...; ehb rcp run ...
     ehb sweep --param NAME=DIST ... --samples N --maneuver M ... --controller C ... --out DIR
 
@@ -222,6 +223,11 @@ def _add_identify(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     idf.add_argument("--params", metavar="FILE", help="with --bench: plant parameters (TOML)")
     idf.add_argument("--seed", type=seed_arg, default=0,
                      help="with --bench: sensor-noise seed (default %(default)s)")
+    idf.add_argument("--coast-runs", action="store_true",
+                     help="with --bench: add the coast runs to the paper's plan (short "
+                          "full-PWM pulses and runs to a few MPa from rest, each followed by "
+                          "a rest), which give the coast gain its schedule for the coast "
+                          "stop's full rise (docs/model.md, the coast stop)")
     idf.set_defaults(func=cmd_identify)
 
 

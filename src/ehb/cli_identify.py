@@ -33,10 +33,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
         return _identify_bench(args)
     if args.data is None:
         raise UsageError("give a data file (CSV, MF4 or MAT) or --bench")
-    if args.params is not None or args.seed != 0:
-        flag = "--params" if args.params is not None else "--seed"
-        raise UsageError(f"{flag} applies to --bench only (the plant and noise of the virtual "
-                         "bench); a data file brings its own: drop the flag")
+    if args.params is not None or args.seed != 0 or args.coast_runs:
+        flag = ("--params" if args.params is not None else "--seed" if args.seed != 0
+                else "--coast-runs")
+        raise UsageError(f"{flag} applies to --bench only (the plant, noise and plan of the "
+                         "virtual bench); a data file brings its own: drop the flag")
     model_out = _model_path(args.out)
     if args.out is not None and model_out is None:
         raise UsageError(f"--out {args.out}: with a data file, --out names the model file to "
@@ -73,7 +74,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def _identify_bench(args: argparse.Namespace) -> int:
-    from ehb.ident.bench import BenchSettings, run_bench
+    from ehb.ident.bench import COAST_RUNS, BenchSettings, run_bench
     from ehb.ident.data import write_csv_dataset, write_mf4_dataset
     from ehb.ident.identify import identify_depressurize, identify_pressurize
     from ehb.ident.modelfile import (
@@ -88,13 +89,15 @@ def _identify_bench(args: argparse.Namespace) -> int:
     model_out = _model_path(args.out)        # checked before the bench runs
     if args.out is not None and model_out is None:
         out_dir(args.out)                    # a folder: a bad one fails now, not after the run
-    ds = run_bench(params, BenchSettings(seed=args.seed))
+    plan = COAST_RUNS if args.coast_runs else {}
+    ds = run_bench(params, BenchSettings(seed=args.seed, **plan))
     press = identify_pressurize(ds, method=args.method, output_map=args.output_map,
                                 tail_s=args.tail)
     rel = identify_depressurize(ds, method=args.method)
     result = {"pressurize": press.to_dict(), "depressurize": rel.to_dict()}
     if model_out is not None:                # a model file only: the record stays in memory
-        prov = provenance_of(None, 1.0 / ds.dt_s, source=f"virtual bench (seed {args.seed})",
+        prov = provenance_of(None, 1.0 / ds.dt_s, source=f"virtual bench (seed {args.seed}"
+                             f"{', coast runs' if args.coast_runs else ''})",
                              sha256=dataset_sha256(ds))
         _write_model_file(model_out, [press, rel], prov, args.json)
     elif args.out is not None:

@@ -5,7 +5,8 @@ For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
 the same chain on the variants to tune on, ``bench/family.py --split design``)
 :func:`run_variant` runs what a user with that unit would:
 
-1. the virtual bench on the variant (``run_bench(params, BenchSettings(seed=i))``);
+1. the virtual bench on the variant, the paper's plan with the coast runs
+   (``run_bench(params, BenchSettings(seed=i, **COAST_RUNS))``);
 2. identification of both stages (``identify_pressurize``, ``identify_depressurize``
    -> ``PlantModels.from_stages``);
 3. the design on those models (``ehb.design.design(models).controller()``);
@@ -153,7 +154,7 @@ def run_variant(index: int, family: str = FAMILY,
     if unknown:
         raise ValueError(f"unknown benchmark controller(s) {unknown}; known: "
                          f"{', '.join(CONTROLLERS)}")
-    from ehb.ident.bench import BenchSettings, run_bench
+    from ehb.ident.bench import COAST_RUNS, BenchSettings, run_bench
     from ehb.ident.identify import identify_depressurize, identify_pressurize
 
     v = variant(family, index, split=split)
@@ -163,7 +164,7 @@ def run_variant(index: int, family: str = FAMILY,
     models: PlantModels | None = None
     if any(name in controllers for name in DESIGNS):
         try:
-            ds = run_bench(params, BenchSettings(seed=index))              # the bench
+            ds = run_bench(params, BenchSettings(seed=index, **COAST_RUNS))  # the bench
             models = PlantModels.from_stages(identify_pressurize(ds),      # identification
                                              identify_depressurize(ds))
         except Exception as exc:  # noqa: BLE001 - recorded; the fixed controllers go on
