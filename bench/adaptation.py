@@ -111,14 +111,14 @@ def run_one(args: tuple[int, str, float, tuple[str, ...]]) -> dict:
     from ehb.design import design
     from ehb.experiments.family import RUN_SEED_OFFSET
     from ehb.experiments.family_maneuvers import full_pwm_time_s, maneuver_set, run_metrics
-    from ehb.ident.bench import BenchSettings, run_bench
+    from ehb.ident.bench import COAST_RUNS, BenchSettings, run_bench
     from ehb.ident.identify import identify_depressurize, identify_pressurize
     from ehb.sim.controllers import PlantModels, gpc_from_models
     from ehb.sim.loop import simulate
 
     index, split, gain_lambda, keys = args
     v = variant("wide", index, split=split)
-    ds = run_bench(v.params, BenchSettings(seed=index))
+    ds = run_bench(v.params, BenchSettings(seed=index, **COAST_RUNS))   # as bench/family.py
     models = PlantModels.from_stages(identify_pressurize(ds), identify_depressurize(ds))
     dr = design(models, prediction=PredictionSettings())
     built = {}

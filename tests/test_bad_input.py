@@ -458,6 +458,8 @@ def test_simulate_refuses_bad_input_before_making_its_out_folder(tmp_path, capsy
     ({"coast_to_mpa": (float("nan"),)}, "coast_to_mpa"),
     ({"coast_rest_s": 0.1}, "coast_rest_s"),
     ({"coast_repeats": 0}, "coast_repeats"),
+    ({"coast_repeats": 2.5}, "coast_repeats"),
+    ({"coast_pulses_s": 0.03}, "coast_pulses_s"),
 ])
 def test_a_bad_coast_run_plan_is_named(kw: dict, field: str) -> None:
     from ehb.ident.bench import BenchSettings

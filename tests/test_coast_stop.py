@@ -328,17 +328,19 @@ def test_a_coast_that_would_carry_past_is_bled_before_the_band_opens_the_valve()
     assert cs.bleed_pressure(5.0) is None                 # no stop, no bleed
 
 
-def _record_with_pulses(gains: dict[int, float], repeats: int = 2) -> Dataset:
+def _record_with_pulses(gain, lengths=(3, 5, 8, 12, 20, 30, 40), repeats: int = 2) -> Dataset:
     """Full-input pulses of the given lengths (control steps) from rest, each stop's
-    coast landing at ``gains[length]`` times the model's and holding."""
+    coast landing at ``gain(e)`` times the model's (``e``: the model's predicted end)
+    and holding."""
     y_parts, u_parts = [np.zeros(20)], [np.zeros(20)]
     for _ in range(repeats):
-        for n_on, kappa in gains.items():
+        for n_on in lengths:
             u_on = np.r_[np.zeros(10), np.ones(n_on)]
             z = _full_response(np.r_[u_on, np.zeros(80)])
             k = u_on.size
             peak = max(z[k], float(np.max(z[k + 1:k + 61])))
-            y_parts.append(np.r_[z[:k + 1], np.full(59, z[k] + kappa * (peak - z[k]))])
+            land = z[k] + gain(peak) * (peak - z[k])
+            y_parts.append(np.r_[z[:k + 1], np.full(59, land)])
             u_parts.append(np.r_[u_on, np.zeros(60)])
     y, u = np.concatenate(y_parts), np.concatenate(u_parts)
     return Dataset(0.01 * np.arange(y.size), u, np.zeros_like(u), y)
@@ -350,24 +352,44 @@ def _model_end(n_on: int) -> float:
     return max(z[u_on.size], float(np.max(z[u_on.size + 1:u_on.size + 61])))
 
 
-def test_coast_schedule_recovers_a_known_gain_per_predicted_end() -> None:
+def test_coast_schedule_recovers_a_known_gain_curve() -> None:
     # known-parameter recovery: pulses of 3 to 40 steps whose coasts land at a known
-    # share of the model's, a different one per length (as the family's: a short
-    # pulse's coast is a small share of what the linear model predicts)
-    gains = {3: 0.3, 8: 0.5, 20: 0.8, 40: 1.0}
-    got = coast_gain(_record_with_pulses(gains), MODEL, None)
-    assert got is not None and got.stops == 8
-    ends = [_model_end(n) for n in gains]
-    assert got.schedule_end_mpa == pytest.approx(ends, rel=1e-9)       # one knot per length
-    assert got.schedule_gain == pytest.approx(list(gains.values()), rel=1e-9)
-    assert got.ratio_min == pytest.approx(0.3) and got.ratio_max == pytest.approx(1.0)
+    # share of the model's, a quadratic in ln(predicted end) (docs/model.md §28: as
+    # on the family, a short pulse's coast is a small share of the linear model's)
+    def curve(e: float) -> float:
+        return 0.55 + 0.25 * np.log(e) - 0.03 * np.log(e) ** 2
+
+    lengths = (3, 5, 8, 12, 20, 30, 40)
+    got = coast_gain(_record_with_pulses(curve, lengths), MODEL, None)
+    assert got is not None and got.stops == 2 * len(lengths)
+    ends = [_model_end(n) for n in lengths]
+    assert got.schedule_end_mpa == pytest.approx(ends, rel=1e-9)     # a knot per length
+    assert got.schedule_gain == pytest.approx([curve(e) for e in ends], rel=1e-9)
+    assert got.schedule_gain[0] < got.schedule_gain[-1]
     # stops of one length (the bench plan's runs to 8 MPa) give the one gain only
     one = coast_gain(_record_with_coasts(0.85), MODEL, None)
     assert one is not None and one.schedule_end_mpa == () and one.schedule_gain == ()
     # ends that do not span a factor 2: no schedule either
-    near = coast_gain(_record_with_pulses({30: 0.8, 40: 1.0}), MODEL, None)
+    near = coast_gain(_record_with_pulses(curve, (30, 40)), MODEL, None)
     assert near is not None and _model_end(40) < 2.0 * _model_end(30)
     assert near.schedule_end_mpa == ()
+
+
+def test_the_schedule_leaves_out_ends_at_or_below_zero_and_curves_out_of_range() -> None:
+    from ehb.ident.coast import SCHEDULE_MIN_END_MPA, _schedule
+
+    cp = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    cm = 0.6 * cp
+    # predicted ends at or below 0 (readings far below 0) cannot key ln(end): left
+    # out, never an error; the rest still spans a factor 2 and gives the schedule
+    ends, gains = _schedule(np.array([-0.5, 0.0, SCHEDULE_MIN_END_MPA, 1.0, 2.0, 4.0]), cp, cm)
+    assert ends == pytest.approx((1.0, 2.0, 4.0)) and gains == pytest.approx((0.6,) * 3)
+    # fewer than three usable stops: none
+    assert _schedule(np.array([-1.0, -0.5, 0.0, 0.05, 1.0, 4.0]), cp, cm) == ((), ())
+    # a curve that leaves (0, 3] at a knot: no schedule (the one gain stays)
+    e = np.array([1.0, 1.5, 2.0, 3.0, 4.0, 6.0])
+    assert _schedule(e, cp, np.array([0.5, 1.0, 2.0, 3.0, 3.5, 4.0])) == ((), ())
+    assert _schedule(e, cp, np.array([0.5, 0.3, 0.1, -0.1, -0.2, -0.3])) == ((), ())
 
 
 def test_the_full_rise_interpolates_the_schedule_in_ln_end() -> None:
@@ -383,9 +405,12 @@ def test_the_full_rise_interpolates_the_schedule_in_ln_end() -> None:
         assert channel.gain_at(e) == 0.8          # the channel's rise keeps the one gain
     assert CoastStop(MODEL, InputMap.dead_zone(0.0), 0.8, None,
                      CoastSettings(full_rise=True)).gain_at(5.0) == 0.8
-    for bad in (((1.0,), (0.5,)), ((3.0, 1.0), (0.5, 0.6)), ((1.0, 2.0), (0.5, 4.0)),
-                ((1.0, 2.0), (0.5,)), ((), ())):
-        with pytest.raises(ValueError, match="schedule"):
+    for bad, why in ((((1.0,), (0.5,)), "at least two"),
+                     (((3.0, 1.0), (0.5, 0.6)), "positive and increasing"),
+                     (((1.0, 2.0), (0.5, 4.0)), "gains must lie in"),
+                     (((1.0, 2.0), (0.5,)), "as many gains as ends"),
+                     (((), ()), "an empty coast gain schedule")):
+        with pytest.raises(ValueError, match=why):
             CoastStop(MODEL, InputMap.dead_zone(0.0), 0.8, None, None, bad)
 
 

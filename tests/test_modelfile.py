@@ -289,7 +289,7 @@ def test_coast_runs_give_the_coast_gain_a_schedule(tmp_path: Path, coast_run_fil
      "pressurize.coast.schedule_gain"),                          # a gain out of range
     (lambda t: t.replace("schedule_end_mpa = [", "schedule_end_mpa = [99.0, ", 1)
      .replace("schedule_gain = [", "schedule_gain = [0.5, ", 1),
-     "pressurize.coast.schedule_gain"),                          # ends not increasing
+     "pressurize.coast.schedule_end_mpa"),                       # ends not increasing
     (lambda t: "\n".join(ln for ln in t.splitlines() if not ln.startswith("schedule_gain")),
      "pressurize.coast.schedule_gain"),                          # ends without gains
 ])
@@ -300,6 +300,7 @@ def test_a_bad_schedule_is_named(tmp_path: Path, coast_run_file, edit, field: st
     with pytest.raises(ModelFileError) as exc:
         load_models(f)
     assert f"{f}: {field} " in str(exc.value)
+    assert "delete both schedule keys" in str(exc.value) or "missing" in str(exc.value)
 
 
 def test_coast_runs_flag_is_for_the_bench_only(tmp_path: Path, capsys) -> None:

@@ -44,8 +44,10 @@ time-optimal rise. The last step before the stop gets the share of a full
 step that puts the predicted end on the aim, interpolated between "stop now"
 and "one more full step". In the model's coordinate ``z`` the free response is
 linear in this step's input and its peak, the highest of such responses, is
-convex in it, so the interpolation errs short, never long (in the pressure as
-well where the output map's inverse is convex, as a stiffening caliper's).
+convex in it, so with one coast gain the interpolation errs short, never long
+(in the pressure as well where the output map's inverse is convex, as a
+stiffening caliper's). With a schedule the gain moves with the peak, and the
+share can land a few kPa past the aim (docs/model.md §28).
 Within a tenth of the aim below it (``LANDED``) the rise has landed and stops.
 A coast predicted to end short by more than ``engage`` (once the model's dead
 time has passed since the stop) gets one more full rise at once, with its own
@@ -473,7 +475,8 @@ class CoastStop:
         if not end_full > end_off:
             return 0.0                       # this step's input moves nothing
         # the share between stopping now and one more full step: the peak is a
-        # maximum of responses linear in it, so convex, and this errs short
+        # maximum of responses linear in it, so convex, and this errs short (with one
+        # gain; a schedule's gain moves with the peak: docs/model.md §28)
         return self._u_full * max(0.0, min(1.0, (aim - end_off) / (end_full - end_off)))
 
     def tops_up(self, pressure_ref_mpa: float, pressure_mpa: float) -> bool:

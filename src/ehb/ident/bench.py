@@ -37,7 +37,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -51,8 +53,8 @@ from ehb.plant.sensors import PressureSensor
 MOTOR_LEVELS = (0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8,
                 0.85, 0.9, 0.95, 1.0)
 #: the coast runs of the design workflow's bench plan (``BenchSettings(**COAST_RUNS)``)
-COAST_RUNS: dict[str, Any] = {"coast_pulses_s": (0.03, 0.06),
-                              "coast_to_mpa": (0.25, 0.5, 1.0, 2.0, 4.0)}
+COAST_RUNS: Mapping[str, Any] = MappingProxyType({"coast_pulses_s": (0.03, 0.06),
+                                                  "coast_to_mpa": (0.25, 0.5, 1.0, 2.0, 4.0)})
 VALVE_LEVELS = (0.03, 0.06, 0.09, 0.12, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8,
                 0.9, 1.0)
 
@@ -82,6 +84,10 @@ class BenchSettings:
             lv = getattr(self, name)
             if not lv or any(not 0.0 < x <= 1.0 for x in lv):
                 raise ValueError(f"bench {name} must be PWM levels in (0, 1]")
+        for name in ("coast_pulses_s", "coast_to_mpa"):
+            if not isinstance(getattr(self, name), tuple):
+                raise ValueError(f"bench {name} must be a tuple of numbers (empty: none), got "
+                                 f"{getattr(self, name)!r}")
         if any(not (math.isfinite(x) and 0.0 < x <= 1.0) for x in self.coast_pulses_s):
             raise ValueError(f"bench coast_pulses_s must be times in (0, 1] s, got "
                              f"{self.coast_pulses_s!r}")
@@ -92,7 +98,8 @@ class BenchSettings:
         if not (math.isfinite(self.coast_rest_s) and 0.3 <= self.coast_rest_s <= 5.0):
             raise ValueError(f"bench coast_rest_s must lie in [0.3, 5] s (the coast is measured "
                              f"over 0.3 s), got {self.coast_rest_s!r}")
-        if not 1 <= self.coast_repeats <= 10:
+        if (isinstance(self.coast_repeats, bool) or not isinstance(self.coast_repeats, int)
+                or not 1 <= self.coast_repeats <= 10):
             raise ValueError(f"bench coast_repeats must lie in 1..10, got {self.coast_repeats!r}")
 
 

@@ -14,26 +14,33 @@ flow already in the brake tube, the motor's run-down). At each such stop
   controller sees them at that step,
 
 and returns the least-squares ratio ``kappa = sum(c_m c_p) / sum(c_p^2)``.
-``ehb.control.coast.CoastStop`` scales the model's coast by it.
+``ehb.control.coast.CoastStop`` scales the model's coast by it. Stops whose
+model coast is below ``min_coast_mpa`` (nothing to scale), where the motor
+starts again or the valve acts within ``settle_s`` are left out; fewer than
+``min_stops`` stops, or a ratio outside (0, 3] (the coast stop's range: a
+model that does not hold the coast at all), give no gain.
 
 A record whose stops reach over a range of the model's predicted ends (the
 end ``e = y + c_p`` a stop predicts before any gain) gives the gain a
 *schedule* as well: the bench plan's coast runs (``ehb.ident.bench``, from
 30 ms pulses to stops at 4 MPa) stop where the model predicts ends of about 1
 to 8 MPa, the runs to 8 MPa at 10-15 MPa, and on the ``wide`` family the
-true coast is a tenth to a half of the model's at the low end and 0.7-1.0 of
-it at the high end (docs/model.md §28). The stops are
-sorted by ``e`` and grouped where consecutive ends lie within
-``SCHEDULE_GROUP`` (10 %) of each other; each group gives a knot at its mean
-``e`` (geometric) with the group's least-squares ratio. The schedule is kept
-when its knots span at least a factor ``SCHEDULE_SPAN`` (2) in ``e``; the runs
-to 8 MPa alone never do, so a record without coast runs has the one gain as
-before. The coast stop's full rise interpolates it in ``ln e``
-(``CoastStop``), since those stops are what it measures: full PWM from rest. Stops whose
-model coast is below ``min_coast_mpa`` (nothing to scale), where the motor
-starts again or the valve acts within ``settle_s`` are left out; fewer than
-``min_stops`` stops, or a ratio outside (0, 3] (the coast stop's range: a
-model that does not hold the coast at all), give no gain.
+true coast is well below the model's at the low end (0.15-0.75 of it at the
+lowest knot on ``design`` variants 0-35, taking one ratio per group of stops)
+and 0.7-1.0 of it at the high end (docs/model.md §28). The gain is a smooth
+function of ``ln e``, ``c_m = (t0 + t1 ln e + t2 ln^2 e) c_p``, fitted by least
+squares over every stop (ends above ``SCHEDULE_MIN_END_MPA``): the
+quadratic was chosen on the family's ``design`` variants over one gain per
+group of stops (too rough: a group is one or two stops) and over a line or
+a cubic. It is stored at knots: the stops sorted by ``e`` and grouped where
+consecutive ends lie less than ``SCHEDULE_GROUP`` apart in ``ln e``, a knot at
+each group's geometric mean. The schedule is kept when its knots span at
+least a factor ``SCHEDULE_SPAN`` (2) in ``e`` and the curve stays in (0, 3]
+there; the runs to 8 MPa alone never span it, so a record without coast runs
+has the one gain as before. The one gain is the least-squares ratio over all
+stops, the coast runs' included. The coast stop's full rise interpolates the
+schedule in ``ln e`` between its knots and holds it at its ends
+(``CoastStop``), since those stops are what it measures: full PWM from rest.
 """
 
 from __future__ import annotations
@@ -83,27 +90,35 @@ class CoastGain:
 SCHEDULE_GROUP = 0.1
 #: a schedule's knots must span at least this factor in the predicted end
 SCHEDULE_SPAN = 2.0
+#: stops whose predicted end is at or below this (MPa) are left out of the schedule
+SCHEDULE_MIN_END_MPA = 0.1
 
 
 def _schedule(ends: np.ndarray, cp: np.ndarray,
               cm: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """The schedule's knots from the stops' predicted ends and coasts (module notes);
-    empty where they do not span ``SCHEDULE_SPAN``."""
-    order = np.argsort(ends, kind="stable")
-    le = np.log(ends[order])
+    """The schedule from the stops' predicted ends and coasts (module notes); empty
+    where the ends do not span ``SCHEDULE_SPAN`` or the curve leaves (0, MAX_GAIN]."""
+    use = ends > SCHEDULE_MIN_END_MPA
+    ends, cp, cm = ends[use], cp[use], cm[use]
+    if ends.size < 3:
+        return (), ()
+    le = np.log(ends)
+    order = np.argsort(le, kind="stable")
     groups: list[list[int]] = [[int(order[0])]]
     for j in range(1, le.size):
-        if le[j] - le[j - 1] < SCHEDULE_GROUP:
+        if le[order[j]] - le[order[j - 1]] < SCHEDULE_GROUP:
             groups[-1].append(int(order[j]))
         else:
             groups.append([int(order[j])])
-    knots = [float(np.exp(np.mean(np.log(ends[g])))) for g in groups]
-    gains = [float(cm[g] @ cp[g] / (cp[g] @ cp[g])) for g in groups]
-    keep = [k for k, g in enumerate(gains) if 0.0 < g <= MAX_GAIN]
-    knots, gains = [knots[k] for k in keep], [gains[k] for k in keep]
-    if len(knots) < 2 or knots[-1] < SCHEDULE_SPAN * knots[0]:
+    lk = np.array([np.mean(le[g]) for g in groups])
+    if lk.size < 2 or lk[-1] - lk[0] < np.log(SCHEDULE_SPAN):
         return (), ()
-    return tuple(knots), tuple(gains)
+    # c_m = (t0 + t1 ln e + t2 ln^2 e) c_p, least squares over every stop
+    theta, *_ = np.linalg.lstsq(np.column_stack([cp, cp * le, cp * le ** 2]), cm, rcond=None)
+    gains = theta[0] + theta[1] * lk + theta[2] * lk ** 2
+    if not np.all((gains > 0.0) & (gains <= MAX_GAIN)):
+        return (), ()
+    return tuple(float(x) for x in np.exp(lk)), tuple(float(x) for x in gains)
 
 
 def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
@@ -180,10 +195,16 @@ def read_coast(r: Any) -> CoastGain:
     ends: tuple[float, ...] = ()
     gains: tuple[float, ...] = ()
     if "schedule_end_mpa" in r.table or "schedule_gain" in r.table:
+        fix = ("; write the file again with ehb identify, or delete both schedule keys for "
+               "the one gain")
         ends = tuple(r.floats("schedule_end_mpa", min_len=2).tolist())
         gains = tuple(r.floats("schedule_gain", min_len=2).tolist())
+        if not all(e > 0.0 for e in ends) or any(
+                b <= a for a, b in zip(ends[:-1], ends[1:], strict=True)):
+            raise r.fail("schedule_end_mpa", f"must be positive and increasing, got "
+                                             f"{list(ends)!r}{fix}")
         try:
             check_schedule(ends, gains)
         except ValueError as exc:
-            raise r.fail("schedule_gain", f"does not make a schedule: {exc}") from None
+            raise r.fail("schedule_gain", f"does not fit its ends: {exc}{fix}") from None
     return CoastGain(gain, r.integer("stops", lo=1), lo, hi, ends, gains)

@@ -39,7 +39,8 @@ def coast_line(res: StageResult) -> str:
     c = res.coast
     if c is None:
         return ("coast after a stop: not measured (the record needs at least 3 motor stops "
-                "followed by a rest with valve 6 closed; the coast stop needs them)")
+                "followed by a rest with valve 6 closed, whose coasts the model holds within "
+                "a factor 3; the coast stop needs them)")
     line = (f"coast after a stop: {c.gain:.3f} of the model's (least squares over {c.stops} "
             f"stops, each {c.ratio_min:.2f}-{c.ratio_max:.2f})")
     if c.schedule_end_mpa:
@@ -47,8 +48,9 @@ def coast_line(res: StageResult) -> str:
                  f"{c.schedule_end_mpa[0]:.1f} MPa to {c.schedule_gain[-1]:.2f} at "
                  f"{c.schedule_end_mpa[-1]:.1f} MPa ({len(c.schedule_end_mpa)} knots)")
     else:
-        line += ("; no schedule (the stops do not span the predicted ends: add the bench "
-                 "plan's coast runs, --coast-runs, docs/model.md §28)")
+        line += ("; no schedule (the stops do not span the predicted ends: record the "
+                 "bench plan's coast runs, docs/model.md §12; on the virtual bench "
+                 "--coast-runs)")
     return line
 
 

@@ -99,7 +99,8 @@ class PlantModels:
     and ``sensor_noise_mpa`` the sensor's noise at rest there (0: not measured).
     ``motor_coast_schedule`` is the coast gain's schedule (knots and gains,
     ``ehb.ident.coast``), which the coast stop's full rise uses; ``None``: the
-    record had no coast runs.
+    record's stops did not span the predicted ends (no coast runs), and the
+    one gain holds everywhere.
     """
 
     motor_model: ARXModel
@@ -120,20 +121,25 @@ class PlantModels:
             raise ValueError("the GPC needs both input maps: identify without linear_input")
         return cls(pressurize.model, pressurize.input_map, depressurize.model,
                    depressurize.input_map, pressurize.output_map,
-                   *cls.measured(pressurize.coast, pressurize.sensor_zero))
+                   *cls.measured(pressurize.coast, pressurize.sensor_zero),
+                   motor_coast_schedule=cls.coast_schedule(pressurize.coast))
 
     @staticmethod
-    def measured(coast: CoastGain | None, zero: SensorZero | None
-                 ) -> tuple[float | None, float, float,
-                            tuple[tuple[float, ...], tuple[float, ...]] | None]:
-        """``motor_coast_gain``, ``sensor_zero_mpa``, ``sensor_noise_mpa`` and
-        ``motor_coast_schedule`` from what the pressurising stage measured (``None``,
-        0, 0 and ``None`` where it did not)."""
+    def measured(coast: CoastGain | None,
+                 zero: SensorZero | None) -> tuple[float | None, float, float]:
+        """``motor_coast_gain``, ``sensor_zero_mpa`` and ``sensor_noise_mpa`` from what
+        the pressurising stage measured (``None``, 0 and 0 where it did not)."""
         return (None if coast is None else coast.gain,
                 0.0 if zero is None else zero.correction_mpa,
-                0.0 if zero is None else zero.noise_mpa,
-                (coast.schedule_end_mpa, coast.schedule_gain)
-                if coast is not None and coast.schedule_end_mpa else None)
+                0.0 if zero is None else zero.noise_mpa)
+
+    @staticmethod
+    def coast_schedule(coast: CoastGain | None
+                       ) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+        """``motor_coast_schedule`` from the stage's coast gain (``None`` without one)."""
+        if coast is None or not coast.schedule_end_mpa:
+            return None
+        return coast.schedule_end_mpa, coast.schedule_gain
 
 
 @lru_cache(maxsize=8)

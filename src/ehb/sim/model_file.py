@@ -51,7 +51,8 @@ def plant_models(mf: ModelFile, path: str | Path = "model file") -> PlantModels:
     (pm, pmap), (dm, dmap) = found["pressurize"], found["depressurize"]
     press = mf.stages["pressurize"]
     return PlantModels(pm, pmap, dm, dmap, press.output_map,
-                       *PlantModels.measured(press.coast, press.sensor_zero))
+                       *PlantModels.measured(press.coast, press.sensor_zero),
+                       motor_coast_schedule=PlantModels.coast_schedule(press.coast))
 
 
 def load_plant_models(path: str | Path) -> PlantModels:
