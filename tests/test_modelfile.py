@@ -280,6 +280,17 @@ def test_coast_runs_give_the_coast_gain_a_schedule(tmp_path: Path, coast_run_fil
     assert back.stages["pressurize"].coast == c             # exact, schedule and all
     models = load_plant_models(tmp_path / "m.toml")
     assert models.motor_coast_schedule == (c.schedule_end_mpa, c.schedule_gain)
+    # the schedule reaches the full rise built from the file; the channel's rise
+    # (the plain coast stop) keeps the one gain
+    from ehb.control.coast import CoastSettings
+    from ehb.sim.controllers import gpc_from_models
+
+    rise = gpc_from_models(models, coast_stop=CoastSettings(full_rise=True)).coast_stop
+    stop = gpc_from_models(models, coast_stop=True).coast_stop
+    assert rise is not None and stop is not None
+    low = c.schedule_end_mpa[0]
+    assert rise.gain_at(low) == c.schedule_gain[0] != c.gain
+    assert stop.gain_at(low) == c.gain
 
 
 @pytest.mark.parametrize(("edit", "field"), [
