@@ -147,22 +147,31 @@ class CoastSettings:
                              "stopped at once")
 
 
-def check_schedule(ends: Sequence[float], gains: Sequence[float]) -> None:
-    """Raise ``ValueError`` unless ``ends``/``gains`` is a coast gain schedule (or both
-    are empty): at least two knots, the ends positive and increasing (MPa), the
-    gains in (0, ``MAX_GAIN``]."""
+def schedule_problem(ends: Sequence[float], gains: Sequence[float]) -> tuple[str, str] | None:
+    """What is wrong with ``ends``/``gains`` as a coast gain schedule, as ``(part,
+    why)`` with ``part`` ``"ends"`` or ``"gains"``; ``None`` for a schedule (at least
+    two knots, the ends positive and increasing in MPa, the gains in (0,
+    ``MAX_GAIN``]) or for both empty."""
     if not ends and not gains:
-        return
-    if len(ends) != len(gains) or len(ends) < 2:
-        raise ValueError(f"a coast gain schedule needs as many gains as ends, at least two: "
-                         f"got {len(ends)} ends and {len(gains)} gains")
+        return None
     if not all(math.isfinite(e) and e > 0.0 for e in ends) or any(
             b <= a for a, b in zip(ends[:-1], ends[1:], strict=True)):
-        raise ValueError(f"the schedule's ends must be positive and increasing, got "
-                         f"{tuple(ends)!r}")
+        return "ends", f"the schedule's ends must be positive and increasing, got {tuple(ends)!r}"
+    if len(ends) != len(gains) or len(ends) < 2:
+        return "gains", (f"a coast gain schedule needs as many gains as ends, at least two: "
+                         f"got {len(ends)} ends and {len(gains)} gains")
     if not all(math.isfinite(g) and 0.0 < g <= MAX_GAIN for g in gains):
-        raise ValueError(f"the schedule's gains must lie in (0, {MAX_GAIN:g}], got "
+        return "gains", (f"the schedule's gains must lie in (0, {MAX_GAIN:g}], got "
                          f"{tuple(gains)!r}")
+    return None
+
+
+def check_schedule(ends: Sequence[float], gains: Sequence[float]) -> None:
+    """Raise ``ValueError`` unless ``ends``/``gains`` is a coast gain schedule (or both
+    are empty; :func:`schedule_problem`)."""
+    problem = schedule_problem(ends, gains)
+    if problem is not None:
+        raise ValueError(problem[1])
 
 
 def free_response_peak(a: Sequence[float], b: Sequence[float], delay: int,
@@ -238,6 +247,7 @@ class CoastStop:
         if not (math.isfinite(gain) and 0.0 < gain <= MAX_GAIN):
             raise ValueError(f"coast gain must lie in (0, {MAX_GAIN:g}], got {gain!r}")
         self.schedule: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+        self._log_ends: list[float] = []     # ln of the schedule's ends (gain_at)
         if schedule is not None:
             ends, gains = (tuple(float(x) for x in schedule[0]),
                            tuple(float(x) for x in schedule[1]))

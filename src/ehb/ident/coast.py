@@ -50,7 +50,13 @@ from typing import Any
 
 import numpy as np
 
-from ehb.control.coast import HORIZON_S, MAX_GAIN, check_schedule, peak_pressure_mpa
+from ehb.control.coast import (
+    HORIZON_S,
+    MAX_GAIN,
+    check_schedule,
+    peak_pressure_mpa,
+    schedule_problem,
+)
 from ehb.ident.data import Dataset
 from ehb.lti import ARXModel
 from ehb.maps import InputMap, OutputMap
@@ -199,12 +205,8 @@ def read_coast(r: Any) -> CoastGain:
                "the one gain")
         ends = tuple(r.floats("schedule_end_mpa", min_len=2).tolist())
         gains = tuple(r.floats("schedule_gain", min_len=2).tolist())
-        if not all(e > 0.0 for e in ends) or any(
-                b <= a for a, b in zip(ends[:-1], ends[1:], strict=True)):
-            raise r.fail("schedule_end_mpa", f"must be positive and increasing, got "
-                                             f"{list(ends)!r}{fix}")
-        try:
-            check_schedule(ends, gains)
-        except ValueError as exc:
-            raise r.fail("schedule_gain", f"does not fit its ends: {exc}{fix}") from None
+        problem = schedule_problem(ends, gains)
+        if problem is not None:
+            key = "schedule_end_mpa" if problem[0] == "ends" else "schedule_gain"
+            raise r.fail(key, f"is not part of a schedule: {problem[1]}{fix}")
     return CoastGain(gain, r.integer("stops", lo=1), lo, hi, ends, gains)
