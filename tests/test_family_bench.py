@@ -183,6 +183,31 @@ def test_overshoot_as_read_takes_the_sensor_zero_error_out() -> None:
         run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=math.nan)
 
 
+def test_the_overshoot_floor_is_what_a_reading_on_the_reference_leaves() -> None:
+    # exact case, as above: a sensor 0.094 MPa low that the controller does not
+    # subtract holds the true pressure 0.094 MPa (4.7 % of a 2 MPa step) above the
+    # reference when its reading sits on it, whatever the run did; the run held
+    # perfectly on the reading meets that floor exactly
+    t = np.arange(1501) * 1e-3
+    ref = np.where(t >= 0.1, 2.0, 0.0)
+    y = np.where(t >= 0.1, 2.094, 0.0)
+    fm = FamilyManeuver("step-2", "steps", step(2.0, duration_s=1.5))
+    m = run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=-0.094)
+    assert m["overshoot_floor_pct"] == pytest.approx(4.7, abs=1e-9)
+    assert m["overshoot_floor_pct"] == pytest.approx(m["overshoot_pct"], abs=1e-9)
+    # the run does not move it: a run 0.3 MPa over has the same floor
+    over = run_metrics(_result(t, ref, np.where(t >= 0.1, 2.3, 0.0)), fm,
+                       sensor_offset_mpa=-0.094)
+    assert over["overshoot_floor_pct"] == pytest.approx(4.7, abs=1e-9)
+    # half of it subtracted: half the floor; a sensor that reads high holds the
+    # pressure low, and a zero subtracted whole leaves none
+    m = run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=-0.094, sensor_zero_mpa=-0.047)
+    assert m["overshoot_floor_pct"] == pytest.approx(2.35, abs=1e-9)
+    for offset, zero in ((0.05, 0.0), (-0.094, -0.094), (0.0, 0.0)):
+        m = run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=offset, sensor_zero_mpa=zero)
+        assert m["overshoot_floor_pct"] == pytest.approx(0.0, abs=1e-9)
+
+
 def test_each_run_is_judged_on_what_its_controller_reads(monkeypatch) -> None:
     # design variant 7 of 'wide' reads 0.086 MPa at rest: the designed controller
     # measures that zero on its bench record and subtracts it, the PID and the relay
@@ -274,6 +299,7 @@ def test_targets_by_hand() -> None:
     #                  designed, pid-dz, relay
     expected = {"overshoot": (yes, yes, no),                 # <= 1 % (max <= 2 %)
                 "  the same, as read": (yes, yes, no),       # the same limits
+                "  its floor": (yes, yes, no),               # the same limits
                 "t90 / full-PWM": (yes, yes, no),            # <= 1.15
                 "RMS error after 1 s, 1 Hz": (yes, no, no),  # <= 0.20 MPa
                 "RMS error after 1 s, `sine`": (yes, no, no),
@@ -284,10 +310,12 @@ def test_targets_by_hand() -> None:
     for row, (start, met) in zip(rows, expected.items(), strict=True):
         assert row.metric.startswith(start)
         assert tuple(row.met[c] for c in level) == met, row
-        assert row.informative == start.startswith("  the same")   # explains, not a target
+        assert row.informative == start.startswith("  ")   # explains, not a target
     text = format_targets(aggregate(runs))
-    seen_line = next(line for line in text.splitlines() if line.startswith("  the same"))
-    assert " ok" not in seen_line and " ok" in text
+    for head in ("  the same", "  its floor"):
+        line = next(line for line in text.splitlines() if line.startswith(head))
+        assert " ok" not in line
+    assert " ok" in text
     motor = next(t for t in targets(aggregate(runs)) if t.metric.startswith("motor"))
     assert motor.value == {DESIGNED: 0.0, "pid-dz": 0.0, "relay": float(len(mans))}
 

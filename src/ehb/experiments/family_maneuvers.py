@@ -37,6 +37,10 @@ Per-run metrics (on the true wheel pressure; ``nan`` where one does not apply):
   holds ``y`` above the reference by ``-offset`` when the reading is on it,
   which ``overshoot_pct`` counts and no controller on that sensor can see.
   The difference of the two is the sensor's share;
+* ``overshoot_floor_pct``: the sensor's share alone, the ``overshoot_pct`` of
+  a controller whose reading sits exactly on the reference: the overshoot of
+  ``yr + max(0, zero - offset)``. No controller on that sensor and zero does
+  better on ``overshoot_pct`` (docs/model.md §28);
 * ``t90_ratio``: t90 / the variant's full-PWM t90 (``time_optimal_t90``), steps
   to 5, 8 and 12 MPa (``inf`` if the run never reaches 90 % of the step);
 * ``rms_after_1s_mpa``: ``sqrt(mean((y - yr)^2))`` over the samples with t >= 1 s;
@@ -78,7 +82,7 @@ RMS_FROM_S = 1.0
 
 #: the metrics of every run, in table order
 METRICS = ("overshoot_pct", "t90_ratio", "rms_after_1s_mpa", "motor_starts",
-           "valve_switches", "energy_j", "overshoot_seen_pct")
+           "valve_switches", "energy_j", "overshoot_seen_pct", "overshoot_floor_pct")
 #: maneuver groups, in table order
 GROUPS = ("steps", "staircase", "ramps", "sines", "sine", "pedal")
 
@@ -209,7 +213,8 @@ def run_metrics(result: SimResult, fm: FamilyManeuver,
     ``t90_full_s`` is the variant's full-PWM t90 for ``fm.t90_target_mpa``
     (``time_optimal_t90``); without it, or on a maneuver without a t90 target,
     ``t90_ratio`` is ``nan``. ``sensor_offset_mpa`` is the sensor's zero error and
-    ``sensor_zero_mpa`` the zero the controller subtracts (``overshoot_seen_pct``).
+    ``sensor_zero_mpa`` the zero the controller subtracts (``overshoot_seen_pct``,
+    ``overshoot_floor_pct``).
     """
     for name, x in (("sensor_offset_mpa", sensor_offset_mpa),
                     ("sensor_zero_mpa", sensor_zero_mpa)):
@@ -218,6 +223,9 @@ def run_metrics(result: SimResult, fm: FamilyManeuver,
     m = compute_metrics(result, fm.maneuver)
     read = np.maximum(result.pressure + sensor_offset_mpa, 0.0) - sensor_zero_mpa
     seen = overshoot(result.t, result.pressure_ref, read)[1]
+    # the reading on the reference holds the pressure above it by what is not subtracted
+    unseen = max(0.0, sensor_zero_mpa - sensor_offset_mpa)
+    floor = overshoot(result.t, result.pressure_ref, result.pressure_ref + unseen)[1]
     ratio = math.nan
     if fm.t90_target_mpa is not None and t90_full_s is not None and math.isfinite(t90_full_s):
         # a run that never reaches 90 % of the step is infinitely slow, not left out
@@ -230,4 +238,5 @@ def run_metrics(result: SimResult, fm: FamilyManeuver,
         "valve_switches": float(m.valve_switches),
         "energy_j": m.energy_j,
         "overshoot_seen_pct": _or_nan(seen),
+        "overshoot_floor_pct": _or_nan(floor),
     }

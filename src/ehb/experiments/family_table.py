@@ -11,7 +11,9 @@ every metric is better smaller).
   <= 1 % of the step, their largest max <= 2 %; and the same on the pressure
   as the controller reads it (``overshoot_seen_pct``), which takes the
   sensor's zero error, unseen where it is below 0, out of the judgement (an
-  ``informative`` row, not one of the issue's targets);
+  ``informative`` row, not one of the issue's targets); and the floor that
+  error alone sets (``overshoot_floor_pct``: the overshoot of a reading held
+  exactly on the reference; informative too);
 * t90 / full-PWM t90 on steps to 5, 8, 12 MPa: largest p95 <= 1.15;
 * RMS error after 1 s on the 1 Hz sine <= 0.20 MPa, on ``sine`` <= 0.15 MPa,
   on the 10 and 20 MPa/s ramps (variants that can follow) <= 0.15 MPa;
@@ -46,6 +48,7 @@ METRIC_HEADS = {
     "valve_switches": "valve switch",
     "energy_j": "energy J",
     "overshoot_seen_pct": "os seen %",
+    "overshoot_floor_pct": "os floor %",
 }
 STEP_KEYS = tuple(f"step-{t:g}" for t in STEP_TARGETS_MPA)
 T90_KEYS = tuple(f"step-{t:g}" for t in T90_TARGETS_MPA)
@@ -54,6 +57,8 @@ RAMP_KEYS = ("ramp-10", "ramp-20")
 #: the overshoot row again, on the pressure as the controller reads it (not a target of
 #: the issue's: the same numbers with the sensor's unseen zero error taken out)
 SEEN_ROW = "  the same, as read (sensor zero error out)"
+#: the overshoot the sensor's unseen zero error alone sets: a reading held on the reference
+FLOOR_ROW = "  its floor: the zero error alone"
 
 
 def fmt(x: float) -> str:
@@ -168,6 +173,7 @@ def targets(table: Table) -> list[TargetRow]:
 
     overshoot_row("overshoot_pct", "overshoot, steps to 2, 5, 8, 12 MPa (% of step)")
     overshoot_row("overshoot_seen_pct", SEEN_ROW, informative=True)
+    overshoot_row("overshoot_floor_pct", FLOOR_ROW, informative=True)
 
     def simple(metric: str, keys: Sequence[str], label: str, limit: float) -> None:
         v = {c: _p95(table, c, keys, metric) for c in names}
