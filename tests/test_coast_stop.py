@@ -386,40 +386,10 @@ def test_the_schedule_leaves_out_ends_at_or_below_zero_and_curves_out_of_range()
     assert ends == pytest.approx((1.0, 2.0, 4.0)) and gains == pytest.approx((0.6,) * 3)
     # fewer than three usable stops: none
     assert _schedule(np.array([-1.0, -0.5, 0.0, 0.05, 1.0, 4.0]), cp, cm) == ((), ())
-    # a curve that passes 3 at a knot, as the quadratic and as its logarithm: no
-    # schedule (the one gain stays)
+    # a curve that leaves (0, 3] at a knot: no schedule (the one gain stays)
     e = np.array([1.0, 1.5, 2.0, 3.0, 4.0, 6.0])
     assert _schedule(e, cp, np.array([0.5, 1.0, 2.0, 3.0, 3.5, 4.0])) == ((), ())
-    # one that turns negative as the quadratic: its logarithm's curve, positive
-    ends, gains = _schedule(e, cp, np.array([0.5, 0.3, 0.1, -0.1, -0.2, -0.3]))
-    assert ends == pytest.approx(tuple(e)) and all(0.0 < g < 0.6 for g in gains)
-    assert gains[0] > gains[-1]
-
-
-def test_a_steep_low_end_gets_the_logarithms_curve() -> None:
-    # known-parameter recovery: coasts landing at exp(t0 + t1 ln e + t2 ln^2 e) of the
-    # model's, as steep at the low end as the family's (a 30 ms pulse's coast a few %
-    # of the linear model's, docs/model.md §28), which the quadratic cannot follow
-    # without turning negative: the schedule is the logarithm's curve, exact at every knot
-    from ehb.ident.coast import _schedule
-
-    theta = (-2.5, 3.0, -0.8)
-
-    def curve(e: float) -> float:
-        return float(np.exp(theta[0] + theta[1] * np.log(e) + theta[2] * np.log(e) ** 2))
-
-    lengths = (3, 5, 8, 12, 20, 30, 40)
-    ends = np.array([_model_end(n) for n in lengths])
-    le = np.log(ends)
-    basis = np.column_stack([np.ones_like(le), le, le ** 2])
-    q, *_ = np.linalg.lstsq(basis, [curve(x) for x in ends], rcond=None)
-    assert np.min(basis @ q) < 0.0          # the quadratic leaves (0, 3] on these stops
-    got = coast_gain(_record_with_pulses(curve, lengths), MODEL, None)
-    assert got is not None and got.schedule_end_mpa == pytest.approx(ends, rel=1e-9)
-    assert got.schedule_gain == pytest.approx([curve(x) for x in ends], rel=1e-6)
-    # a schedule the quadratic holds is the quadratic's, not the logarithm's
-    flat = _schedule(ends, np.ones(ends.size), 0.5 + 0.1 * le)
-    assert flat[1] == pytest.approx(tuple(0.5 + 0.1 * le), rel=1e-9)
+    assert _schedule(e, cp, np.array([0.5, 0.3, 0.1, -0.1, -0.2, -0.3])) == ((), ())
 
 
 def test_the_full_rise_interpolates_the_schedule_in_ln_end() -> None:

@@ -36,14 +36,8 @@ a cubic. It is stored at knots: the stops sorted by ``e`` and grouped where
 consecutive ends lie less than ``SCHEDULE_GROUP`` apart in ``ln e``, a knot at
 each group's geometric mean. The schedule is kept when its knots span at
 least a factor ``SCHEDULE_SPAN`` (2) in ``e`` and the curve stays in (0, 3]
-there. Where the quadratic leaves that range (a low end so steep that it
-turns negative: 14 of ``design`` variants 0-35), the same quadratic is fitted
-to the gain's logarithm instead, ``c_m = exp(t0 + t1 ln e + t2 ln^2 e) c_p``,
-by nonlinear least squares in ``c_m``; it is positive by its form. The
-quadratic stays first: fitted everywhere, the logarithm's curve under-predicts
-the coast at the ends of a 2 MPa step (docs/model.md §28). The runs to 8 MPa
-alone never span the factor 2, so a record without coast runs has the one
-gain as before. The one gain is the least-squares ratio over all
+there; the runs to 8 MPa alone never span it, so a record without coast runs
+has the one gain as before. The one gain is the least-squares ratio over all
 stops, the coast runs' included. The coast stop's full rise interpolates the
 schedule in ``ln e`` between its knots and holds it at its ends
 (``CoastStop``), since those stops are what it measures: full PWM from rest.
@@ -125,30 +119,12 @@ def _schedule(ends: np.ndarray, cp: np.ndarray,
     lk = np.array([np.mean(le[g]) for g in groups])
     if lk.size < 2 or lk[-1] - lk[0] < np.log(SCHEDULE_SPAN):
         return (), ()
-    basis = np.column_stack([np.ones_like(le), le, le ** 2])
-    knots = np.column_stack([np.ones_like(lk), lk, lk ** 2])
     # c_m = (t0 + t1 ln e + t2 ln^2 e) c_p, least squares over every stop
-    theta, *_ = np.linalg.lstsq(basis * cp[:, None], cm, rcond=None)
-    gains = knots @ theta
+    theta, *_ = np.linalg.lstsq(np.column_stack([cp, cp * le, cp * le ** 2]), cm, rcond=None)
+    gains = theta[0] + theta[1] * lk + theta[2] * lk ** 2
     if not np.all((gains > 0.0) & (gains <= MAX_GAIN)):
-        # the quadratic leaves (0, MAX_GAIN] (a steep low end): the same curve's
-        # logarithm instead, c_m = exp(t0 + t1 ln e + t2 ln^2 e) c_p, positive by form
-        gains = np.exp(knots @ _log_quadratic(basis, cp, cm))
-        if not np.all((gains > 0.0) & (gains <= MAX_GAIN)):
-            return (), ()
+        return (), ()
     return tuple(float(x) for x in np.exp(lk)), tuple(float(x) for x in gains)
-
-
-def _log_quadratic(basis: np.ndarray, cp: np.ndarray, cm: np.ndarray) -> np.ndarray:
-    """``theta`` of ``c_m = exp(basis @ theta) c_p`` by nonlinear least squares in ``c_m``
-    (``scipy.optimize.least_squares``, the error in MPa as the quadratic's), started
-    from the fit of ``ln(c_m / c_p)`` weighted by ``c_p``."""
-    from scipy.optimize import least_squares
-
-    ratio = np.clip(cm / cp, 1e-3, None)        # a stop with no coast seen: a small ratio
-    start, *_ = np.linalg.lstsq(basis * cp[:, None], np.log(ratio) * cp, rcond=None)
-    fit = least_squares(lambda th: np.exp(basis @ th) * cp - cm, start)
-    return np.asarray(fit.x, dtype=float)
 
 
 def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
