@@ -195,10 +195,13 @@ def test_the_overshoot_floor_is_what_a_reading_on_the_reference_leaves() -> None
     m = run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=-0.094)
     assert m["overshoot_floor_pct"] == pytest.approx(4.7, abs=1e-9)
     assert m["overshoot_floor_pct"] == pytest.approx(m["overshoot_pct"], abs=1e-9)
-    # the run does not move it: a run 0.3 MPa over has the same floor
-    over = run_metrics(_result(t, ref, np.where(t >= 0.1, 2.3, 0.0)), fm,
-                       sensor_offset_mpa=-0.094)
-    assert over["overshoot_floor_pct"] == pytest.approx(4.7, abs=1e-9)
+    # the run does not move it: a run 0.3 MPa over has the same floor, and so has one
+    # that settles 0.05 MPa short (inside a dead zone), whose overshoot is below it
+    for y_hold in (2.3, 1.95):
+        other = run_metrics(_result(t, ref, np.where(t >= 0.1, y_hold, 0.0)), fm,
+                            sensor_offset_mpa=-0.094)
+        assert other["overshoot_floor_pct"] == pytest.approx(4.7, abs=1e-9)
+    assert other["overshoot_pct"] < other["overshoot_floor_pct"]
     # half of it subtracted: half the floor; a sensor that reads high holds the
     # pressure low, and a zero subtracted whole leaves none
     m = run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=-0.094, sensor_zero_mpa=-0.047)
@@ -318,6 +321,19 @@ def test_targets_by_hand() -> None:
     assert " ok" in text
     motor = next(t for t in targets(aggregate(runs)) if t.metric.startswith("motor"))
     assert motor.value == {DESIGNED: 0.0, "pid-dz": 0.0, "relay": float(len(mans))}
+
+
+def test_a_run_saved_without_a_metric_counts_as_missing_it() -> None:
+    # a run recorded before overshoot_floor_pct existed aggregates; that metric counts
+    # it as missing, every other metric takes it as before
+    mans = tuple(fm for fm in maneuver_set() if fm.key == "step-2")
+    full = {m: 1.0 for m in METRICS}
+    old = {m: 2.0 for m in METRICS if m != "overshoot_floor_pct"}
+    runs = [VariantRun(i, {}, 50.0, {}, {}, {"relay": {"step-2": h}})
+            for i, h in enumerate((full, old))]
+    cell = aggregate(runs, mans)["relay"]["step-2"]
+    assert cell["overshoot_floor_pct"].n == 1 and cell["overshoot_floor_pct"].missing == 1
+    assert cell["overshoot_pct"].n == 2 and cell["overshoot_pct"].max == 2.0
 
 
 def test_a_failed_variant_loses_nothing_else(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -316,8 +316,10 @@ def aggregate(runs: Sequence[VariantRun],
             have = [r.metrics[name][fm.key] for r in follow
                     if fm.key in r.metrics.get(name, {})]
             missing = len(follow) - len(have)
-            per[fm.key] = {m: stat([h[m] for h in have if not math.isnan(h[m])],
-                                   excluded, missing) for m in METRICS}
+            # a run without a metric (one saved before it was added) counts as missing it
+            per[fm.key] = {m: stat([h[m] for h in have if not math.isnan(h.get(m, math.nan))],
+                                   excluded, missing + sum(m not in h for h in have))
+                           for m in METRICS}
         table[name] = per
     return table
 

@@ -37,10 +37,13 @@ Per-run metrics (on the true wheel pressure; ``nan`` where one does not apply):
   holds ``y`` above the reference by ``-offset`` when the reading is on it,
   which ``overshoot_pct`` counts and no controller on that sensor can see.
   The difference of the two is the sensor's share;
-* ``overshoot_floor_pct``: the sensor's share alone, the ``overshoot_pct`` of
-  a controller whose reading sits exactly on the reference: the overshoot of
-  ``yr + max(0, zero - offset)``. No controller on that sensor and zero does
-  better on ``overshoot_pct`` (docs/model.md §28);
+* ``overshoot_floor_pct``: the sensor's share where it is positive, whatever
+  the run did: the ``overshoot_pct`` of a run whose reading settles exactly on
+  the reference, the overshoot of ``yr + max(0, zero - offset)``. A controller
+  whose reading reaches the reference in the hold does no better on
+  ``overshoot_pct``; one that settles with its reading short of it (inside a
+  dead zone) does better by that much, at that steady error on every sensor
+  (docs/model.md §29);
 * ``t90_ratio``: t90 / the variant's full-PWM t90 (``time_optimal_t90``), steps
   to 5, 8 and 12 MPa (``inf`` if the run never reaches 90 % of the step);
 * ``rms_after_1s_mpa``: ``sqrt(mean((y - yr)^2))`` over the samples with t >= 1 s;

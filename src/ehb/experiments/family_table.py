@@ -12,8 +12,9 @@ every metric is better smaller).
   as the controller reads it (``overshoot_seen_pct``), which takes the
   sensor's zero error, unseen where it is below 0, out of the judgement (an
   ``informative`` row, not one of the issue's targets); and the floor that
-  error alone sets (``overshoot_floor_pct``: the overshoot of a reading held
-  exactly on the reference; informative too);
+  error sets where the controller does not subtract it
+  (``overshoot_floor_pct``: the overshoot of a reading settled exactly on the
+  reference; informative too);
 * t90 / full-PWM t90 on steps to 5, 8, 12 MPa: largest p95 <= 1.15;
 * RMS error after 1 s on the 1 Hz sine <= 0.20 MPa, on ``sine`` <= 0.15 MPa,
   on the 10 and 20 MPa/s ramps (variants that can follow) <= 0.15 MPa;
@@ -57,8 +58,9 @@ RAMP_KEYS = ("ramp-10", "ramp-20")
 #: the overshoot row again, on the pressure as the controller reads it (not a target of
 #: the issue's: the same numbers with the sensor's unseen zero error taken out)
 SEEN_ROW = "  the same, as read (sensor zero error out)"
-#: the overshoot the sensor's unseen zero error alone sets: a reading held on the reference
-FLOOR_ROW = "  its floor: the zero error alone"
+#: the overshoot the sensor's zero error that the controller does not subtract sets: a
+#: reading settled exactly on the reference (not a bound for one that settles short)
+FLOOR_ROW = "  its floor: the zero error not subtracted"
 
 
 def fmt(x: float) -> str:
