@@ -151,14 +151,18 @@ def test_run_metrics_on_a_step() -> None:
     assert math.isnan(run_metrics(r, dataclasses.replace(fm, t90_target_mpa=None))["t90_ratio"])
 
 
+def _step_2(y_hold: float = 2.094) -> tuple[np.ndarray, np.ndarray, np.ndarray, FamilyManeuver]:
+    """A 2 MPa step at 0.1 s, 1.5 s at 1 ms, and a pressure held at ``y_hold`` from it."""
+    t = np.arange(1501) * 1e-3
+    return (t, np.where(t >= 0.1, 2.0, 0.0), np.where(t >= 0.1, y_hold, 0.0),
+            FamilyManeuver("step-2", "steps", step(2.0, duration_s=1.5)))
+
+
 def test_overshoot_as_read_takes_the_sensor_zero_error_out() -> None:
     # exact case: a 2 MPa step held perfectly on the reading of a sensor 0.094 MPa low
     # (a zero below 0, unseen at rest): the true pressure sits 0.094 MPa, 4.7 % of the
     # step, above the reference; what the controller reads sits on it
-    t = np.arange(1501) * 1e-3
-    ref = np.where(t >= 0.1, 2.0, 0.0)
-    y = np.where(t >= 0.1, 2.094, 0.0)
-    fm = FamilyManeuver("step-2", "steps", step(2.0, duration_s=1.5))
+    t, ref, y, fm = _step_2()
     m = run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=-0.094)
     assert m["overshoot_pct"] == pytest.approx(4.7, abs=1e-9)
     assert m["overshoot_seen_pct"] == pytest.approx(0.0, abs=1e-9)
@@ -188,18 +192,14 @@ def test_the_overshoot_floor_is_what_a_reading_on_the_reference_leaves() -> None
     # subtract holds the true pressure 0.094 MPa (4.7 % of a 2 MPa step) above the
     # reference when its reading sits on it, whatever the run did; the run held
     # perfectly on the reading meets that floor exactly
-    t = np.arange(1501) * 1e-3
-    ref = np.where(t >= 0.1, 2.0, 0.0)
-    y = np.where(t >= 0.1, 2.094, 0.0)
-    fm = FamilyManeuver("step-2", "steps", step(2.0, duration_s=1.5))
+    t, ref, y, fm = _step_2()
     m = run_metrics(_result(t, ref, y), fm, sensor_offset_mpa=-0.094)
     assert m["overshoot_floor_pct"] == pytest.approx(4.7, abs=1e-9)
     assert m["overshoot_floor_pct"] == pytest.approx(m["overshoot_pct"], abs=1e-9)
     # the run does not move it: a run 0.3 MPa over has the same floor, and so has one
     # that settles 0.05 MPa short (inside a dead zone), whose overshoot is below it
     for y_hold in (2.3, 1.95):
-        other = run_metrics(_result(t, ref, np.where(t >= 0.1, y_hold, 0.0)), fm,
-                            sensor_offset_mpa=-0.094)
+        other = run_metrics(_result(*_step_2(y_hold)[:3]), fm, sensor_offset_mpa=-0.094)
         assert other["overshoot_floor_pct"] == pytest.approx(4.7, abs=1e-9)
     assert other["overshoot_pct"] < other["overshoot_floor_pct"]
     # half of it subtracted: half the floor; a sensor that reads high holds the
