@@ -427,3 +427,42 @@ def test_the_schedule_sets_the_predicted_end() -> None:
             cs.observe(0.0, 5.0)
     assert one.end_pressure_mpa() > 0.1
     assert half.end_pressure_mpa() == pytest.approx(0.5 * one.end_pressure_mpa(), rel=1e-12)
+
+
+def test_the_report_says_why_the_stops_gave_no_schedule() -> None:
+    # the identification report names the reason: stops of one length (the paper's
+    # runs to 8 MPa) do not span the predicted ends; stops that span them but whose
+    # coast falls off as steeply as the family's low end (a 30 ms pulse's coast about a
+    # fifth of the model's, docs/model.md §28) turn the fitted quadratic negative
+    from types import SimpleNamespace
+
+    from ehb.ident.coast import CoastGain, _fit_schedule
+    from ehb.ident.report import coast_line
+
+    one = coast_gain(_record_with_coasts(0.85), MODEL, None)
+    assert one is not None and one.schedule_refused == "span"
+    assert "do not span" in coast_line(SimpleNamespace(coast=one))
+
+    def steep(e: float) -> float:
+        return float(np.exp(-2.5 + 3.0 * np.log(e) - 0.8 * np.log(e) ** 2))
+
+    refused = coast_gain(_record_with_pulses(steep), MODEL, None)
+    assert refused is not None and refused.schedule_end_mpa == ()
+    assert refused.schedule_refused == "range"
+    line = coast_line(SimpleNamespace(coast=refused))
+    assert "leaves (0, 3]" in line and "do not span" not in line
+
+    def mild(e: float) -> float:
+        return 0.55 + 0.25 * np.log(e) - 0.03 * np.log(e) ** 2
+
+    kept = coast_gain(_record_with_pulses(mild), MODEL, None)
+    assert kept is not None and kept.schedule_end_mpa and kept.schedule_refused == ""
+    ones = np.ones(2)
+    assert _fit_schedule(np.array([1.0, 4.0]), ones, 0.5 * ones)[2] == "few"
+    # a model file keeps no reason: the same gain compares equal whatever was said
+    assert refused == CoastGain(refused.gain, refused.stops, refused.ratio_min,
+                                refused.ratio_max)
+    with pytest.raises(ValueError, match="schedule_refused must be one of"):
+        CoastGain(0.8, 3, 0.7, 0.9, schedule_refused="steep")
+    with pytest.raises(ValueError, match="has no refusal"):
+        CoastGain(0.8, 3, 0.7, 0.9, (1.0, 2.0), (0.5, 0.6), schedule_refused="span")

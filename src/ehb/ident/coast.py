@@ -45,7 +45,7 @@ schedule in ``ln e`` between its knots and holds it at its ends
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -79,6 +79,14 @@ class CoastGain:
     schedule_end_mpa, schedule_gain : tuple of float
         The schedule's knots (module notes): the model's predicted ends,
         increasing, and the gain at each; both empty when the record has none.
+    schedule_refused : str
+        Why the record's stops gave no schedule (``SCHEDULE_REFUSALS``): ``""``
+        where there is one or nothing was measured (a model file keeps no
+        reason), ``"few"`` fewer than three stops end above
+        ``SCHEDULE_MIN_END_MPA``, ``"span"`` their ends span less than
+        ``SCHEDULE_SPAN``, ``"range"`` the curve fitted to them leaves (0,
+        MAX_GAIN] at a knot. Not compared: the same gain and schedule are equal
+        whatever was said of them.
     """
 
     gain: float
@@ -87,9 +95,16 @@ class CoastGain:
     ratio_max: float
     schedule_end_mpa: tuple[float, ...] = ()
     schedule_gain: tuple[float, ...] = ()
+    schedule_refused: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
         check_schedule(self.schedule_end_mpa, self.schedule_gain)
+        if self.schedule_refused not in SCHEDULE_REFUSALS:
+            raise ValueError(f"schedule_refused must be one of {SCHEDULE_REFUSALS}, got "
+                             f"{self.schedule_refused!r}")
+        if self.schedule_refused and self.schedule_end_mpa:
+            raise ValueError("a coast gain with a schedule has no refusal: give "
+                             "schedule_refused=''")
 
 
 #: consecutive predicted ends less than this apart in ln e (about 10 %) are one knot
@@ -98,16 +113,25 @@ SCHEDULE_GROUP = 0.1
 SCHEDULE_SPAN = 2.0
 #: stops whose predicted end is at or below this (MPa) are left out of the schedule
 SCHEDULE_MIN_END_MPA = 0.1
+#: why a record's stops give no schedule (``CoastGain.schedule_refused``)
+SCHEDULE_REFUSALS = ("", "few", "span", "range")
 
 
 def _schedule(ends: np.ndarray, cp: np.ndarray,
               cm: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The schedule from the stops' predicted ends and coasts (module notes); empty
     where the ends do not span ``SCHEDULE_SPAN`` or the curve leaves (0, MAX_GAIN]."""
+    knots, gains, _ = _fit_schedule(ends, cp, cm)
+    return knots, gains
+
+
+def _fit_schedule(ends: np.ndarray, cp: np.ndarray,
+                  cm: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...], str]:
+    """:func:`_schedule` and, where it is empty, why (``SCHEDULE_REFUSALS``)."""
     use = ends > SCHEDULE_MIN_END_MPA
     ends, cp, cm = ends[use], cp[use], cm[use]
     if ends.size < 3:
-        return (), ()
+        return (), (), "few"
     le = np.log(ends)
     order = np.argsort(le, kind="stable")
     groups: list[list[int]] = [[int(order[0])]]
@@ -118,13 +142,13 @@ def _schedule(ends: np.ndarray, cp: np.ndarray,
             groups.append([int(order[j])])
     lk = np.array([np.mean(le[g]) for g in groups])
     if lk.size < 2 or lk[-1] - lk[0] < np.log(SCHEDULE_SPAN):
-        return (), ()
+        return (), (), "span"
     # c_m = (t0 + t1 ln e + t2 ln^2 e) c_p, least squares over every stop
     theta, *_ = np.linalg.lstsq(np.column_stack([cp, cp * le, cp * le ** 2]), cm, rcond=None)
     gains = theta[0] + theta[1] * lk + theta[2] * lk ** 2
     if not np.all((gains > 0.0) & (gains <= MAX_GAIN)):
-        return (), ()
-    return tuple(float(x) for x in np.exp(lk)), tuple(float(x) for x in gains)
+        return (), (), "range"
+    return tuple(float(x) for x in np.exp(lk)), tuple(float(x) for x in gains), ""
 
 
 def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
@@ -168,8 +192,9 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
     gain = float(cm @ cp / (cp @ cp))
     if not 0.0 < gain <= MAX_GAIN:
         return None
-    knots, gains = _schedule(np.array(ends), cp, cm)
-    return CoastGain(gain, int(cp.size), float(ratio.min()), float(ratio.max()), knots, gains)
+    knots, gains, refused = _fit_schedule(np.array(ends), cp, cm)
+    return CoastGain(gain, int(cp.size), float(ratio.min()), float(ratio.max()), knots, gains,
+                     refused)
 
 
 def coast_lines(stage: str, c: CoastGain) -> list[str]:

@@ -47,6 +47,10 @@ def coast_line(res: StageResult) -> str:
         line += (f"; scheduled on the predicted end, {c.schedule_gain[0]:.2f} at "
                  f"{c.schedule_end_mpa[0]:.1f} MPa to {c.schedule_gain[-1]:.2f} at "
                  f"{c.schedule_end_mpa[-1]:.1f} MPa ({len(c.schedule_end_mpa)} knots)")
+    elif c.schedule_refused == "range":
+        line += ("; no schedule: the gain curve fitted to the stops leaves (0, 3] at a "
+                 "knot (a low end this steep turns it negative, docs/model.md §28), so the "
+                 "full rise stops on the one gain")
     else:
         line += ("; no schedule (the stops do not span the predicted ends: record the "
                  "bench plan's coast runs, docs/model.md §12; on the virtual bench "
