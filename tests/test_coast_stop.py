@@ -382,14 +382,15 @@ def test_the_schedule_leaves_out_ends_at_or_below_zero_and_curves_out_of_range()
     cm = 0.6 * cp
     # predicted ends at or below 0 (readings far below 0) cannot key ln(end): left
     # out, never an error; the rest still spans a factor 2 and gives the schedule
-    ends, gains = _schedule(np.array([-0.5, 0.0, SCHEDULE_MIN_END_MPA, 1.0, 2.0, 4.0]), cp, cm)
+    ends, gains, _ = _schedule(np.array([-0.5, 0.0, SCHEDULE_MIN_END_MPA, 1.0, 2.0, 4.0]),
+                               cp, cm)
     assert ends == pytest.approx((1.0, 2.0, 4.0)) and gains == pytest.approx((0.6,) * 3)
     # fewer than three usable stops: none
-    assert _schedule(np.array([-1.0, -0.5, 0.0, 0.05, 1.0, 4.0]), cp, cm) == ((), ())
+    assert _schedule(np.array([-1.0, -0.5, 0.0, 0.05, 1.0, 4.0]), cp, cm)[:2] == ((), ())
     # a curve that leaves (0, 3] at a knot: no schedule (the one gain stays)
     e = np.array([1.0, 1.5, 2.0, 3.0, 4.0, 6.0])
-    assert _schedule(e, cp, np.array([0.5, 1.0, 2.0, 3.0, 3.5, 4.0])) == ((), ())
-    assert _schedule(e, cp, np.array([0.5, 0.3, 0.1, -0.1, -0.2, -0.3])) == ((), ())
+    assert _schedule(e, cp, np.array([0.5, 1.0, 2.0, 3.0, 3.5, 4.0]))[:2] == ((), ())
+    assert _schedule(e, cp, np.array([0.5, 0.3, 0.1, -0.1, -0.2, -0.3]))[:2] == ((), ())
 
 
 def test_the_full_rise_interpolates_the_schedule_in_ln_end() -> None:
@@ -436,7 +437,7 @@ def test_the_report_says_why_the_stops_gave_no_schedule() -> None:
     # fifth of the model's, docs/model.md §28) turn the fitted quadratic negative
     from types import SimpleNamespace
 
-    from ehb.ident.coast import CoastGain, _fit_schedule
+    from ehb.ident.coast import CoastGain, _schedule
     from ehb.ident.report import coast_line
 
     one = coast_gain(_record_with_coasts(0.85), MODEL, None)
@@ -458,7 +459,7 @@ def test_the_report_says_why_the_stops_gave_no_schedule() -> None:
     kept = coast_gain(_record_with_pulses(mild), MODEL, None)
     assert kept is not None and kept.schedule_end_mpa and kept.schedule_refused == ""
     ones = np.ones(2)
-    assert _fit_schedule(np.array([1.0, 4.0]), ones, 0.5 * ones)[2] == "few"
+    assert _schedule(np.array([1.0, 4.0]), ones, 0.5 * ones)[2] == "few"
     # a model file keeps no reason: the same gain compares equal whatever was said
     assert refused == CoastGain(refused.gain, refused.stops, refused.ratio_min,
                                 refused.ratio_max)

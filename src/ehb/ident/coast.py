@@ -118,16 +118,11 @@ SCHEDULE_REFUSALS = ("", "few", "span", "range")
 
 
 def _schedule(ends: np.ndarray, cp: np.ndarray,
-              cm: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """The schedule from the stops' predicted ends and coasts (module notes); empty
-    where the ends do not span ``SCHEDULE_SPAN`` or the curve leaves (0, MAX_GAIN]."""
-    knots, gains, _ = _fit_schedule(ends, cp, cm)
-    return knots, gains
-
-
-def _fit_schedule(ends: np.ndarray, cp: np.ndarray,
-                  cm: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...], str]:
-    """:func:`_schedule` and, where it is empty, why (``SCHEDULE_REFUSALS``)."""
+              cm: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...], str]:
+    """The schedule's knots and gains from the stops' predicted ends and coasts (module
+    notes), and ``""``; both empty where the ends are too few or do not span
+    ``SCHEDULE_SPAN`` or the curve leaves (0, MAX_GAIN], with why
+    (``SCHEDULE_REFUSALS``)."""
     use = ends > SCHEDULE_MIN_END_MPA
     ends, cp, cm = ends[use], cp[use], cm[use]
     if ends.size < 3:
@@ -192,7 +187,7 @@ def coast_gain(ds: Dataset, model: ARXModel, input_map: InputMap | None,
     gain = float(cm @ cp / (cp @ cp))
     if not 0.0 < gain <= MAX_GAIN:
         return None
-    knots, gains, refused = _fit_schedule(np.array(ends), cp, cm)
+    knots, gains, refused = _schedule(np.array(ends), cp, cm)
     return CoastGain(gain, int(cp.size), float(ratio.min()), float(ratio.max()), knots, gains,
                      refused)
 
