@@ -1,4 +1,4 @@
-"""The family benchmark: the whole chain on held-out plant variants, nine controllers.
+"""The family benchmark: the whole chain on held-out plant variants, ten controllers.
 
 For each variant ``i`` of ``ehb.plant.family.sample("wide", N, split="eval")``
 (evaluation seeds: the benchmark judges on these only; ``split="design"`` runs
@@ -9,11 +9,14 @@ the same chain on the variants to tune on, ``bench/family.py --split design``)
    (``run_bench(params, BenchSettings(seed=i, **COAST_RUNS))``);
 2. identification of both stages (``identify_pressurize``, ``identify_depressurize``
    -> ``PlantModels.from_stages``);
-3. the design on those models (``ehb.design.design(models).controller()``);
+3. the design on those models (``ehb.design.design(models).controller()``),
+   and the physical parameters fitted to the same record
+   (``ehb.ident.physical.fit_physical``) for ``pmpc (fitted)``;
 4. the runs: every maneuver of :func:`~ehb.experiments.family_maneuvers.maneuver_set`
-   with the nine controllers of ``ehb.experiments.family_controllers`` (the
+   with the ten controllers of ``ehb.experiments.family_controllers`` (the
    pair of step 3 as designed, with reference prediction, the coast stop, its
-   full rise and the tracking mode; the shipped GPC, ``pid-dz`` and the relay)
+   full rise and the tracking mode; the physical-model predictive controller;
+   the shipped GPC, ``pid-dz`` and the relay)
    on the variant's physical plant, sensor noise seed ``RUN_SEED_OFFSET + i``
    (never the bench record's noise).
 
@@ -41,6 +44,8 @@ from ehb.experiments.family_controllers import (  # noqa: F401 - the names stay 
     CONTROLLERS,
     DESIGNED,
     DESIGNS,
+    FROM_RECORD,
+    PHYSICAL,
     PREDICTING,
     RISING,
     SHIPPED,
@@ -162,16 +167,23 @@ def run_variant(index: int, family: str = FAMILY,
     mans = tuple(maneuvers) if maneuvers is not None else maneuver_set()
     errors: dict[str, str] = {}
     models: PlantModels | None = None
-    if any(name in controllers for name in DESIGNS):
+    ds = None
+    if any(name in controllers for name in FROM_RECORD):
         try:
             ds = run_bench(params, BenchSettings(seed=index, **COAST_RUNS))  # the bench
+        except Exception as exc:  # noqa: BLE001 - recorded; the fixed controllers go on
+            for name in FROM_RECORD:
+                if name in controllers:
+                    errors[name] = f"bench failed: {error_text(exc)}"
+    if ds is not None and any(name in controllers for name in DESIGNS):
+        try:
             models = PlantModels.from_stages(identify_pressurize(ds),      # identification
                                              identify_depressurize(ds))
-        except Exception as exc:  # noqa: BLE001 - recorded; the fixed controllers go on
+        except Exception as exc:  # noqa: BLE001 - recorded; the others go on
             for name in DESIGNS:
                 if name in controllers:
                     errors[name] = f"identification failed: {error_text(exc)}"
-    built = build_controllers(params, models, controllers, errors)         # the design
+    built = build_controllers(params, models, controllers, errors, ds)     # the design
     t90_full = {fm.key: full_pwm_time_s(params, 0.9 * fm.t90_target_mpa)
                 for fm in mans if fm.t90_target_mpa is not None}
     slope = full_pwm_slope(params)

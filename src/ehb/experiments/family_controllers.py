@@ -1,6 +1,6 @@
 """The family benchmark's controllers: their names, and how each is built for a variant.
 
-Nine controllers run every variant (``ehb.experiments.family``):
+Ten controllers run every variant (``ehb.experiments.family``):
 
 * ``gpc-dz (designed)``: ``ehb design``'s pair on the variant's identified
   models (``ehb.design.design(models).controller()``);
@@ -13,6 +13,9 @@ Nine controllers run every variant (``ehb.experiments.family``):
   full-power rise (``CoastSettings(full_rise=True)``, ``--full-rise``);
 * ``gpc-dz+pred+track (designed)``: the predicting pair designed with the
   motor channel's tracking mode tried (``ehb design --predict --track``);
+* ``pmpc (fitted)``: physical-model predictive control (``ehb.control.pmpc``)
+  on the plant's physical parameters fitted to the variant's bench record
+  (``ehb.ident.physical.fit_physical``);
 * ``gpc-dz (shipped)``: ``gpc_from_models(identified_models(PlantParams()),
   dead_zone=True)``, designed on the nominal plant;
 * ``pid-dz``: ``ehb.sim.controllers.pid(params, dead_zone=True)``;
@@ -26,11 +29,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 from ehb.control.base import Controller
 from ehb.control.relay import Relay
 from ehb.params import PlantParams
 from ehb.sim.controllers import PlantModels, gpc_from_models, identified_models, pid
+
+if TYPE_CHECKING:
+    from ehb.ident.data import Dataset
 
 DESIGNED = "gpc-dz (designed)"
 SHIPPED = "gpc-dz (shipped)"
@@ -45,7 +52,11 @@ RISING = "gpc-dz+pred+rise (designed)"
 #: the predicting pair designed with the tracking mode tried (``ehb design --predict --track``)
 TRACKING = "gpc-dz+pred+track (designed)"
 DESIGNS = (DESIGNED, PREDICTING, STOPPING, BOTH, RISING, TRACKING)
-CONTROLLERS = (*DESIGNS, SHIPPED, "pid-dz", "relay")
+#: physical-model predictive control on the parameters fitted to the bench record
+PHYSICAL = "pmpc (fitted)"
+#: the controllers built from the variant's bench record
+FROM_RECORD = (*DESIGNS, PHYSICAL)
+CONTROLLERS = (*DESIGNS, PHYSICAL, SHIPPED, "pid-dz", "relay")
 
 
 def error_text(exc: BaseException) -> str:
@@ -105,9 +116,21 @@ def designed_controllers(models: PlantModels,
     return out
 
 
+def physical_controller(record: Dataset) -> Controller:
+    """``pmpc (fitted)``: :class:`~ehb.control.pmpc.PhysicalMPC` on the physical
+    parameters fitted to ``record`` (``ehb.ident.physical.fit_physical``)."""
+    from ehb.control.pmpc import PhysicalMPC
+    from ehb.ident.physical import fit_physical
+
+    return PhysicalMPC(fit_physical(record).params, name=PHYSICAL)
+
+
 def build_controllers(params: PlantParams, models: PlantModels | None, wanted: Sequence[str],
-                      errors: dict[str, str]) -> dict[str, Controller]:
-    """The ``wanted`` controllers built for ``params``; a failure is recorded in ``errors``."""
+                      errors: dict[str, str],
+                      record: Dataset | None = None) -> dict[str, Controller]:
+    """The ``wanted`` controllers built for ``params``; a failure is recorded in ``errors``.
+
+    ``record`` is the variant's bench record, which ``pmpc (fitted)`` is fitted to."""
     out: dict[str, Controller] = {}
     if any(name in wanted for name in DESIGNS) and models is not None:
         for name, built in designed_controllers(models, wanted).items():
@@ -115,6 +138,11 @@ def build_controllers(params: PlantParams, models: PlantModels | None, wanted: S
                 errors[name] = built
             else:
                 out[name] = built
+    if PHYSICAL in wanted and record is not None:
+        try:
+            out[PHYSICAL] = physical_controller(record)
+        except Exception as exc:  # noqa: BLE001 - recorded, the others go on
+            errors[PHYSICAL] = f"physical fit failed: {error_text(exc)}"
     if SHIPPED in wanted:
         try:
             out[SHIPPED] = gpc_from_models(identified_models(PlantParams()), dead_zone=True)

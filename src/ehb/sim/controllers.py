@@ -271,7 +271,16 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "gpc-dz": lambda p, **kw: gpc(p, dead_zone=True, **kw),
     "stgpc-dz": lambda p, **kw: gpc(p, dead_zone=True, self_tuning=True, **kw),
     "relay": lambda p, **kw: Relay(RelaySettings(dt_s=MOTOR_DT_S)),
+    "pmpc": lambda p, **kw: _pmpc(p),
 }
+
+
+def _pmpc(params: PlantParams) -> Controller:
+    """``pmpc``: physical-model predictive control with ``params`` as its model
+    (``ehb.control.pmpc``; ``ehb simulate --physical FILE.toml`` gives it a fit)."""
+    from ehb.control.pmpc import PhysicalMPC
+
+    return PhysicalMPC(params)
 
 
 def is_gpc(name: str) -> bool:

@@ -1,0 +1,279 @@
+"""The plant's physical parameters fitted to a bench record (grey-box identification).
+
+Not in the paper, which calibrates its physical models (eqs 1-8) on its own
+rig and identifies linear Hammerstein-ARX models for control. This fits the
+physical model itself to a unit's bench record, so that a controller can
+predict with it (``ehb.control.pmpc``): the record's motor and valve PWM are
+replayed open loop on ``ehb.plant.Plant`` and the parameters are moved until
+the replayed pressure, as the sensor would show it, meets the recorded one
+in the least-squares sense (``scipy.optimize.least_squares``, trust-region
+reflective, within bounds).
+
+The parameters are the physical quantities in which units differ, the ones
+``ehb.plant.family`` varies, through the same laws (``params_for``): the fluid
+temperature (viscosity of the line and leaks, bulk modulus), the tube's and
+the pad gap's delays, the motor's resistance, inertia, EMF constant and
+friction (breakaway and running), the supply voltage, valve 6's orifice
+exponent and flow, the soft P-V law's volume and knee pressure, and the
+sensor's zero error. The caliper's P-V law, linear or soft at low pressure,
+is a choice of structure: both are fitted and the one with the smaller
+residual is kept. Everything else stays at the base set's values (the
+calibrated car's by default).
+
+Start: the base set, with both delays at 30 ms (the middle of what real lines
+show); bounds: :data:`BOUNDS`. The fit is local: a record whose pressure the
+model cannot follow ends with a large residual, which :class:`PhysicalFit`
+reports (``rms_mpa``) and ``min_record`` checks.
+
+Symbols: ``y`` wheel pressure (MPa); a record's ``pressure`` is the sensor's
+reading (MPa), with its noise.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ehb.ident.data import Dataset
+from ehb.params import PlantParams
+from ehb.plant import Plant, PlantTrace
+
+#: the fitted parameters: (name, start, low, high, scale of the search); names as in
+#: ``ehb.plant.family.FamilySpec``, scales multiply the base set's value
+BOUNDS: tuple[tuple[str, float, float, float, float], ...] = (
+    ("temperature_c", 20.0, -40.0, 120.0, 30.0),
+    ("tube_delay_s", 0.03, 0.002, 0.1, 0.01),
+    ("gap_delay_s", 0.03, 0.002, 0.1, 0.01),
+    ("motor_resistance_scale", 1.0, 0.5, 2.0, 0.2),
+    ("motor_inertia_scale", 1.0, 0.5, 2.0, 0.2),
+    ("motor_emf_scale", 1.0, 0.5, 2.0, 0.2),
+    ("supply_voltage_v", 12.0, 9.0, 16.0, 1.0),
+    ("breakaway_scale", 1.0, 0.5, 2.0, 0.2),
+    ("coulomb_scale", 1.0, 0.5, 2.0, 0.2),
+    ("orifice_exponent", 0.9, 0.5, 1.0, 0.1),
+    ("orifice_flow_scale", 1.0, 0.5, 2.0, 0.2),
+    ("pv_soft_volume_m3", 1.0e-6, 0.1e-6, 5.0e-6, 0.5e-6),
+    ("pv_soft_pressure_pa", 1.0e6, 0.1e6, 5.0e6, 0.5e6),
+    ("sensor_offset_mpa", 0.0, -0.5, 0.5, 0.05),
+)
+NAMES = tuple(b[0] for b in BOUNDS)
+
+
+@dataclass(frozen=True)
+class PhysicalFitSettings:
+    """How the fit runs.
+
+    Parameters
+    ----------
+    every : int
+        The residual takes every ``every``-th sample of the record (the replay
+        runs every tick); 5 keeps 200 samples a second.
+    max_nfev : int
+        Residual evaluations per P-V law, at most (``least_squares``'s
+        ``max_nfev``; the finite-difference Jacobian's evaluations not counted).
+    pv_laws : tuple of int
+        The P-V laws tried: 0 linear, 1 soft at low pressure (docs/model.md §5).
+    retry_rms_mpa : float
+        Where the better law's fit replays the record worse than this (RMS,
+        MPa), that law is fitted again from the best point of the delay grid,
+        and the better of its two fits kept.
+    """
+
+    every: int = 5
+    max_nfev: int = 15
+    pv_laws: tuple[int, ...] = (0, 1)
+    retry_rms_mpa: float = 0.05
+
+    def __post_init__(self) -> None:
+        if int(self.every) != self.every or not 1 <= self.every <= 100:
+            raise ValueError(f"every must be a whole number in 1..100, got {self.every!r}")
+        if int(self.max_nfev) != self.max_nfev or not 1 <= self.max_nfev <= 10_000:
+            raise ValueError(f"max_nfev must be a whole number in 1..10000, got "
+                             f"{self.max_nfev!r}")
+        if not (math.isfinite(self.retry_rms_mpa) and self.retry_rms_mpa >= 0.0):
+            raise ValueError(f"retry_rms_mpa must be a finite RMS >= 0 MPa, got "
+                             f"{self.retry_rms_mpa!r}")
+        if not self.pv_laws or any(law not in (0, 1) for law in self.pv_laws):
+            raise ValueError(f"pv_laws must name 0 (linear) and/or 1 (soft), got "
+                             f"{self.pv_laws!r}")
+
+
+@dataclass(frozen=True)
+class PhysicalFit:
+    """A fitted parameter set and how well it replays the record.
+
+    Attributes
+    ----------
+    params : PlantParams
+        The base set with the fitted values (sensor noise 0; its zero error
+        the fitted one).
+    values : dict
+        The fitted values by name (:data:`NAMES`, plus ``pv_nonlinear``).
+    rms_mpa : float
+        RMS of the replayed reading against the record's (MPa); the sensor's
+        noise is in it.
+    rms_by_law : dict
+        The same for each P-V law tried (0 linear, 1 soft).
+    """
+
+    params: PlantParams
+    values: dict[str, float]
+    rms_mpa: float
+    rms_by_law: dict[int, float]
+
+
+def _segments(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    um, uv = ds.motor_pwm, ds.valve_pwm
+    change = np.flatnonzero((np.diff(um) != 0) | (np.diff(uv) != 0)) + 1
+    edges = np.concatenate([[0], change, [len(um)]])
+    return edges, np.asarray(um, float), np.asarray(uv, float)
+
+
+def replay(params: PlantParams, ds: Dataset) -> np.ndarray:
+    """The true pressure (MPa) of ``params``' plant driven by the record's commands.
+
+    Row ``k`` is the pressure at ``t[k]``, as the bench records it: before
+    tick ``k``, which runs with ``motor_pwm[k]`` and ``valve_pwm[k]``; from
+    rest at 0 MPa.
+    """
+    edges, um, uv = _segments(ds)
+    plant = Plant(params)
+    trace = PlantTrace(len(um))
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        plant.advance_into(float(um[a]), float(uv[a]), int(b - a), trace, int(a))
+    y = trace.chunk().pressure_mpa
+    return np.concatenate([[0.0], y[:-1]])
+
+
+def params_of(values: dict[str, float], base: PlantParams | None = None) -> PlantParams:
+    """``base`` with the fitted ``values`` (:data:`NAMES` and ``pv_nonlinear``)."""
+    from ehb.plant.family import params_for
+
+    draws = dict(values)
+    draws["sensor_noise_mpa"] = 0.0
+    return params_for(draws, base)
+
+
+def _check_record(ds: Dataset, params: PlantParams) -> None:
+    dt = params.solver.plant_dt_s
+    if len(ds.t) < 1000:
+        raise ValueError(f"the record has {len(ds.t)} samples: a physical fit needs at least "
+                         "1 s of the bench plan (motor and valve steps; ehb.ident.bench)")
+    steps = np.diff(ds.t)
+    if not np.allclose(steps, dt, rtol=1e-6, atol=1e-9):
+        raise ValueError(f"the record's samples must be {dt:g} s apart (the plant's tick) "
+                         "for a replay; resample it to the plant's rate first")
+    if not (np.any(ds.motor_pwm > 0.0) and np.any(ds.valve_pwm > 0.0)):
+        raise ValueError("the record must run both the motor and valve 6 (the bench plan "
+                         "does): one stage alone does not fit the other's parameters")
+
+
+_DELAYS = ("tube_delay_s", "gap_delay_s")
+#: the start's delay grid (s): the total of tube and pad gap, and the tube's share
+DELAY_GRID_TOTAL_S = (0.02, 0.035, 0.05, 0.065, 0.08, 0.1, 0.12)
+DELAY_GRID_TUBE_SHARE = (0.25, 0.5, 0.75)
+
+
+def _delay_grid(residual: Any, free: list[str], x0: np.ndarray, sc: np.ndarray,
+                zlo: np.ndarray, zhi: np.ndarray, law: int) -> np.ndarray:
+    """The start: the other parameters at theirs, the delays at the grid point
+    (:data:`DELAY_GRID_TOTAL_S` x :data:`DELAY_GRID_TUBE_SHARE`) that replays
+    the record best. A least-squares step cannot find a delay by itself: the
+    residual changes with it in whole substeps, and between two starts of the
+    motor by little else."""
+    z = np.zeros(len(free))
+    if not all(n in free for n in _DELAYS):
+        return z
+    it, ig = free.index("tube_delay_s"), free.index("gap_delay_s")
+    best: tuple[float, np.ndarray] | None = None
+    for total in DELAY_GRID_TOTAL_S:
+        for share in DELAY_GRID_TUBE_SHARE:
+            c = z.copy()
+            c[it] = (total * share - x0[it]) / sc[it]
+            c[ig] = (total * (1.0 - share) - x0[ig]) / sc[ig]
+            c = np.clip(c, zlo, zhi)
+            cost = float(np.sum(residual(c, law) ** 2))
+            if best is None or cost < best[0]:
+                best = (cost, c)
+    assert best is not None
+    return best[1]
+
+
+def fit_physical(ds: Dataset, base: PlantParams | None = None,
+                 settings: PhysicalFitSettings | None = None,
+                 names: Sequence[str] = NAMES) -> PhysicalFit:
+    """Fit the physical parameters ``names`` to ``ds`` (module notes).
+
+    Parameters
+    ----------
+    ds : Dataset
+        A bench record at the plant's tick (``ehb.ident.bench.run_bench``, or
+        a measured one read by ``ehb.ident.data``), from rest at 0 MPa.
+    base : PlantParams, optional
+        What is not fitted, and the scales' reference (default: the calibrated car).
+    settings : PhysicalFitSettings, optional
+    names : sequence of str
+        A subset of :data:`NAMES`; the others keep their start values.
+
+    Returns
+    -------
+    PhysicalFit
+    """
+    from scipy.optimize import least_squares
+
+    base = base if base is not None else PlantParams()
+    s = settings if settings is not None else PhysicalFitSettings()
+    unknown = [n for n in names if n not in NAMES]
+    if unknown:
+        raise ValueError(f"unknown physical parameter(s) {unknown}; known: {', '.join(NAMES)}")
+    _check_record(ds, base)
+    spec = {b[0]: b[1:] for b in BOUNDS}
+    free = [n for n in NAMES if n in names]
+    x0 = np.array([spec[n][0] for n in free])
+    lo = np.array([spec[n][1] for n in free])
+    hi = np.array([spec[n][2] for n in free])
+    sc = np.array([spec[n][3] for n in free])
+    start = {n: spec[n][0] for n in NAMES}
+    idx = np.arange(0, len(ds.t), s.every)
+    measured = np.asarray(ds.pressure, float)[idx]
+
+    def values_at(z: np.ndarray, law: int) -> dict[str, float]:
+        v = dict(start)
+        v.update(zip(free, np.clip(x0 + z * sc, lo, hi).tolist(), strict=True))
+        v["pv_nonlinear"] = float(law)
+        return v
+
+    def residual(z: np.ndarray, law: int) -> np.ndarray:
+        v = values_at(z, law)
+        y = replay(params_of(v, base), ds)[idx]
+        return np.maximum(y + v["sensor_offset_mpa"], 0.0) - measured
+
+    # finite-difference steps in the scaled space: a delay is a whole number of
+    # substeps, so its step spans two (0.5 ms); the others 1e-3 of their scale,
+    # wide enough to see past the kinks of breakaway and the check valves
+    step = np.array([0.05 if n in _DELAYS else 1e-3 for n in free])
+    zlo, zhi = (lo - x0) / sc, (hi - x0) / sc
+    fits: dict[int, tuple[float, dict[str, float]]] = {}
+    def fit_from(z0: np.ndarray, law: int) -> tuple[float, dict[str, float]]:
+        r = least_squares(residual, z0, args=(law,), bounds=(zlo, zhi), method="trf",
+                          diff_step=step, max_nfev=s.max_nfev)
+        return float(np.sqrt(np.mean(r.fun ** 2))), values_at(r.x, law)
+
+    for law in s.pv_laws:
+        fits[law] = fit_from(np.zeros(len(free)), law)
+    law = min(fits, key=lambda k: fits[k][0])
+    if fits[law][0] > s.retry_rms_mpa:
+        # a poor replay: the delays are the likeliest to be off, and a
+        # least-squares step cannot move them far; start again from the grid
+        again = fit_from(_delay_grid(residual, free, x0, sc, zlo, zhi, law), law)
+        fits[law] = min(fits[law], again, key=lambda f: f[0])
+    rms, values = fits[law]
+    if not math.isfinite(rms):
+        raise ValueError("the physical fit did not converge to a finite residual: check "
+                         "that the record's pressure is in MPa and its commands in [0, 1]")
+    return PhysicalFit(params_of(values, base), values, rms,
+                       {k: v[0] for k, v in fits.items()})

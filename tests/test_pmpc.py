@@ -1,0 +1,145 @@
+"""Physical-model predictive control (``ehb.control.pmpc``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ehb.control.base import Controller
+from ehb.control.pmpc import PhysicalMPC, PmpcSettings, _choose, _choose_fn, predict_reference
+from ehb.params import PlantParams
+from ehb.plant import Plant, PlantTrace
+from ehb.plant.embed import kernel_arrays
+from ehb.sim import compute_metrics, make_maneuver, simulate
+from ehb.sim.controllers import make_controller
+
+TAU = np.arange(1, 101) * 0.001
+
+
+def test_prediction_continues_a_parabola_and_a_line_exactly() -> None:
+    # exact solutions: a parabola and a line through the window are their own continuation
+    t = (np.arange(20) - 19) * 0.01
+    par = 2.0 + 3.0 * t - 20.0 * t ** 2
+    assert np.allclose(predict_reference(par, 0.01, TAU), 2.0 + 3.0 * TAU - 20.0 * TAU ** 2)
+    line = 1.0 + 10.0 * t
+    assert np.allclose(predict_reference(line, 0.01, TAU), 1.0 + 10.0 * TAU)
+
+
+def test_prediction_holds_a_step_and_ignores_quantisation() -> None:
+    # a step is a jump: the new value is held (no ramp that goes on)
+    step = np.array([0.0] * 15 + [8.0] * 5)
+    assert np.allclose(predict_reference(step, 0.01, TAU), 8.0)
+    # a held pedal reference that toggles by one quantisation step (0.07 MPa): the fits
+    # do not describe it (RMS residual 0.013 MPa and more), the two secants disagree or
+    # are small; the prediction stays within that step (a parabola through the newest
+    # nine samples went 1.1 MPa above it, 0.1 s ahead)
+    for k in range(1, 9):
+        hold = np.array([3.705] * (20 - k) + [3.776] * k)
+        p = predict_reference(hold, 0.01, TAU)
+        assert np.all(np.abs(p - 3.74) < 0.15), (k, p[-1])
+    # a 1 Hz, +-2 MPa sine at its trough is smooth enough for the parabola (residual
+    # below fit_tol_mpa): 0.1 s ahead it is off by about the third-order term
+    # A w^3 tau^3 / 6 = 0.083 MPa, where the line of a rate-only prediction is off by
+    # the second-order one, A w^2 tau^2 / 2 = 0.39 MPa
+    t = (np.arange(20) - 19) * 0.01
+    sine = 5.0 + 2.0 * np.sin(2 * np.pi * (0.8 + t))
+    truth = 5.0 + 2.0 * np.sin(2 * np.pi * (0.8 + TAU))
+    err = np.abs(predict_reference(sine, 0.01, TAU) - truth)
+    w = 2 * np.pi
+    assert err[-1] < 2.0 * w ** 3 * 0.1 ** 3 / 6
+    assert err[-1] < 0.25 * 2.0 * w ** 2 * 0.1 ** 2 / 2
+    # never below 0
+    assert predict_reference(np.linspace(0.5, 0.0, 20), 0.01, TAU).min() == 0.0
+
+
+def test_the_compiled_choice_is_the_python_one() -> None:
+    # the numba twin and the plain Python of _choose pick the same candidate, from the
+    # same state, across rising, falling and held references
+    p = PlantParams()
+    model, work = Plant(p), Plant(p)
+    model.advance(0.8, 0.0, 300)
+    model.advance(0.0, 0.0, 300)        # run up, then held: the coast is over
+    trace = PlantTrace(120)
+    cm = np.array([0.0, 0.3, 0.6, 1.0, 0.0, 0.0])
+    cv = np.array([0.0, 0.0, 0.0, 0.0, 0.2, 0.6])
+    y = model.pressure_mpa
+    chosen = []
+    for fut in (y + 30.0 * TAU[:80], y - 10.0 * TAU[:80], np.full(80, y)):
+        picks = []
+        for fn in (_choose, _choose_fn):
+            P, X, bq0, bx0, _ = kernel_arrays(model, trace)
+            _, Xw, bq, bx, out = kernel_arrays(work, trace)
+            picks.append(int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cm, cv, fut, 0.0, 0.0, 0.0,
+                                0.002, 0.002, 0.001, 0.05, 0.05, 0.05)))
+        assert picks[0] == picks[1]
+        chosen.append(picks[0])
+    # rising fast: the motor at full PWM; falling: the valve; held: both off
+    assert chosen[0] == 3 and cv[chosen[1]] > 0.0 and chosen[2] == 0, chosen
+
+
+def test_is_a_controller_and_resets_to_the_same_run() -> None:
+    ctrl = PhysicalMPC(PlantParams())
+    assert isinstance(ctrl, Controller) and ctrl.dt_s == 0.01
+    m = make_maneuver("step", target_mpa=5.0)
+    a = simulate(m, ctrl, PlantParams(), seed=1)
+    b = simulate(m, ctrl, PlantParams(), seed=1)
+    assert np.array_equal(a.motor_pwm, b.motor_pwm) and np.array_equal(a.pressure, b.pressure)
+    assert isinstance(make_controller("pmpc", PlantParams()), PhysicalMPC)
+
+
+def test_on_its_own_model_steps_settle_without_overshoot() -> None:
+    # the controller's model is the plant (the calibrated car, known parameters): the
+    # 5 and 10 MPa steps rise to the reference without passing it by more than 2 %
+    # and hold it inside eq 40's band, with one motor start; the paper's GPC-DZ
+    # overshoots the same steps (docs/model.md §14)
+    p = PlantParams()
+    for target in (5.0, 10.0):
+        m = make_maneuver("step", target_mpa=target)
+        r = simulate(m, PhysicalMPC(p), p, seed=2)
+        met = compute_metrics(r, m)
+        assert met.overshoot_pct < 2.0, (target, met.overshoot_pct)
+        tail = r.pressure[r.t > 1.0]
+        assert np.all(np.abs(tail - target) < max(0.05 * target, 0.05) + 0.05)
+        assert met.motor_starts == 1
+
+
+def test_tracks_the_sine_closer_than_the_gpc_without_preview() -> None:
+    # the built-in sine (0.5 Hz, +-3 MPa): the GPC-DZ with reference prediction has an RMS
+    # error of 0.18 MPa (docs/model.md §25); on its own model this controller halves it,
+    # with no more motor starts than pid-dz
+    p = PlantParams()
+    m = make_maneuver("sine")
+    r = simulate(m, PhysicalMPC(p), p, seed=0)
+    k = r.t >= 1.0
+    rms = float(np.sqrt(np.mean((r.pressure[k] - r.pressure_ref[k]) ** 2)))
+    assert rms < 0.09
+    pid = simulate(m, make_controller("pid-dz", p), p, seed=0)
+    assert compute_metrics(r, m).motor_starts <= compute_metrics(pid, m).motor_starts
+
+
+def test_the_observer_removes_a_model_error() -> None:
+    # the model's supply voltage 10 % low (its pump too weak): the output disturbance
+    # still brings the held pressure onto the reference; without it (the gain's
+    # smallest share) the pressure settles where the wrong model puts it
+    plant = PlantParams()
+    wrong = plant.replace(motor={"supply_voltage_v": 10.8}, wheel={"leak_m3_per_s_pa":
+                                                                  plant.wheel.leak_m3_per_s_pa * 5})
+    m = make_maneuver("step", target_mpa=8.0)
+    def tail_error(gain: float) -> float:
+        r = simulate(m, PhysicalMPC(wrong, PmpcSettings(observer_gain=gain)), plant, seed=4)
+        return float(np.mean(r.pressure[r.t > 1.2]) - 8.0)
+    assert abs(tail_error(0.1)) < 0.2
+    assert abs(tail_error(1e-4)) > abs(tail_error(0.1))
+
+
+def test_bad_settings_name_the_setting() -> None:
+    for kw, word in (({"horizon_s": 0.0}, "horizon_s"), ({"motor_levels": ()}, "motor_levels"),
+                     ({"valve_levels": (1.5,)}, "valve_levels"),
+                     ({"observer_gain": 0.0}, "observer_gain"), ({"window": 2}, "window"),
+                     ({"start_cost": -1.0}, "start_cost"), ({"band": 0.9}, "band"),
+                     ({"fit_tol_mpa": float("nan")}, "fit_tol_mpa"),
+                     ({"rate_window": 1}, "rate_window"), ({"latch_mpa": 2.0}, "latch_mpa")):
+        with pytest.raises(ValueError, match=word):
+            PmpcSettings(**kw)
+    with pytest.raises(ValueError, match="whole number of plant ticks"):
+        PhysicalMPC(PlantParams(), PmpcSettings(dt_s=0.0105))
