@@ -86,3 +86,32 @@ def test_reproduce_one_figure(tmp_path, capsys) -> None:
     one = json.loads((tmp_path / "one" / "results.json").read_text())
     assert list(one["experiments"]) == ["18"]
     assert (tmp_path / "one" / "fig19.png").exists()
+
+
+def test_identify_physical_writes_a_parameter_file_pmpc_runs_on(tmp_path, capsys) -> None:
+    # the user's path for the physical model: bench record -> ehb identify --physical ->
+    # a parameter file -> ehb simulate --controller pmpc --physical; the file loads as
+    # plant parameters, and its fit replays the built-in plant's record within the
+    # sensor's noise (0.02 MPa) and a little more
+    from ehb.params import PlantParams
+
+    fit = tmp_path / "fit.toml"
+    assert main(["identify", "--bench", "--physical", str(fit), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["file"] == str(fit) and summary["rms_mpa"] < 0.03
+    p = PlantParams.from_toml(fit)
+    assert p.sensor.pressure_offset_mpa == summary["values"]["sensor_offset_mpa"]
+    assert main(["simulate", "--maneuver", "step", "--controller", "pmpc", "--physical",
+                 str(fit), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["overshoot_pct"] < 3.0 and m["motor_starts"] == 1
+    # --physical is the pmpc controller's model only, and takes a .toml name
+    assert main(["simulate", "--maneuver", "step", "--controller", "gpc-dz", "--physical",
+                 str(fit)]) == 2
+    assert "add --controller pmpc" in capsys.readouterr().err
+    assert main(["identify", "--bench", "--physical", str(tmp_path / "fit.txt")]) == 2
+    assert "suffix .toml" in capsys.readouterr().err
+    assert main(["identify", "--bench", "--stage", "pressurize", "--physical",
+                 str(tmp_path / "x.toml")]) == 2
+    assert "--stage applies to the ARX identification" in capsys.readouterr().err
+    assert not (tmp_path / "x.toml").exists()

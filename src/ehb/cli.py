@@ -228,6 +228,10 @@ def _add_identify(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
                           "full-PWM pulses and runs to a few MPa from rest, each followed by "
                           "a rest), which give the coast gain its schedule for the coast "
                           "stop's full rise (docs/model.md, the coast stop)")
+    idf.add_argument("--physical", metavar="FILE.toml",
+                     help="fit the plant's physical parameters (eqs 1-8) to the record "
+                          "instead, and write them as a parameter file for ehb simulate "
+                          "--controller pmpc --physical FILE.toml (docs/model.md §30)")
     idf.set_defaults(func=cmd_identify)
 
 

@@ -27,6 +27,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     )
     from ehb.ident.report import describe
 
+    if args.physical is not None:
+        return _identify_physical(args)
     if args.bench:
         if args.data is not None:
             raise UsageError("give either DATA or --bench, not both")
@@ -189,4 +191,59 @@ def _identify_both(args: argparse.Namespace, model_out: Path | None) -> int:
     else:
         for r in found:
             print(describe(r))
+    return 0
+
+
+def _identify_physical(args: argparse.Namespace) -> int:
+    """``--physical FILE.toml``: the physical fit of a record (or of the virtual bench's)."""
+    from ehb.ident.bench import COAST_RUNS, BenchSettings, run_bench
+    from ehb.ident.data import DataError, parse_map, read_dataset
+    from ehb.ident.physical import fit_physical
+    from ehb.io import check_writable_file, write_text
+
+    out = Path(args.physical)
+    if out.suffix != ".toml":
+        raise UsageError(f"--physical {args.physical}: name the parameter file to write, with "
+                         "the suffix .toml")
+    for flag, given in (("--stage", args.stage is not None), ("--out", args.out is not None),
+                        ("--delay", args.delay is not None), ("--tail", args.tail is not None)):
+        if given:
+            raise UsageError(f"{flag} applies to the ARX identification, not to --physical "
+                             "(the physical fit takes the whole record): drop the flag")
+    check_writable_file(out, "--physical")
+    if args.bench:
+        if args.data is not None:
+            raise UsageError("give either DATA or --bench, not both")
+        plan = COAST_RUNS if args.coast_runs else {}
+        ds = run_bench(load_params(args.params), BenchSettings(seed=args.seed, **plan))
+        source = f"the virtual bench (seed {args.seed})"
+    elif args.data is None:
+        raise UsageError("give a data file (CSV, MF4 or MAT) or --bench")
+    else:
+        if args.params is not None or args.seed != 0 or args.coast_runs:
+            raise UsageError("--params/--seed/--coast-runs apply to --bench only: a data "
+                             "file brings its own plant, noise and plan")
+        try:
+            ds = read_dataset(args.data, parse_map(args.map), progress=not args.json)
+        except DataError as exc:
+            raise UsageError(str(exc)) from None
+        source = str(args.data)
+    try:
+        fit = fit_physical(ds)
+    except ValueError as exc:
+        raise UsageError(f"{source}: {exc}") from None
+    law = "soft at low pressure" if fit.values["pv_nonlinear"] else "linear"
+    head = [f"# ehb identify --physical: the physical parameters fitted to {source}",
+            f"# replay RMS {fit.rms_mpa:.4f} MPa against the record; P-V law: {law}"]
+    head += [f"#   {k} = {v!r}" for k, v in fit.values.items()]
+    write_text(out, "\n".join(head) + "\n" + fit.params.to_toml())
+    summary = {"file": str(out), "rms_mpa": fit.rms_mpa, "values": fit.values,
+               "rms_by_law": {("soft" if k else "linear"): v for k, v in fit.rms_by_law.items()}}
+    if args.json:
+        print(json.dumps(jsonable(summary)))
+    else:
+        print(f"physical fit of {source}: replay RMS {fit.rms_mpa:.4f} MPa, P-V law {law}")
+        for k, v in fit.values.items():
+            print(f"  {k:24s} {v:.6g}")
+        print(f"wrote {out}")
     return 0

@@ -66,7 +66,8 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
             plant: PlantLike | None = None,
             valve_gpc: GPCSettings | None = None,
             predict: bool | PredictionSettings = False,
-            coast_stop: bool | CoastSettings = False) -> tuple[SimResult, dict[str, object]]:
+            coast_stop: bool | CoastSettings = False,
+            physical: PlantParams | None = None) -> tuple[SimResult, dict[str, object]]:
     """Simulate one controller through one maneuver; the result and its metrics.
 
     ``faults`` (``KIND@T_S[:ARG]`` specs, docs/faults.md) run the plant with those faults.
@@ -78,7 +79,9 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
     ``predict`` (``--predict``, or a controller file's settings) has the GPCs
     predict the reference from its rate; ``coast_stop`` (``--coast-stop``, or its
     settings for ``--full-rise``) adds the
-    coast stop (``ehb.control.coast``) to a GPC. Step maneuvers also
+    coast stop (``ehb.control.coast``) to a GPC; ``physical`` (``--physical``,
+    a fit of ``ehb identify --physical``) is the ``pmpc`` controller's model
+    (without it, ``params``). Step maneuvers also
     report ``t90_optimal_s``: the t90 of the full-motor run on the same plant
     (the physical limit).
     """
@@ -88,7 +91,14 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
                          "(predicted from its rate), not both")
     prediction = (predict if isinstance(predict, PredictionSettings)
                   else PredictionSettings() if predict else None)
-    if models is not None:
+    if physical is not None:
+        if controller_name != "pmpc":
+            raise ValueError(f"--physical gives the pmpc controller its model; it does not "
+                             f"apply to {controller_name}: add --controller pmpc")
+        from ehb.control.pmpc import PhysicalMPC
+
+        controller = PhysicalMPC(physical)
+    elif models is not None:
         controller = controller_from_models(controller_name, models, dead_zone=dead_zone,
                                             motor_gpc=motor_gpc,
                                             preview=maneuver.reference if preview else None,
@@ -201,7 +211,9 @@ def _run(args: argparse.Namespace, maneuver: Maneuver, controller: str, params: 
                                       models, args.fault or (), plant=plant_fmu,
                                       valve_gpc=valve_gpc,
                                       predict=_prediction_arg(args.predict, design),
-                                      coast_stop=coast_stop_arg(args))
+                                      coast_stop=coast_stop_arg(args),
+                                      physical=(load_params(args.physical)
+                                                if args.physical is not None else None))
         if args.vehicle:
             from ehb.sim.stopping import vehicle_metrics
             from ehb.vehicle import VehicleParams
@@ -232,6 +244,9 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     sim.add_argument("--dead-zone", action="store_true",
                      help="put the controller behind the eq-40 error dead zone (pid -> pid-dz)")
     sim.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
+    sim.add_argument("--physical", metavar="FILE.toml",
+                     help="with --controller pmpc: its model, the physical parameters "
+                          "fitted by ehb identify --physical (default: the plant's own)")
     sim.add_argument("--target", type=positive_float, metavar="MPA",
                      help=f"step target pressure in MPa (step only; default {STEP_TARGET_MPA:g})")
     sim.add_argument("--duration", type=positive_float, metavar="S",
