@@ -246,7 +246,8 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     sim.add_argument("--params", metavar="FILE", help="plant parameters from a TOML file")
     sim.add_argument("--physical", metavar="FILE.toml",
                      help="with --controller pmpc: its model, the physical parameters "
-                          "fitted by ehb identify --physical (default: the plant's own)")
+                          "fitted by ehb identify --physical; without it pmpc predicts with "
+                          "the simulated plant's own")
     sim.add_argument("--target", type=positive_float, metavar="MPA",
                      help=f"step target pressure in MPa (step only; default {STEP_TARGET_MPA:g})")
     sim.add_argument("--duration", type=positive_float, metavar="S",

@@ -112,7 +112,8 @@ class PhysicalFit:
         The base set with the fitted values (sensor noise 0; its zero error
         the fitted one).
     values : dict
-        The fitted values by name (:data:`NAMES`, plus ``pv_nonlinear``).
+        The fitted values by name (:data:`NAMES`, plus ``pv_nonlinear``), to 6
+        significant digits (so are the RMS values).
     rms_mpa : float
         RMS of the replayed reading against the record's (MPa); the sensor's
         noise is in it.
@@ -275,5 +276,13 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
     if not math.isfinite(rms):
         raise ValueError("the physical fit did not converge to a finite residual: check "
                          "that the record's pressure is in MPa and its commands in [0, 1]")
-    return PhysicalFit(params_of(values, base), values, rms,
-                       {k: v[0] for k, v in fits.items()})
+    # to 6 significant digits: the least-squares steps differ in their last bits with
+    # the number of BLAS threads (a dask worker runs one), and one record should give
+    # one parameter set wherever it is fitted
+    values = {k: _sig6(v) for k, v in values.items()}
+    return PhysicalFit(params_of(values, base), values, _sig6(rms),
+                       {k: _sig6(v[0]) for k, v in fits.items()})
+
+
+def _sig6(x: float) -> float:
+    return float(f"{x:.6g}")
