@@ -96,6 +96,23 @@ def test_identify_physical_writes_a_parameter_file_pmpc_runs_on(tmp_path, capsys
     from ehb.params import PlantParams
 
     fit = tmp_path / "fit.toml"
+    # refused before any work: a bad name, a folder that does not exist, ARX-only flags
+    assert main(["identify", "--bench", "--physical", str(tmp_path / "fit.txt")]) == 2
+    assert "suffix .toml" in capsys.readouterr().err
+    assert main(["identify", "--bench", "--physical", str(tmp_path / "no" / "fit.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["identify", "--bench", "--stage", "pressurize", "--physical",
+                 str(tmp_path / "x.toml")]) == 2
+    assert "--stage applies to the ARX identification" in capsys.readouterr().err
+    assert main(["identify", "--bench", "--linear-input", "--physical",
+                 str(tmp_path / "x.toml")]) == 2
+    assert "PWM duties" in capsys.readouterr().err
+    assert not (tmp_path / "x.toml").exists()
+    assert main(["simulate", "--maneuver", "step", "--controller", "pmpc", "--predict"]) == 2
+    assert "not to pmpc" in capsys.readouterr().err
+    assert main(["simulate", "--maneuver", "step", "--controller", "pmpc", "--physical",
+                 str(tmp_path / "missing.toml")]) == 2
+    assert "--physical" in capsys.readouterr().err
     assert main(["identify", "--bench", "--physical", str(fit), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["file"] == str(fit) and summary["rms_mpa"] < 0.03
@@ -109,9 +126,3 @@ def test_identify_physical_writes_a_parameter_file_pmpc_runs_on(tmp_path, capsys
     assert main(["simulate", "--maneuver", "step", "--controller", "gpc-dz", "--physical",
                  str(fit)]) == 2
     assert "add --controller pmpc" in capsys.readouterr().err
-    assert main(["identify", "--bench", "--physical", str(tmp_path / "fit.txt")]) == 2
-    assert "suffix .toml" in capsys.readouterr().err
-    assert main(["identify", "--bench", "--stage", "pressurize", "--physical",
-                 str(tmp_path / "x.toml")]) == 2
-    assert "--stage applies to the ARX identification" in capsys.readouterr().err
-    assert not (tmp_path / "x.toml").exists()

@@ -10,7 +10,8 @@ package needs):
   shared types ``lti`` (ARXModel) and ``rls`` (the least-squares estimators); none of
   them imports anything of ehb but ``jit`` (``maps`` compiles its output map with it);
 * ``plant``: the physical plant and its sensors;
-* ``control``: the controller contract and the laws (they know no plant);
+* ``control``: the controller contract and the laws (they know no plant, but for
+  ``pmpc``, which predicts with a copy of one);
 * ``pedal``: the pedal chain and brake assist (a controller wrapper);
 * ``results``: ``SimResult``, which holds the pedal chain's signals;
 * ``plot``: figures of results;

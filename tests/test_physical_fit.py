@@ -7,7 +7,14 @@ import pytest
 
 from ehb.ident.bench import BenchSettings, run_bench
 from ehb.ident.data import Dataset
-from ehb.ident.physical import NAMES, PhysicalFitSettings, fit_physical, params_of, replay
+from ehb.ident.physical import (
+    NAMES,
+    PhysicalFitSettings,
+    fit_physical,
+    params_of,
+    replay,
+    start_values,
+)
 from ehb.params import PlantParams
 from ehb.plant.family import variant
 
@@ -17,10 +24,7 @@ SHORT = BenchSettings(motor_levels=(0.4, 0.7, 1.0), valve_levels=(0.1, 0.3, 0.6)
 
 
 def _values(**changed: float) -> dict[str, float]:
-    from ehb.ident.physical import BOUNDS
-
-    v = {b[0]: b[1] for b in BOUNDS}
-    v.update(tube_delay_s=0.015, gap_delay_s=0.033, pv_nonlinear=0.0)   # the default car's
+    v = start_values()
     v.update(changed)
     return v
 
@@ -78,14 +82,34 @@ def test_the_soft_law_is_chosen_for_a_soft_caliper() -> None:
     assert fit.rms_mpa < 3 * v.draws["sensor_noise_mpa"] + 0.02
 
 
+def test_start_values_give_back_any_base() -> None:
+    # what is not fitted keeps the base set's value: a 24 V unit with a turbulent orifice
+    # and a sensor 0.1 MPa high comes back as it is from the start values
+    base = PlantParams().replace(motor={"supply_voltage_v": 24.0}, valve={"exponent": 0.5},
+                                 sensor={"pressure_offset_mpa": 0.1})
+    p = params_of(start_values(base), base)
+    assert p.motor.supply_voltage_v == 24.0 and p.valve == base.valve
+    assert p.sensor.pressure_offset_mpa == 0.1
+    assert p.line.tube_delay_s == base.line.tube_delay_s
+
+
 def test_bad_records_are_refused_with_the_reason() -> None:
     ds = run_bench(PlantParams(), SHORT)
     short = Dataset(ds.t[:500], ds.motor_pwm[:500], ds.valve_pwm[:500], ds.pressure[:500])
-    with pytest.raises(ValueError, match="at least 1 s"):
+    with pytest.raises(ValueError, match="lasts 0.499 s"):
         fit_physical(short)
+    # 500 Hz: the replay cannot run between its samples, and the message says the rate
     coarse = Dataset(ds.t[::2], ds.motor_pwm[::2], ds.valve_pwm[::2], ds.pressure[::2])
-    with pytest.raises(ValueError, match="resample"):
+    with pytest.raises(ValueError, match="sampled at 500 Hz"):
         fit_physical(coarse)
+    # timestamps with 1 us of jitter are a 1 kHz record (the replay counts samples)
+    rng = np.random.default_rng(0)
+    jitter = Dataset(ds.t + rng.uniform(-1e-6, 1e-6, ds.t.size), ds.motor_pwm, ds.valve_pwm,
+                     ds.pressure)
+    names = ("sensor_offset_mpa",)
+    one = PhysicalFitSettings(pv_laws=(0,), max_nfev=2)
+    assert fit_physical(jitter, names=names, settings=one).values == \
+        fit_physical(ds, names=names, settings=one).values
     motor_only = Dataset(ds.t, ds.motor_pwm, np.zeros_like(ds.valve_pwm), ds.pressure)
     with pytest.raises(ValueError, match="both the motor and valve 6"):
         fit_physical(motor_only)

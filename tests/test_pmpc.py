@@ -7,6 +7,7 @@ import pytest
 
 from ehb.control.base import Controller
 from ehb.control.pmpc import PhysicalMPC, PmpcSettings, _choose, _choose_fn, predict_reference
+from ehb.control.prediction import PredictionSettings
 from ehb.params import PlantParams
 from ehb.plant import Plant, PlantTrace
 from ehb.plant.embed import kernel_arrays
@@ -75,6 +76,41 @@ def test_the_compiled_choice_is_the_python_one() -> None:
         chosen.append(picks[0])
     # rising fast: the motor at full PWM; falling: the valve; held: both off
     assert chosen[0] == 3 and cv[chosen[1]] > 0.0 and chosen[2] == 0, chosen
+    # the latch: a running motor (m_prev 0.3) on a held reference it is just below
+    # stays on; an open valve on a reference just above the pressure stays open; and the
+    # single candidate of a valve held between carrier periods
+    for fut, m_prev, v_prev, cands in ((np.full(80, y + 0.03), 0.3, 0.0, (cm, cv)),
+                                       (np.full(80, y - 0.03), 0.0, 0.2, (cm, cv)),
+                                       (np.full(80, y - 1.0), 0.0, 0.2,
+                                        (np.array([0.0]), np.array([0.2])))):
+        picks = []
+        for fn in (_choose, _choose_fn):
+            P, X, bq0, bx0, _ = kernel_arrays(model, trace)
+            _, Xw, bq, bx, out = kernel_arrays(work, trace)
+            picks.append(int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cands[0], cands[1], fut, 0.0,
+                                m_prev, v_prev, 0.002, 0.002, 0.001, 0.05, 0.05, 0.05)))
+        assert picks[0] == picks[1]
+        if m_prev > 0.0:
+            assert cands[0][picks[0]] > 0.0          # latched on, inside the band
+        elif len(cands[0]) > 1:
+            assert cands[1][picks[0]] > 0.0
+        else:
+            assert picks[0] == 0
+
+
+def test_a_first_reading_of_noise_does_not_start_the_model_under_pressure() -> None:
+    # at rest the sensor's noise reads a few hundredths of an MPa: the model stays at 0
+    # (an earlier version started it at that reading and kept a phantom pressure), and a
+    # missing reading (NaN) leaves the disturbance as it was
+    ctrl = PhysicalMPC(PlantParams())
+    ctrl.step(0.0, 0.0, 0.0427)
+    assert ctrl._model.pressure_mpa < 0.01
+    d = ctrl.disturbance_mpa
+    ctrl.step(0.01, 0.0, float("nan"))
+    assert ctrl.disturbance_mpa == d
+    ctrl.reset()
+    ctrl.step(0.0, 6.0, 6.0)                    # a run that starts under pressure
+    assert abs(ctrl._model.pressure_mpa - 6.0) < 0.1
 
 
 def test_is_a_controller_and_resets_to_the_same_run() -> None:
@@ -104,15 +140,19 @@ def test_on_its_own_model_steps_settle_without_overshoot() -> None:
 
 
 def test_tracks_the_sine_closer_than_the_gpc_without_preview() -> None:
-    # the built-in sine (0.5 Hz, +-3 MPa): the GPC-DZ with reference prediction has an RMS
-    # error of 0.18 MPa (docs/model.md §25); on its own model this controller halves it,
-    # with no more motor starts than pid-dz
+    # the built-in sine (0.5 Hz, +-3 MPa): the GPC-DZ predicting the reference from its
+    # rate trails it (0.18 MPa RMS, docs/model.md §25); on its own model this controller
+    # has less than half its error, with no more motor starts than pid-dz
     p = PlantParams()
     m = make_maneuver("sine")
+
+    def rms(r) -> float:
+        k = r.t >= 1.0
+        return float(np.sqrt(np.mean((r.pressure[k] - r.pressure_ref[k]) ** 2)))
+
     r = simulate(m, PhysicalMPC(p), p, seed=0)
-    k = r.t >= 1.0
-    rms = float(np.sqrt(np.mean((r.pressure[k] - r.pressure_ref[k]) ** 2)))
-    assert rms < 0.09
+    gpc = simulate(m, make_controller("gpc-dz", p, prediction=PredictionSettings()), p, seed=0)
+    assert rms(r) < 0.5 * rms(gpc)
     pid = simulate(m, make_controller("pid-dz", p), p, seed=0)
     assert compute_metrics(r, m).motor_starts <= compute_metrics(pid, m).motor_starts
 
@@ -138,7 +178,8 @@ def test_bad_settings_name_the_setting() -> None:
                      ({"observer_gain": 0.0}, "observer_gain"), ({"window": 2}, "window"),
                      ({"start_cost": -1.0}, "start_cost"), ({"band": 0.9}, "band"),
                      ({"fit_tol_mpa": float("nan")}, "fit_tol_mpa"),
-                     ({"rate_window": 1}, "rate_window"), ({"latch_mpa": 2.0}, "latch_mpa")):
+                     ({"rate_window": 1}, "rate_window"), ({"latch_mpa": 2.0}, "latch_mpa"),
+                     ({"window": 30}, "must not exceed rate_window")):
         with pytest.raises(ValueError, match=word):
             PmpcSettings(**kw)
     with pytest.raises(ValueError, match="whole number of plant ticks"):

@@ -231,8 +231,9 @@ def _add_identify(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     idf.add_argument("--physical", metavar="FILE.toml",
                      help="fit the plant's physical parameters (eqs 1-8) to the record "
                           "instead, and write them as a parameter file for ehb simulate "
-                          "--controller pmpc --physical FILE.toml (docs/model.md, "
-                          "physical-model predictive control)")
+                          "--controller pmpc --physical FILE.toml; what is not fitted comes "
+                          "from --params (docs/model.md, physical-model predictive "
+                          "control)")
     idf.set_defaults(func=cmd_identify)
 
 

@@ -198,38 +198,50 @@ def _identify_physical(args: argparse.Namespace) -> int:
     """``--physical FILE.toml``: the physical fit of a record (or of the virtual bench's)."""
     from ehb.ident.bench import COAST_RUNS, BenchSettings, run_bench
     from ehb.ident.data import DataError, parse_map, read_dataset
+    from ehb.ident.identify import DEFAULT_METHOD, PRESSURIZE_NA, PRESSURIZE_NB
     from ehb.ident.physical import fit_physical
-    from ehb.io import check_writable_file, write_text
+    from ehb.io import OutputError, check_writable_file, write_text
 
     out = Path(args.physical)
-    if out.suffix != ".toml":
+    if out.suffix.lower() != ".toml":
         raise UsageError(f"--physical {args.physical}: name the parameter file to write, with "
                          "the suffix .toml")
     for flag, given in (("--stage", args.stage is not None), ("--out", args.out is not None),
-                        ("--delay", args.delay is not None), ("--tail", args.tail is not None)):
+                        ("--delay", args.delay is not None), ("--tail", args.tail is not None),
+                        ("--na", args.na != PRESSURIZE_NA), ("--nb", args.nb != PRESSURIZE_NB),
+                        ("--method", args.method != DEFAULT_METHOD),
+                        ("--no-output-map", not args.output_map)):
         if given:
             raise UsageError(f"{flag} applies to the ARX identification, not to --physical "
                              "(the physical fit takes the whole record): drop the flag")
-    check_writable_file(out, "--physical")
+    if args.linear_input:
+        raise UsageError("--linear-input says the record's command columns are linearised "
+                         "inputs; the physical fit replays PWM duties: give a record of the "
+                         "PWM duties, without --linear-input")
+    try:
+        check_writable_file(out, "--physical")
+    except OutputError as exc:
+        raise UsageError(str(exc)) from None
+    base = load_params(args.params)
     if args.bench:
         if args.data is not None:
             raise UsageError("give either DATA or --bench, not both")
         plan = COAST_RUNS if args.coast_runs else {}
-        ds = run_bench(load_params(args.params), BenchSettings(seed=args.seed, **plan))
+        ds = run_bench(base, BenchSettings(seed=args.seed, **plan))
         source = f"the virtual bench (seed {args.seed})"
     elif args.data is None:
         raise UsageError("give a data file (CSV, MF4 or MAT) or --bench")
     else:
-        if args.params is not None or args.seed != 0 or args.coast_runs:
-            raise UsageError("--params/--seed/--coast-runs apply to --bench only: a data "
-                             "file brings its own plant, noise and plan")
+        if args.seed != 0 or args.coast_runs:
+            raise UsageError("--seed/--coast-runs apply to --bench only: a data file brings "
+                             "its own noise and plan")
         try:
             ds = read_dataset(args.data, parse_map(args.map), progress=not args.json)
         except DataError as exc:
             raise UsageError(str(exc)) from None
         source = str(args.data)
     try:
-        fit = fit_physical(ds)
+        fit = fit_physical(ds, base)
     except ValueError as exc:
         raise UsageError(f"{source}: {exc}") from None
     law = "soft at low pressure" if fit.values["pv_nonlinear"] else "linear"

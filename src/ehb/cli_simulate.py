@@ -3,7 +3,8 @@
     ehb simulate --maneuver NAME | --reference FILE.csv [--controller NAME] [--models FILE.toml
                  [--design FILE.toml]] [--params FILE] [--np N --nu N --gamma G --track N]
                  [--preview | --predict] [--coast-stop] [--full-rise] [--brake-assist] [--vehicle]
-                 [--fault KIND@T_S] [--plant-fmu FILE.fmu] [--json] [--out DIR]
+                 [--physical FILE.toml] [--fault KIND@T_S] [--plant-fmu FILE.fmu] [--json]
+                 [--out DIR]
 
 :func:`run_one` is the run behind it (``ehb.sim.batch`` and the tests compare
 against it).
@@ -91,6 +92,18 @@ def run_one(maneuver: Maneuver, controller_name: str, params: PlantParams,
                          "(predicted from its rate), not both")
     prediction = (predict if isinstance(predict, PredictionSettings)
                   else PredictionSettings() if predict else None)
+    if controller_name == "pmpc":
+        given = [flag for flag, on in (("--models", models is not None),
+                                       ("--dead-zone", dead_zone),
+                                       ("--np/--nu/--gamma/--track", motor_gpc is not None
+                                        or valve_gpc is not None),
+                                       ("--preview", preview), ("--predict", bool(predict)),
+                                       ("--coast-stop/--full-rise", coast_stop is not False))
+                 if on]
+        if given:
+            raise ValueError(f"{', '.join(given)} apply to the GPC and PID controllers, not "
+                             "to pmpc (it has eq 40's band and its own reference prediction "
+                             "built in; its model is --physical): drop them")
     if physical is not None:
         if controller_name != "pmpc":
             raise ValueError(f"--physical gives the pmpc controller its model; it does not "
@@ -212,8 +225,7 @@ def _run(args: argparse.Namespace, maneuver: Maneuver, controller: str, params: 
                                       valve_gpc=valve_gpc,
                                       predict=_prediction_arg(args.predict, design),
                                       coast_stop=coast_stop_arg(args),
-                                      physical=(load_params(args.physical)
-                                                if args.physical is not None else None))
+                                      physical=_physical_arg(args.physical))
         if args.vehicle:
             from ehb.sim.stopping import vehicle_metrics
             from ehb.vehicle import VehicleParams
@@ -223,6 +235,16 @@ def _run(args: argparse.Namespace, maneuver: Maneuver, controller: str, params: 
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     return result, metrics
+
+
+def _physical_arg(path: str | None) -> PlantParams | None:
+    """``--physical FILE.toml``: the pmpc controller's model, or ``None``."""
+    if path is None:
+        return None
+    try:
+        return load_params(path)
+    except UsageError as exc:
+        raise UsageError(f"--physical: {exc}") from None
 
 
 def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

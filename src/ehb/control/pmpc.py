@@ -30,7 +30,7 @@ This controller predicts with the plant's physical equations instead (eqs
   sent. The valve is re-chosen on its 20 ms carrier only (the split's rate).
 
 The candidates run through the plant kernel in one compiled call per step
-(numba): 28 candidates over 0.1 s take about 0.3 ms on one core.
+(numba): 29 candidates over about 0.1 s take about 0.3 ms on one core.
 
 Symbols: ``y`` wheel pressure (MPa), ``r`` reference (MPa), ``d`` output
 disturbance (MPa), ``zero`` the sensor's zero error the fit found (MPa).
@@ -51,6 +51,8 @@ from ehb.plant import Plant, PlantTrace
 from ehb.plant.embed import OUTPUT_Y, kernel, kernel_arrays
 
 _advance = kernel()
+#: a first reading this far above the zero starts the model under pressure (MPa)
+START_MPA = 0.5
 
 
 def _finite(x: object) -> bool:
@@ -66,8 +68,9 @@ class PmpcSettings:
     ----------
     dt_s : float
         Control period (s); the motor is re-chosen every period.
-    valve_every : int
-        The valve is re-chosen every ``valve_every`` periods (2: its 20 ms carrier).
+    valve_every : int or None
+        The valve is re-chosen every ``valve_every`` periods, on its carrier's
+        start; ``None``: one carrier period (2 at 10 ms with the 50 Hz carrier).
     horizon_s : float or None
         How long each candidate is held on the model (s). ``None``: the model's
         delay (tube and pad gap) plus ``horizon_extra_s``. It must cover the
@@ -107,7 +110,7 @@ class PmpcSettings:
     """
 
     dt_s: float = 0.01
-    valve_every: int = 2
+    valve_every: int | None = None
     horizon_s: float | None = None
     horizon_extra_s: float = 0.05
     motor_levels: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
@@ -128,8 +131,9 @@ class PmpcSettings:
     def __post_init__(self) -> None:
         if not (_finite(self.dt_s) and 0.0 < self.dt_s <= 0.1):
             raise ValueError(f"dt_s must lie in (0, 0.1] s, got {self.dt_s!r}")
-        if int(self.valve_every) != self.valve_every or self.valve_every < 1:
-            raise ValueError(f"valve_every must be a whole number >= 1, got "
+        if self.valve_every is not None and (int(self.valve_every) != self.valve_every
+                                             or self.valve_every < 1):
+            raise ValueError(f"valve_every must be None or a whole number >= 1, got "
                              f"{self.valve_every!r}")
         if self.horizon_s is not None and not (_finite(self.horizon_s)
                                                and self.dt_s <= self.horizon_s <= 1.0):
@@ -162,6 +166,10 @@ class PmpcSettings:
         if int(self.rate_window) != self.rate_window or not 2 <= self.rate_window <= 200:
             raise ValueError(f"rate_window must be a whole number in 2..200, got "
                              f"{self.rate_window!r}")
+        if self.window > self.rate_window:
+            raise ValueError(f"window ({self.window!r}) must not exceed rate_window "
+                             f"({self.rate_window!r}): the fit's samples are the newest of "
+                             "those kept")
         if not (_finite(self.band) and 0.0 <= self.band <= 0.5):
             raise ValueError(f"band must lie in [0, 0.5] (eq 40's k), got {self.band!r}")
         if not (_finite(self.latch_mpa) and 0.0 <= self.latch_mpa <= 1.0):
@@ -351,6 +359,9 @@ class PhysicalMPC:
                    else p.line.tube_delay_s + p.wheel.gap_delay_s + s.horizon_extra_s)
         self.horizon_s = max(horizon, s.dt_s)
         self._n_h = int(round(self.horizon_s / p.solver.plant_dt_s))
+        carrier = max(1, int(round(1.0 / (p.valve.pwm_frequency_hz * s.dt_s))))
+        self.valve_every = s.valve_every if s.valve_every is not None else carrier
+        self._range = float(p.sensor.pressure_range_mpa)
         self._model = Plant(p)
         self._work = Plant(p)
         self._trace = PlantTrace(max(self._n_h, self._n_ctrl))
@@ -375,8 +386,10 @@ class PhysicalMPC:
         """The observer's output disturbance ``d`` now (MPa)."""
         return self._d
 
-    def _candidates(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._k % self.settings.valve_every == 0:
+    def _candidates(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        # the carrier's phase from the time, not a count: a reset mid-run (a bench's
+        # safe hold) keeps it
+        if int(round(t_s / self.dt_s)) % self.valve_every == 0:
             return self._cm_all, self._cv_all
         # between valve carrier periods: the valve is held, the motor chosen
         # (a valve held open keeps the motor off)
@@ -391,18 +404,23 @@ class PhysicalMPC:
         s = self.settings
         zero = self.sensor_zero_mpa
         y_model = self._model.pressure_mpa
-        if self._k == 0 and pressure_mpa - zero > 0.0:
-            # a run that starts under pressure: the model starts there too
-            self._model.reset(min(max(pressure_mpa - zero, 0.0), 50.0))
+        if self._k == 0 and math.isfinite(pressure_mpa) and pressure_mpa - zero > START_MPA:
+            # a run that starts under pressure: the model starts there too (a reading
+            # of a few noise widths at rest is left to the observer)
+            self._model.reset(min(pressure_mpa - zero, 50.0))
             y_model = self._model.pressure_mpa
         seen = max(y_model + zero + self._d, 0.0)
-        if not (pressure_mpa <= 0.0 and seen <= 0.0):   # a clipped reading says nothing
+        # a reading clipped at 0 against a prediction clipped there says nothing, nor
+        # does one at the sensor's full scale, nor a missing one (NaN)
+        informative = (math.isfinite(pressure_mpa) and pressure_mpa < self._range
+                       and not (pressure_mpa <= 0.0 and seen <= 0.0))
+        if informative:
             self._d += s.observer_gain * (pressure_mpa - seen)
         self._past.append(float(pressure_ref_mpa))
         if len(self._past) > max(s.window, s.rate_window):
             del self._past[0]
         fut = predict_reference(np.array(self._past), s.dt_s, self._tau, s)
-        cm, cv = self._candidates()
+        cm, cv = self._candidates(t_s)
         P, X, bufq, bufx, _ = kernel_arrays(self._model, self._trace)
         _, Xw, bq, bx, out = kernel_arrays(self._work, self._trace)
         i = int(_choose_fn(P, X, bufq, bufx, Xw, bq, bx, out, cm, cv, fut, self._d,

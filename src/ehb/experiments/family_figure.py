@@ -81,9 +81,9 @@ def plot_family(runs: list[VariantRun]) -> Any:
         ax.grid(True, axis="y", alpha=0.3)
     ax.set_xticks(range(len(names)))
     # "gpc-dz+pred+stop (designed)": the controller, its options and its kind on three
-    # lines, so that nine labels fit side by side
+    # lines, so that ten labels fit side by side
     ax.set_xticklabels([n.replace("gpc-dz+", "gpc-dz\n+").replace(" (", "\n(")
-                        for n in names], fontsize=8)
+                        for n in names], fontsize=7)
     fig.suptitle(f"{len(runs)} held-out variants of '{FAMILY}' ({SPLIT} split): each dot a "
                  "run, the bar the median", fontsize=10)
     fig.tight_layout()

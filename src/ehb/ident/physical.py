@@ -20,10 +20,10 @@ is a choice of structure: both are fitted and the one with the smaller
 residual is kept. Everything else stays at the base set's values (the
 calibrated car's by default).
 
-Start: the base set, with both delays at 30 ms (the middle of what real lines
-show); bounds: :data:`BOUNDS`. The fit is local: a record whose pressure the
-model cannot follow ends with a large residual, which :class:`PhysicalFit`
-reports (``rms_mpa``) and ``min_record`` checks.
+Start: the base set (:func:`start_values`), with a fitted delay at 30 ms (the
+middle of what real lines show); bounds: :data:`BOUNDS`. The fit is local: a
+record whose pressure the model cannot follow ends with a large residual,
+which :class:`PhysicalFit` reports (``rms_mpa``).
 
 Symbols: ``y`` wheel pressure (MPa); a record's ``pressure`` is the sensor's
 reading (MPa), with its noise.
@@ -73,8 +73,10 @@ class PhysicalFitSettings:
         The residual takes every ``every``-th sample of the record (the replay
         runs every tick); 5 keeps 200 samples a second.
     max_nfev : int
-        Residual evaluations per P-V law, at most (``least_squares``'s
-        ``max_nfev``; the finite-difference Jacobian's evaluations not counted).
+        Residual evaluations of each least-squares run, at most
+        (``least_squares``'s ``max_nfev``; the finite-difference Jacobian's
+        evaluations not counted): one run per P-V law, and a second one from
+        the delay grid for the better law where it replays poorly.
     pv_laws : tuple of int
         The P-V laws tried: 0 linear, 1 soft at low pressure (docs/model.md §5).
     retry_rms_mpa : float
@@ -150,6 +152,21 @@ def replay(params: PlantParams, ds: Dataset) -> np.ndarray:
     return np.concatenate([[0.0], y[:-1]])
 
 
+def start_values(base: PlantParams | None = None) -> dict[str, float]:
+    """The values of :data:`NAMES` (and ``pv_nonlinear``) that give back ``base``
+    through :func:`params_of`: scales 1, the fluid at 20 deg C, and ``base``'s own
+    delays, supply voltage, orifice exponent, soft P-V law and sensor zero."""
+    b = base if base is not None else PlantParams()
+    v = {name: start for name, start, *_ in BOUNDS}
+    v.update(tube_delay_s=b.line.tube_delay_s, gap_delay_s=b.wheel.gap_delay_s,
+             supply_voltage_v=b.motor.supply_voltage_v, orifice_exponent=b.valve.exponent,
+             pv_soft_volume_m3=b.wheel.pv_soft_volume_m3,
+             pv_soft_pressure_pa=b.wheel.pv_soft_pressure_pa,
+             sensor_offset_mpa=b.sensor.pressure_offset_mpa,
+             pv_nonlinear=float(b.wheel.pv_nonlinear))
+    return v
+
+
 def params_of(values: dict[str, float], base: PlantParams | None = None) -> PlantParams:
     """``base`` with the fitted ``values`` (:data:`NAMES` and ``pv_nonlinear``)."""
     from ehb.plant.family import params_for
@@ -159,18 +176,29 @@ def params_of(values: dict[str, float], base: PlantParams | None = None) -> Plan
     return params_for(draws, base)
 
 
-def _check_record(ds: Dataset, params: PlantParams) -> None:
+def _at_plant_rate(ds: Dataset, params: PlantParams) -> Dataset:
+    """``ds`` checked for a replay, at the plant's tick (a faster record is averaged
+    down to it, ``Dataset.resample``); a record the replay cannot use is refused."""
     dt = params.solver.plant_dt_s
-    if len(ds.t) < 1000:
-        raise ValueError(f"the record has {len(ds.t)} samples: a physical fit needs at least "
-                         "1 s of the bench plan (motor and valve steps; ehb.ident.bench)")
-    steps = np.diff(ds.t)
-    if not np.allclose(steps, dt, rtol=1e-6, atol=1e-9):
-        raise ValueError(f"the record's samples must be {dt:g} s apart (the plant's tick) "
-                         "for a replay; resample it to the plant's rate first")
+    if len(ds.t) < 2:
+        raise ValueError("the record has fewer than 2 samples: a physical fit needs the bench "
+                         "plan's motor and valve steps (ehb.ident.bench)")
+    rate = 1.0 / ds.dt_s
+    ratio = dt / ds.dt_s
+    if abs(ratio - 1.0) > 1e-3:
+        if ratio > 1.0 and abs(ratio - round(ratio)) < 1e-3 * ratio:
+            ds = ds.resample(dt)
+        else:
+            raise ValueError(f"the record is sampled at {rate:g} Hz; the replay runs at the "
+                             f"plant's {1.0 / dt:g} Hz: record at {1.0 / dt:g} Hz or a whole "
+                             "multiple of it")
+    if ds.t[-1] - ds.t[0] < 1.0:
+        raise ValueError(f"the record lasts {ds.t[-1] - ds.t[0]:.3g} s: a physical fit needs at "
+                         "least 1 s of the bench plan (motor and valve steps; ehb.ident.bench)")
     if not (np.any(ds.motor_pwm > 0.0) and np.any(ds.valve_pwm > 0.0)):
         raise ValueError("the record must run both the motor and valve 6 (the bench plan "
                          "does): one stage alone does not fit the other's parameters")
+    return ds
 
 
 _DELAYS = ("tube_delay_s", "gap_delay_s")
@@ -231,14 +259,17 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
     unknown = [n for n in names if n not in NAMES]
     if unknown:
         raise ValueError(f"unknown physical parameter(s) {unknown}; known: {', '.join(NAMES)}")
-    _check_record(ds, base)
+    ds = _at_plant_rate(ds, base)
     spec = {b[0]: b[1:] for b in BOUNDS}
     free = [n for n in NAMES if n in names]
-    x0 = np.array([spec[n][0] for n in free])
+    start = start_values(base)
     lo = np.array([spec[n][1] for n in free])
     hi = np.array([spec[n][2] for n in free])
     sc = np.array([spec[n][3] for n in free])
-    start = {n: spec[n][0] for n in NAMES}
+    x0 = np.clip(np.array([start[n] for n in free]), lo, hi)
+    for n in _DELAYS:                   # a delay that is fitted starts mid-range
+        if n in free:
+            x0[free.index(n)] = spec[n][0]
     idx = np.arange(0, len(ds.t), s.every)
     measured = np.asarray(ds.pressure, float)[idx]
 
@@ -253,8 +284,9 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
         y = replay(params_of(v, base), ds)[idx]
         return np.maximum(y + v["sensor_offset_mpa"], 0.0) - measured
 
-    # finite-difference steps in the scaled space: a delay is a whole number of
-    # substeps, so its step spans two (0.5 ms); the others 1e-3 of their scale,
+    # finite-difference steps in the scaled space (relative to max(1, |z|)): a delay is
+    # a whole number of substeps, so its step spans two (0.5 ms) near its start; the
+    # others 1e-3 of their scale,
     # wide enough to see past the kinks of breakaway and the check valves
     step = np.array([0.05 if n in _DELAYS else 1e-3 for n in free])
     zlo, zhi = (lo - x0) / sc, (hi - x0) / sc
@@ -266,7 +298,7 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
 
     for law in s.pv_laws:
         fits[law] = fit_from(np.zeros(len(free)), law)
-    law = min(fits, key=lambda k: fits[k][0])
+    law = min(fits, key=lambda k: (not math.isfinite(fits[k][0]), fits[k][0]))
     if fits[law][0] > s.retry_rms_mpa:
         # a poor replay: the delays are the likeliest to be off, and a
         # least-squares step cannot move them far; start again from the grid
