@@ -1,11 +1,12 @@
-"""The family benchmark: nine controllers on held-out variants of the ``wide`` family.
+"""The family benchmark: ten controllers on held-out variants of the ``wide`` family.
 
 For each evaluation variant (``ehb.plant.family.sample("wide", N, split="eval")``):
 the virtual bench, identification of both stages, the design on those models,
 and every maneuver of the benchmark with ``gpc-dz (designed)`` (also with
 reference prediction, with the coast stop, with both, with both and the
-stop's full-power rise, and predicting with the tracking mode), ``gpc-dz (shipped)``,
-``pid-dz`` and the relay (``ehb.experiments.family``; what is run
+stop's full-power rise, and predicting with the tracking mode), ``pmpc (fitted)``
+(physical-model predictive control on the parameters fitted to the same bench
+record), ``gpc-dz (shipped)``, ``pid-dz`` and the relay (``ehb.experiments.family``; what is run
 and how each metric is defined: docs/family-bench.md). Prints issue 13's target
 table, the table by maneuver group (p50/p95/max over variants), how many
 variants cannot physically follow each ramp, and the wall time, date and machine.
