@@ -43,7 +43,14 @@ PwmCommand(motor_pwm=1.0, valve_pwm=0.0, brake_assist=False)
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Protocol, runtime_checkable
+
+
+def is_number(x: object) -> bool:
+    """Whether ``x`` is a finite real number (not a bool): what a setting takes."""
+    return (isinstance(x, (int, float)) and not isinstance(x, bool)
+            and math.isfinite(float(x)))
 
 
 class PwmCommand(NamedTuple):

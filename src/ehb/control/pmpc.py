@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from ehb.control.base import PedalInput, PwmCommand
+from ehb.control.base import PedalInput, PwmCommand, is_number
 from ehb.jit import USE_NUMBA, jitable
 from ehb.params import PlantParams
 from ehb.plant import Plant, PlantTrace
@@ -53,11 +53,6 @@ from ehb.plant.embed import OUTPUT_Y, kernel, kernel_arrays
 _advance = kernel()
 #: a first reading this far above the zero starts the model under pressure (MPa)
 START_MPA = 0.5
-
-
-def _finite(x: object) -> bool:
-    return (isinstance(x, (int, float)) and not isinstance(x, bool)
-            and math.isfinite(float(x)))
 
 
 @dataclass(frozen=True)
@@ -129,38 +124,38 @@ class PmpcSettings:
     latch_mpa: float = 0.05
 
     def __post_init__(self) -> None:
-        if not (_finite(self.dt_s) and 0.0 < self.dt_s <= 0.1):
+        if not (is_number(self.dt_s) and 0.0 < self.dt_s <= 0.1):
             raise ValueError(f"dt_s must lie in (0, 0.1] s, got {self.dt_s!r}")
         if self.valve_every is not None and (int(self.valve_every) != self.valve_every
                                              or self.valve_every < 1):
             raise ValueError(f"valve_every must be None or a whole number >= 1, got "
                              f"{self.valve_every!r}")
-        if self.horizon_s is not None and not (_finite(self.horizon_s)
+        if self.horizon_s is not None and not (is_number(self.horizon_s)
                                                and self.dt_s <= self.horizon_s <= 1.0):
             raise ValueError(f"horizon_s must be None or lie in [dt_s, 1] s, got "
                              f"{self.horizon_s!r}")
-        if not (_finite(self.horizon_extra_s) and 0.0 <= self.horizon_extra_s <= 0.5):
+        if not (is_number(self.horizon_extra_s) and 0.0 <= self.horizon_extra_s <= 0.5):
             raise ValueError(f"horizon_extra_s must lie in [0, 0.5] s, got "
                              f"{self.horizon_extra_s!r}")
         for name in ("motor_levels", "valve_levels"):
             levels = getattr(self, name)
-            if not levels or not all(_finite(u) and 0.0 < u <= 1.0 for u in levels):
+            if not levels or not all(is_number(u) and 0.0 < u <= 1.0 for u in levels):
                 raise ValueError(f"{name} must be a non-empty tuple of duties in (0, 1], "
                                  f"got {levels!r}")
         for name in ("start_cost", "open_cost"):
-            if not (_finite(getattr(self, name)) and getattr(self, name) >= 0.0):
+            if not (is_number(getattr(self, name)) and getattr(self, name) >= 0.0):
                 raise ValueError(f"{name} must be a finite cost >= 0, got "
                                  f"{getattr(self, name)!r}")
-        if not (_finite(self.observer_gain) and 0.0 < self.observer_gain <= 1.0):
+        if not (is_number(self.observer_gain) and 0.0 < self.observer_gain <= 1.0):
             raise ValueError(f"observer_gain must lie in (0, 1], got {self.observer_gain!r}")
         if int(self.window) != self.window or not 3 <= self.window <= 50:
             raise ValueError(f"window must be a whole number in 3..50, got {self.window!r}")
-        if not (_finite(self.jump_mpa) and self.jump_mpa > 0.0):
+        if not (is_number(self.jump_mpa) and self.jump_mpa > 0.0):
             raise ValueError(f"jump_mpa must be a finite pressure > 0 MPa, got "
                              f"{self.jump_mpa!r}")
-        if not (_finite(self.curvature_gate) and 0.0 <= self.curvature_gate <= 1.0):
+        if not (is_number(self.curvature_gate) and 0.0 <= self.curvature_gate <= 1.0):
             raise ValueError(f"curvature_gate must lie in [0, 1], got {self.curvature_gate!r}")
-        if not (_finite(self.fit_tol_mpa) and self.fit_tol_mpa >= 0.0):
+        if not (is_number(self.fit_tol_mpa) and self.fit_tol_mpa >= 0.0):
             raise ValueError(f"fit_tol_mpa must be a finite RMS >= 0 MPa, got "
                              f"{self.fit_tol_mpa!r}")
         if int(self.rate_window) != self.rate_window or not 2 <= self.rate_window <= 200:
@@ -170,11 +165,11 @@ class PmpcSettings:
             raise ValueError(f"window ({self.window!r}) must not exceed rate_window "
                              f"({self.rate_window!r}): the fit's samples are the newest of "
                              "those kept")
-        if not (_finite(self.band) and 0.0 <= self.band <= 0.5):
+        if not (is_number(self.band) and 0.0 <= self.band <= 0.5):
             raise ValueError(f"band must lie in [0, 0.5] (eq 40's k), got {self.band!r}")
-        if not (_finite(self.latch_mpa) and 0.0 <= self.latch_mpa <= 1.0):
+        if not (is_number(self.latch_mpa) and 0.0 <= self.latch_mpa <= 1.0):
             raise ValueError(f"latch_mpa must lie in [0, 1] MPa, got {self.latch_mpa!r}")
-        if not (_finite(self.floor_mpa) and self.floor_mpa >= 0.0):
+        if not (is_number(self.floor_mpa) and self.floor_mpa >= 0.0):
             raise ValueError(f"floor_mpa must be a finite pressure >= 0 MPa, got "
                              f"{self.floor_mpa!r}")
 

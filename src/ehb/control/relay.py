@@ -16,20 +16,14 @@ Symbols: ``yr`` reference pressure (MPa), ``y`` measured pressure (MPa),
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from ehb.control.base import PedalInput, PwmCommand
+from ehb.control.base import PedalInput, PwmCommand, is_number
 
 #: the hold band's half-width of the family benchmark (issue 12: ref -+ 0.2 MPa)
 RELAY_BAND_MPA = 0.2
 #: the relay steps at the motor channel's interval, like every controller by name
 RELAY_DT_S = 0.01
-
-
-def _is_number(x: object) -> bool:
-    return (isinstance(x, (int, float)) and not isinstance(x, bool)
-            and math.isfinite(float(x)))
 
 
 @dataclass(frozen=True)
@@ -49,10 +43,10 @@ class RelaySettings:
     dt_s: float = RELAY_DT_S
 
     def __post_init__(self) -> None:
-        if not (_is_number(self.band_mpa) and self.band_mpa >= 0.0):
+        if not (is_number(self.band_mpa) and self.band_mpa >= 0.0):
             raise ValueError(f"relay band_mpa must be a finite pressure >= 0 MPa, "
                              f"got {self.band_mpa!r}")
-        if not (_is_number(self.dt_s) and self.dt_s > 0.0):
+        if not (is_number(self.dt_s) and self.dt_s > 0.0):
             raise ValueError(f"relay dt_s must be a finite interval > 0 s, got {self.dt_s!r}")
 
 
