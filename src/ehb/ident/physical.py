@@ -81,8 +81,9 @@ class PhysicalFitSettings:
         The P-V laws tried: 0 linear, 1 soft at low pressure (docs/model.md §5).
     retry_rms_mpa : float
         Where the better law's fit replays the record worse than this (RMS,
-        MPa), that law is fitted again from the best point of the delay grid,
-        and the better of its two fits kept.
+        MPa), that law is fitted again from the best point of the delay grid
+        and from an orifice exponent of :data:`ORIFICE_RETRY`, and the best of
+        its fits kept.
     """
 
     every: int = 5
@@ -202,6 +203,8 @@ def _at_plant_rate(ds: Dataset, params: PlantParams) -> Dataset:
 
 
 _DELAYS = ("tube_delay_s", "gap_delay_s")
+#: the orifice exponent a poor fit starts again from (0.5 turbulent .. 1 laminar)
+ORIFICE_RETRY = 0.65
 #: the start's delay grid (s): the total of tube and pad gap, and the tube's share
 DELAY_GRID_TOTAL_S = (0.02, 0.035, 0.05, 0.065, 0.08, 0.1, 0.12)
 DELAY_GRID_TUBE_SHARE = (0.25, 0.5, 0.75)
@@ -273,37 +276,46 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
     idx = np.arange(0, len(ds.t), s.every)
     measured = np.asarray(ds.pressure, float)[idx]
 
-    def values_at(z: np.ndarray, law: int) -> dict[str, float]:
+    # the search runs in a scaled space about an origin: x = origin + z * sc
+    def values_at(z: np.ndarray, law: int, origin: np.ndarray) -> dict[str, float]:
         v = dict(start)
-        v.update(zip(free, np.clip(x0 + z * sc, lo, hi).tolist(), strict=True))
+        v.update(zip(free, np.clip(origin + z * sc, lo, hi).tolist(), strict=True))
         v["pv_nonlinear"] = float(law)
         return v
 
-    def residual(z: np.ndarray, law: int) -> np.ndarray:
-        v = values_at(z, law)
+    def residual(z: np.ndarray, law: int, origin: np.ndarray) -> np.ndarray:
+        v = values_at(z, law, origin)
         y = replay(params_of(v, base), ds)[idx]
         return np.maximum(y + v["sensor_offset_mpa"], 0.0) - measured
 
     # finite-difference steps in the scaled space (relative to max(1, |z|)): a delay is
-    # a whole number of substeps, so its step spans two (0.5 ms) near its start; the
-    # others 1e-3 of their scale,
-    # wide enough to see past the kinks of breakaway and the check valves
+    # a whole number of substeps, so its step spans two (0.5 ms); the others 1e-3 of
+    # their scale, wide enough to see past the kinks of breakaway and the check valves
     step = np.array([0.05 if n in _DELAYS else 1e-3 for n in free])
-    zlo, zhi = (lo - x0) / sc, (hi - x0) / sc
-    fits: dict[int, tuple[float, dict[str, float]]] = {}
-    def fit_from(z0: np.ndarray, law: int) -> tuple[float, dict[str, float]]:
-        r = least_squares(residual, z0, args=(law,), bounds=(zlo, zhi), method="trf",
-                          diff_step=step, max_nfev=s.max_nfev)
-        return float(np.sqrt(np.mean(r.fun ** 2))), values_at(r.x, law)
 
+    def fit_from(origin: np.ndarray, law: int) -> tuple[float, dict[str, float]]:
+        zlo, zhi = (lo - origin) / sc, (hi - origin) / sc
+        r = least_squares(residual, np.zeros(len(free)), args=(law, origin),
+                          bounds=(zlo, zhi), method="trf", diff_step=step,
+                          max_nfev=s.max_nfev)
+        return float(np.sqrt(np.mean(r.fun ** 2))), values_at(r.x, law, origin)
+
+    fits: dict[int, tuple[float, dict[str, float]]] = {}
     for law in s.pv_laws:
-        fits[law] = fit_from(np.zeros(len(free)), law)
+        fits[law] = fit_from(x0, law)
     law = min(fits, key=lambda k: (not math.isfinite(fits[k][0]), fits[k][0]))
     if fits[law][0] > s.retry_rms_mpa:
-        # a poor replay: the delays are the likeliest to be off, and a
-        # least-squares step cannot move them far; start again from the grid
-        again = fit_from(_delay_grid(residual, free, x0, sc, zlo, zhi, law), law)
-        fits[law] = min(fits[law], again, key=lambda f: f[0])
+        # a poor replay: start again from the delay grid's best point (a least-squares
+        # step cannot move a delay far) and from a turbulent orifice (the exponent
+        # starts at the laminar end, where a local minimum can hold a turbulent valve)
+        zlo, zhi = (lo - x0) / sc, (hi - x0) / sc
+        grid = _delay_grid(lambda z, law: residual(z, law, x0), free, x0, sc, zlo, zhi, law)
+        again = [fit_from(np.clip(x0 + grid * sc, lo, hi), law)]
+        if "orifice_exponent" in free:
+            turbulent = x0.copy()
+            turbulent[free.index("orifice_exponent")] = ORIFICE_RETRY
+            again.append(fit_from(np.clip(turbulent, lo, hi), law))
+        fits[law] = min([fits[law], *again], key=lambda f: f[0])
     rms, values = fits[law]
     if not math.isfinite(rms):
         raise ValueError("the physical fit did not converge to a finite residual: check "
