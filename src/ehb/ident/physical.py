@@ -293,11 +293,12 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
     # their scale, wide enough to see past the kinks of breakaway and the check valves
     step = np.array([0.05 if n in _DELAYS else 1e-3 for n in free])
 
-    def fit_from(origin: np.ndarray, law: int) -> tuple[float, dict[str, float]]:
+    def fit_from(origin: np.ndarray, law: int,
+                 z0: np.ndarray | None = None) -> tuple[float, dict[str, float]]:
         zlo, zhi = (lo - origin) / sc, (hi - origin) / sc
-        r = least_squares(residual, np.zeros(len(free)), args=(law, origin),
-                          bounds=(zlo, zhi), method="trf", diff_step=step,
-                          max_nfev=s.max_nfev)
+        r = least_squares(residual, np.zeros(len(free)) if z0 is None else z0,
+                          args=(law, origin), bounds=(zlo, zhi), method="trf",
+                          diff_step=step, max_nfev=s.max_nfev)
         return float(np.sqrt(np.mean(r.fun ** 2))), values_at(r.x, law, origin)
 
     fits: dict[int, tuple[float, dict[str, float]]] = {}
@@ -308,9 +309,11 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
         # a poor replay: start again from the delay grid's best point (a least-squares
         # step cannot move a delay far) and from a turbulent orifice (the exponent
         # starts at the laminar end, where a local minimum can hold a turbulent valve)
+        # (the grid's point is searched about the start, whose wider steps, relative to
+        # |z|, move the delays further)
         zlo, zhi = (lo - x0) / sc, (hi - x0) / sc
         grid = _delay_grid(lambda z, law: residual(z, law, x0), free, x0, sc, zlo, zhi, law)
-        again = [fit_from(np.clip(x0 + grid * sc, lo, hi), law)]
+        again = [fit_from(x0, law, grid)]
         if "orifice_exponent" in free:
             turbulent = x0.copy()
             turbulent[free.index("orifice_exponent")] = ORIFICE_RETRY
