@@ -49,6 +49,18 @@ def test_replay_is_the_bench_run_of_the_same_plant() -> None:
     assert y.max() > 5.0
 
 
+def test_replay_runs_the_same_compiled_and_as_plain_python(monkeypatch) -> None:
+    # the replay runs the record's steps through the bench's compiled plan runner;
+    # its readable twin (one Plant.advance_into a step) gives the same pressures to the bit
+    import ehb.ident.bench as bench
+
+    p = PlantParams()
+    ds = run_bench(p, SHORT)
+    fast = replay(p, ds)
+    monkeypatch.setattr(bench, "_run_plan_jit", None)
+    assert np.array_equal(replay(p, ds), fast)
+
+
 def test_known_parameters_are_recovered() -> None:
     # known-parameter recovery: a record of a unit with a weaker motor, a more turbulent
     # orifice and a sensor reading 0.05 MPa high; the fit starts at the calibrated car

@@ -234,6 +234,30 @@ _run_plan_jit = _compile(_run_plan)
 _measure_jit = _compile(_measure)
 
 
+def run_steps(plant: Plant, um: np.ndarray, uv: np.ndarray, n_ticks: np.ndarray) -> np.ndarray:
+    """The true pressure (MPa) of ``plant`` run ``n_ticks[i]`` ticks at duties
+    ``(um[i], uv[i])``, step after step, in one call of the plan's runner
+    (compiled where numba is): row 0 the start, row ``1 + k`` the end of tick ``k``.
+    """
+    n_ticks = np.maximum(np.asarray(n_ticks, dtype=np.int64), 0)
+    um, uv = np.asarray(um, dtype=float), np.asarray(uv, dtype=float)
+    steps, total = n_ticks.size, int(np.sum(n_ticks))
+    if _run_plan_jit is None or not runs_kernel(plant):
+        # the readable twin: one Plant.advance_into a step
+        trace = PlantTrace(total)
+        start, row = plant.pressure_mpa, 0
+        for i in range(steps):
+            plant.advance_into(float(um[i]), float(uv[i]), int(n_ticks[i]), trace, row)
+            row += int(n_ticks[i])
+        return np.concatenate([[start], trace.pressure_mpa])
+    ka = kernel_arrays(plant, PlantTrace(max(1, int(n_ticks.max(initial=1)))))
+    y = np.empty(total + 1)
+    _run_plan_jit(ka.P, ka.X, ka.bufq, ka.bufx, ka.out, np.zeros(steps, dtype=np.bool_), um,
+                  uv, n_ticks, np.zeros(steps), np.ones(steps, dtype=np.int64), y,
+                  np.empty(total), np.empty(total))
+    return y
+
+
 def _record_compiled(plant: Plant, sensor: PressureSensor, rng: np.random.Generator,
                      steps: list[_Step]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The measured pressure and both duties of ``steps`` on the library plant, in

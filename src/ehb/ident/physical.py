@@ -40,7 +40,7 @@ import numpy as np
 
 from ehb.ident.data import Dataset
 from ehb.params import PlantParams
-from ehb.plant import Plant, PlantTrace
+from ehb.plant import Plant
 
 #: the fitted parameters: (name, start, low, high, scale of the search); names as in
 #: ``ehb.plant.family.FamilySpec``, scales multiply the base set's value
@@ -130,27 +130,22 @@ class PhysicalFit:
     rms_by_law: dict[int, float]
 
 
-def _segments(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    um, uv = ds.motor_pwm, ds.valve_pwm
-    change = np.flatnonzero((np.diff(um) != 0) | (np.diff(uv) != 0)) + 1
-    edges = np.concatenate([[0], change, [len(um)]])
-    return edges, np.asarray(um, float), np.asarray(uv, float)
-
-
 def replay(params: PlantParams, ds: Dataset) -> np.ndarray:
     """The true pressure (MPa) of ``params``' plant driven by the record's commands.
 
     Row ``k`` is the pressure at ``t[k]``, as the bench records it: before
     tick ``k``, which runs with ``motor_pwm[k]`` and ``valve_pwm[k]``; from
-    rest at 0 MPa.
+    rest at 0 MPa. The record's runs of equal commands are the steps of a bench
+    plan, run as the virtual bench runs its own (``ehb.ident.bench``: one
+    compiled call).
     """
-    edges, um, uv = _segments(ds)
-    plant = Plant(params)
-    trace = PlantTrace(len(um))
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        plant.advance_into(float(um[a]), float(uv[a]), int(b - a), trace, int(a))
-    y = trace.chunk().pressure_mpa
-    return np.concatenate([[0.0], y[:-1]])
+    from ehb.ident.bench import run_steps
+
+    um, uv = np.asarray(ds.motor_pwm, float), np.asarray(ds.valve_pwm, float)
+    change = np.flatnonzero((np.diff(um) != 0) | (np.diff(uv) != 0)) + 1
+    edges = np.concatenate([[0], change, [len(um)]])
+    y = run_steps(Plant(params), um[edges[:-1]], uv[edges[:-1]], np.diff(edges))
+    return y[:-1]
 
 
 def start_values(base: PlantParams | None = None) -> dict[str, float]:
@@ -307,10 +302,9 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
     law = min(fits, key=lambda k: (not math.isfinite(fits[k][0]), fits[k][0]))
     if fits[law][0] > s.retry_rms_mpa:
         # a poor replay: start again from the delay grid's best point (a least-squares
-        # step cannot move a delay far) and from a turbulent orifice (the exponent
-        # starts at the laminar end, where a local minimum can hold a turbulent valve)
-        # (the grid's point is searched about the start, whose wider steps, relative to
-        # |z|, move the delays further)
+        # step cannot move a delay far; searched about the start, whose steps, relative
+        # to |z|, are wider there) and from a turbulent orifice (the exponent starts at
+        # the laminar end, where a local minimum can hold a turbulent valve)
         zlo, zhi = (lo - x0) / sc, (hi - x0) / sc
         grid = _delay_grid(lambda z, law: residual(z, law, x0), free, x0, sc, zlo, zhi, law)
         again = [fit_from(x0, law, grid)]
