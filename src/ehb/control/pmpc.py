@@ -19,9 +19,11 @@ This controller predicts with the plant's physical equations instead (eqs
   disturbance model of DMC; Cutler and Ramaker 1980). It is the integral
   action: a model that is off by a steady amount is corrected by ``d``.
 * **Reference.** The reference is predicted over the horizon from its own
-  past (no preview): a least-squares parabola through the last
-  ``window`` samples since the last jump (:func:`predict_reference`). A step
-  is a jump, so after a step the prediction holds the new value.
+  past (no preview, :func:`predict_reference`): a least-squares parabola or
+  line through the last ``window`` samples since the last jump where one
+  describes them, else a cautious ramp from two secants (a pedal's noisy,
+  quantised reference). A step is a jump, so after a step the prediction
+  holds the new value.
 * **Choice.** Each step every candidate command of a small grid (motor PWM
   with the valve shut, valve PWM with the motor off, both off) is held over
   ``horizon_s`` on a copy of the model; its cost is the summed squared error
@@ -279,8 +281,8 @@ def _choose(P: Any, X: Any, bufq: Any, bufx: Any, Xw: Any, bq: Any, bx: Any, out
     latch_m = False
     latch_v = False
     if cm[0] == 0.0 and cv[0] == 0.0:
-        c0, inside, e_end = _run(P, X, bufq, bufx, Xw, bq, bx, out, 0.0, 0.0, fut, d,
-                                 band, floor)
+        _, inside, e_end = _run(P, X, bufq, bufx, Xw, bq, bx, out, 0.0, 0.0, fut, d,
+                                band, floor)
         latch_m = m_prev > 0.0 and e_end < latch_mpa
         latch_v = v_prev > 0.0 and e_end > -latch_mpa
         if inside and not (latch_m or latch_v):
@@ -360,10 +362,12 @@ class PhysicalMPC:
         self._model = Plant(p)
         self._work = Plant(p)
         self._trace = PlantTrace(max(self._n_h, self._n_ctrl))
-        motor = [(u, 0.0) for u in s.motor_levels]
-        valve = [(0.0, u) for u in s.valve_levels]
-        self._cm_all = np.array([0.0] + [m for m, _ in motor + valve])
-        self._cv_all = np.array([0.0] + [v for _, v in motor + valve])
+        # both off; the motor's levels with the valve shut; the valve's with the motor off
+        nm, nv = len(s.motor_levels), len(s.valve_levels)
+        self._cm_all = np.concatenate([[0.0], s.motor_levels, np.zeros(nv)])
+        self._cv_all = np.concatenate([[0.0], np.zeros(nm), s.valve_levels])
+        # between carrier periods with the valve shut: both off and the motor's levels
+        self._cm_shut, self._cv_shut = self._cm_all[:1 + nm], self._cv_all[:1 + nm]
         self._tau = np.arange(1, self._n_h + 1) * p.solver.plant_dt_s
         self.reset()
 
@@ -389,9 +393,8 @@ class PhysicalMPC:
         # between valve carrier periods: the valve is held, the motor chosen
         # (a valve held open keeps the motor off)
         if self._v > 0.0:
-            return np.array([0.0]), np.array([self._v])
-        keep = self._cv_all == 0.0
-        return self._cm_all[keep], self._cv_all[keep]
+            return np.zeros(1), np.array([self._v])
+        return self._cm_shut, self._cv_shut
 
     def step(self, t_s: float, pressure_ref_mpa: float, pressure_mpa: float,
              pedal: PedalInput | None = None) -> PwmCommand:
@@ -412,7 +415,7 @@ class PhysicalMPC:
         if informative:
             self._d += s.observer_gain * (pressure_mpa - seen)
         self._past.append(float(pressure_ref_mpa))
-        if len(self._past) > max(s.window, s.rate_window):
+        if len(self._past) > s.rate_window:          # window <= rate_window (settings)
             del self._past[0]
         fut = predict_reference(np.array(self._past), s.dt_s, self._tau, s)
         cm, cv = self._candidates(t_s)
