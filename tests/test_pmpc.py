@@ -70,8 +70,8 @@ def test_the_compiled_choice_is_the_python_one() -> None:
         for fn in (_choose, _choose_fn):
             P, X, bq0, bx0, _ = kernel_arrays(model, trace)
             _, Xw, bq, bx, out = kernel_arrays(work, trace)
-            picks.append(int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cm, cv, fut, 0.0, 0.0, 0.0,
-                                0.002, 0.002, 0.001, 0.05, 0.05, 0.05)))
+            picks.append(int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cm, cv, fut, 80, 10, 0.0,
+                                0.0, 0.0, 0.002, 0.002, 0.001, 0.05, 0.05, 0.05, 0.05, 0.0)))
         assert picks[0] == picks[1]
         chosen.append(picks[0])
     # rising fast: the motor at full PWM; falling: the valve; held: both off
@@ -87,8 +87,9 @@ def test_the_compiled_choice_is_the_python_one() -> None:
         for fn in (_choose, _choose_fn):
             P, X, bq0, bx0, _ = kernel_arrays(model, trace)
             _, Xw, bq, bx, out = kernel_arrays(work, trace)
-            picks.append(int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cands[0], cands[1], fut, 0.0,
-                                m_prev, v_prev, 0.002, 0.002, 0.001, 0.05, 0.05, 0.05)))
+            picks.append(int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cands[0], cands[1], fut, 80,
+                                10, 0.0, m_prev, v_prev, 0.002, 0.002, 0.001, 0.05, 0.05,
+                                0.05, 0.05, 0.0)))
         assert picks[0] == picks[1]
         if m_prev > 0.0:
             assert cands[0][picks[0]] > 0.0          # latched on, inside the band
@@ -96,6 +97,61 @@ def test_the_compiled_choice_is_the_python_one() -> None:
             assert cands[1][picks[0]] > 0.0
         else:
             assert picks[0] == 0
+
+
+def test_the_coast_check_stops_the_motor_where_its_coast_reaches_the_reference() -> None:
+    # the motor running at full PWM mid-rise on a held reference: the tail (both off for
+    # 0.1 s after the horizon) shows the coast each candidate commits to. The choice,
+    # compiled and plain, is a motor level whose coast after one period stays at or
+    # below the reference, or off; without the tail the horizon alone (where every
+    # level still reads below the reference) picks a level that coasts past it
+    p = PlantParams()
+    model, work = Plant(p), Plant(p)
+    model.advance(1.0, 0.0, 120)             # full PWM from rest for 0.12 s
+    trace = PlantTrace(200)
+    cm = np.array([0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+    cv = np.zeros(6)
+
+    def coast_peak(level: float) -> float:
+        m = Plant(p)
+        m.advance(1.0, 0.0, 120)
+        m.advance(level, 0.0, 10)
+        return float(np.max(m.advance(0.0, 0.0, 190).pressure_mpa))
+
+    target = coast_peak(0.6) - 0.01     # between the coasts of 0.4 and 0.6 PWM
+    assert coast_peak(0.4) < target
+    fut = np.full(200, target)
+    for n_fut, fn in ((200, _choose), (200, _choose_fn), (60, _choose)):
+        P, X, bq0, bx0, _ = kernel_arrays(model, trace)
+        _, Xw, bq, bx, out = kernel_arrays(work, trace)
+        i = int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cm, cv, fut[:n_fut], 60, 10, 0.0, 1.0,
+                   0.0, 0.002, 0.002, 0.001, 0.05, 0.05, 0.05, 0.05, 0.0))
+        if n_fut > 60:
+            assert cm[i] <= 0.4, (fn, cm[i])
+        else:
+            assert coast_peak(cm[i]) > target, cm[i]
+    # a margin below 0 on a held reference: the coast is aimed that far short of it
+    for margin in (-0.05, -0.2):
+        P, X, bq0, bx0, _ = kernel_arrays(model, trace)
+        _, Xw, bq, bx, out = kernel_arrays(work, trace)
+        i = int(_choose_fn(P, X, bq0, bx0, Xw, bq, bx, out, cm, cv, fut, 60, 10, 0.0, 1.0,
+                           0.0, 0.002, 0.002, 0.001, 0.05, 0.05, 0.05, 0.05, margin))
+        assert cm[i] == 0.0 or coast_peak(cm[i]) <= target + margin, (margin, cm[i])
+
+
+def test_a_corner_of_a_straight_reference_is_seen_two_samples_after_it() -> None:
+    # a 20 MPa/s ramp that stops at 10 MPa (the family's ramp-20): two samples after the
+    # corner the newest three lie on the held line and the ones before on the ramp, and
+    # the prediction holds 10 MPa; the secants alone carried the ramp on at 7.5 MPa/s
+    ramp = 10.0 + 20.0 * (np.arange(18) - 17) * 0.01
+    past = np.concatenate([ramp, [10.0, 10.0]])
+    assert np.allclose(predict_reference(past, 0.01, TAU), 10.0)
+    # and where it starts: flat, then the ramp's first two samples
+    start = np.concatenate([np.zeros(18), [0.2, 0.4]])
+    assert np.allclose(predict_reference(start, 0.01, TAU), 0.4 + 20.0 * TAU)
+    # a pedal's quantised reference is not a straight line: no corner is read into it
+    pedal = np.array([3.705, 3.776] * 8 + [3.776] * 4)
+    assert np.all(np.abs(predict_reference(pedal, 0.01, TAU) - 3.74) < 0.15)
 
 
 def test_a_first_reading_of_noise_does_not_start_the_model_under_pressure() -> None:
@@ -179,7 +235,9 @@ def test_bad_settings_name_the_setting() -> None:
                      ({"start_cost": -1.0}, "start_cost"), ({"band": 0.9}, "band"),
                      ({"fit_tol_mpa": float("nan")}, "fit_tol_mpa"),
                      ({"rate_window": 1}, "rate_window"), ({"latch_mpa": 2.0}, "latch_mpa"),
-                     ({"window": 30}, "must not exceed rate_window")):
+                     ({"window": 30}, "must not exceed rate_window"),
+                     ({"tail_s": -0.1}, "tail_s"), ({"coast_margin_mpa": 2.0}, "coast_margin"),
+                     ({"band_above": 0.9}, "band_above")):
         with pytest.raises(ValueError, match=word):
             PmpcSettings(**kw)
     with pytest.raises(ValueError, match="whole number of plant ticks"):

@@ -21,7 +21,8 @@ This controller predicts with the plant's physical equations instead (eqs
 * **Reference.** The reference is predicted over the horizon from its own
   past (no preview, :func:`predict_reference`): a least-squares parabola or
   line through the last ``window`` samples since the last jump where one
-  describes them, else a cautious ramp from two secants (a pedal's noisy,
+  describes them, the newest line after a corner of a straight reference,
+  else a cautious ramp from two secants (a pedal's noisy,
   quantised reference). A step is a jump, so after a step the prediction
   holds the new value.
 * **Choice.** Each step every candidate command of a small grid (motor PWM
@@ -30,6 +31,12 @@ This controller predicts with the plant's physical equations instead (eqs
   of ``y + d`` against the predicted reference, plus ``start_cost`` if it
   starts the motor and ``open_cost`` if it opens the valve. The cheapest is
   sent. The valve is re-chosen on its 20 ms carrier only (the split's rate).
+* **Coast check.** A motor level is sent only where running it for one
+  period and then stopping keeps the pressure, over the horizon and a tail
+  of ``tail_s`` after it, at or below the highest predicted reference: what
+  is in the line when the motor stops still arrives (the time-optimal
+  switching rule, "stop where the coast reaches the target"). The horizon
+  alone ends before the coast does.
 
 The candidates run through the plant kernel in one compiled call per step
 (numba): 29 candidates over about 0.1 s take about 0.3 ms on one core.
@@ -74,6 +81,21 @@ class PmpcSettings:
         delay and the motor's spin-up, else no candidate shows its effect.
     horizon_extra_s : float
         The horizon past the model's delay when ``horizon_s`` is ``None`` (s).
+    tail_s : float
+        After the horizon, each candidate's model runs this long with both
+        actuators off (s): what the candidate has committed past the horizon
+        (the coast of a motor stopped then, the pressure still in the line).
+        Only the error that later commands could not undo is counted there:
+        above the reference after a motor or both-off candidate, below it
+        after a valve candidate. 0: no tail.
+    coast_margin_mpa : float
+        Where both off would leave the pressure more than this above the
+        highest predicted reference in the tail, no motor candidate runs
+        (MPa): the motor stops where its coast reaches the reference. Below
+        0, a held reference (one the prediction keeps within ``floor_mpa``)
+        is approached that far short: the margin for a fitted model's coast
+        that falls short of the unit's (-0.05, ``floor_mpa`` below: the edge
+        of eq 40's band at low pressure).
     motor_levels, valve_levels : tuple of float
         The candidate duties (each in (0, 1]); "both off" is always a candidate.
     start_cost, open_cost : float
@@ -99,6 +121,10 @@ class PmpcSettings:
         Eq 40's dead zone on the prediction: where both actuators off would
         keep the predicted pressure within ``max(band * r, floor_mpa)`` of the
         predicted reference over the whole horizon, both stay off.
+    band_above : float or None
+        The band's share above the reference (``None``: ``band``): a pressure
+        over the reference is what the driver feels as the car braking harder
+        than asked, and the valve that takes it off is not a motor start.
     latch_mpa : float
         Eq 40's latch: a running motor keeps running (at the cheapest level)
         while holding would leave the pressure at the horizon's end less than
@@ -110,6 +136,8 @@ class PmpcSettings:
     valve_every: int | None = None
     horizon_s: float | None = None
     horizon_extra_s: float = 0.05
+    tail_s: float = 0.1
+    coast_margin_mpa: float = -0.05
     motor_levels: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
     valve_levels: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45,
                                        0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.9, 1.0)
@@ -123,6 +151,7 @@ class PmpcSettings:
     rate_window: int = 20
     band: float = 0.05
     floor_mpa: float = 0.05
+    band_above: float | None = 0.02
     latch_mpa: float = 0.05
 
     def __post_init__(self) -> None:
@@ -139,6 +168,11 @@ class PmpcSettings:
         if not (is_number(self.horizon_extra_s) and 0.0 <= self.horizon_extra_s <= 0.5):
             raise ValueError(f"horizon_extra_s must lie in [0, 0.5] s, got "
                              f"{self.horizon_extra_s!r}")
+        if not (is_number(self.tail_s) and 0.0 <= self.tail_s <= 0.5):
+            raise ValueError(f"tail_s must lie in [0, 0.5] s, got {self.tail_s!r}")
+        if not (is_number(self.coast_margin_mpa) and -1.0 <= self.coast_margin_mpa <= 1.0):
+            raise ValueError(f"coast_margin_mpa must lie in [-1, 1] MPa, got "
+                             f"{self.coast_margin_mpa!r}")
         for name in ("motor_levels", "valve_levels"):
             levels = getattr(self, name)
             if not levels or not all(is_number(u) and 0.0 < u <= 1.0 for u in levels):
@@ -169,6 +203,10 @@ class PmpcSettings:
                              "those kept")
         if not (is_number(self.band) and 0.0 <= self.band <= 0.5):
             raise ValueError(f"band must lie in [0, 0.5] (eq 40's k), got {self.band!r}")
+        if self.band_above is not None and not (is_number(self.band_above)
+                                                and 0.0 <= self.band_above <= 0.5):
+            raise ValueError(f"band_above must be None or lie in [0, 0.5], got "
+                             f"{self.band_above!r}")
         if not (is_number(self.latch_mpa) and 0.0 <= self.latch_mpa <= 1.0):
             raise ValueError(f"latch_mpa must lie in [0, 1] MPa, got {self.latch_mpa!r}")
         if not (is_number(self.floor_mpa) and self.floor_mpa >= 0.0):
@@ -189,8 +227,11 @@ def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
        ``curvature_gate`` of a straight line's squared residual and its own
        RMS residual is at most ``fit_tol_mpa`` (a smooth curve);
     2. else a straight line, where its RMS residual is at most ``fit_tol_mpa``;
-    3. else (a noisy or quantised reference, such as a pedal's, or a corner)
-       a ramp at the smaller of two secant rates, through all the samples
+    3. else, where the newest three samples lie exactly on one line and the
+       ones before on another (a corner of a piecewise-straight reference,
+       seen two samples after it), the newest line;
+    4. else (a noisy or quantised reference, such as a pedal's) a ramp at
+       the smaller of two secant rates, through all the samples
        kept (up to ``rate_window``: its noise averaged out) and through the
        newest ``window`` (it ends sooner where the reference stops); no ramp
        where the two disagree in sign.
@@ -235,6 +276,17 @@ def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
             return np.maximum(np.polyval(quad, tau_s), 0.0)
     if sse_line <= tol:
         return np.maximum(np.polyval(line, tau_s), 0.0)
+    if n >= 6:
+        # a corner of a piecewise-straight reference: the newest three samples on one
+        # line, those before on another
+        a, b, c = w[-3], w[-2], w[-1]
+        scale = max(1.0, abs(a), abs(b), abs(c))
+        if abs(c - 2.0 * b + a) <= 1e-9 * scale:
+            old = w[:-2]
+            to = t[:-2]
+            lo = np.polyfit(to, old, 1)
+            if float(np.sum((np.polyval(lo, to) - old) ** 2)) <= old.size * (1e-6 * scale) ** 2:
+                return np.maximum(c + (c - b) / dt_s * tau_s, 0.0)
     # the secant over the long window averages the noise out; the one over the
     # fit's window ends sooner where the reference stops: take the smaller rate,
     # none where they disagree in sign
@@ -247,43 +299,67 @@ def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
 
 @jitable
 def _run(P: Any, X: Any, bufq: Any, bufx: Any, Xw: Any, bq: Any, bx: Any, out: Any,
-         um: float, uv: float, fut: Any, d: float, band: float,
-         floor: float) -> tuple[float, bool, float]:  # pragma: no cover - jit
-    """Hold ``(um, uv)`` over the horizon from the model's state: the summed squared
-    error, whether it stays inside the dead zone, and the error at the end."""
+         um: float, uv: float, fut: Any, n_h: int, n: int, d: float, band: float,
+         band_above: float,
+         floor: float) -> tuple[float, bool, float, float]:  # pragma: no cover - jit
+    """Hold ``(um, uv)`` over the horizon's ``n_h`` ticks from the model's state,
+    then both off up to tick ``n`` (the tail; ``n <= len(fut)``): over the
+    horizon the summed squared error and whether it stays inside the dead
+    zone; the error at tick ``n``; the highest pressure ``y + d`` in the tail
+    (``-inf`` without one)."""
     Xw[:] = X
     bq[:] = bufq
     bx[:] = bufx
-    _advance(P, Xw, bq, bx, um, uv, fut.shape[0], out, 0)
+    _advance(P, Xw, bq, bx, um, uv, n_h, out, 0)
+    if n > n_h:
+        _advance(P, Xw, bq, bx, 0.0, 0.0, n - n_h, out, n_h)
     c = 0.0
     inside = True
-    e = 0.0
-    for j in range(fut.shape[0]):
-        e = out[j, OUTPUT_Y] * 1e-6 + d - fut[j]
-        c += e * e
-        if inside and abs(e) > max(band * fut[j], floor):
+    e_h = 0.0
+    for j in range(n_h):
+        e_h = out[j, OUTPUT_Y] * 1e-6 + d - fut[j]
+        c += e_h * e_h
+        if inside and (e_h > max(band_above * fut[j], floor)
+                       or -e_h > max(band * fut[j], floor)):
             inside = False
-    return c, inside, e
+    e = e_h
+    tail_max = -np.inf
+    for j in range(n_h, n):
+        e = out[j, OUTPUT_Y] * 1e-6 + d - fut[j]
+        tail_max = max(tail_max, e + fut[j])
+    return c, inside, e, tail_max
 
 
 def _choose(P: Any, X: Any, bufq: Any, bufx: Any, Xw: Any, bq: Any, bx: Any, out: Any,
-            cm: Any, cv: Any, fut: Any, d: float, m_prev: float, v_prev: float,
-            start_cost: float, open_cost: float, dt: float, band: float,
-            floor: float, latch_mpa: float) -> int:  # pragma: no cover - jit
+            cm: Any, cv: Any, fut: Any, n_h: int, n_c: int, d: float, m_prev: float,
+            v_prev: float,
+            start_cost: float, open_cost: float, dt: float, band: float, band_above: float,
+            floor: float, latch_mpa: float, coast_margin: float) -> int:  # pragma: no cover - jit
     """Index of the candidate ``(cm[i], cv[i])`` to send (module notes).
 
-    Both off (candidate 0 when ``cm[0] == cv[0] == 0``) is sent where it keeps
-    the prediction inside the dead zone, unless an actuator runs and holding
-    would leave the pressure on its side of the reference at the horizon's end
+    ``fut`` runs ``n_h`` ticks of horizon and then the tail. Both off
+    (candidate 0 when ``cm[0] == cv[0] == 0``) is sent where it keeps the
+    prediction inside the dead zone, unless an actuator runs and holding
+    would leave the pressure on its side of the reference at the tail's end
     (eq 40's latch). That actuator then keeps running, at the cheapest level;
-    otherwise the cheapest candidate wins.
+    otherwise the cheapest candidate wins. Where both off already leave the
+    pressure more than ``coast_margin`` above the reference in the tail (the
+    coast of a motor stopped now overshoots), no motor candidate runs. A
+    motor candidate is judged over the horizon alone, the others over the
+    horizon and the tail.
     """
+    n = fut.shape[0]
+    top = np.max(fut)
+    if top - np.min(fut) <= floor:
+        top += coast_margin
     latch_m = False
     latch_v = False
+    no_motor = False
     if cm[0] == 0.0 and cv[0] == 0.0:
-        _, inside, e_end = _run(P, X, bufq, bufx, Xw, bq, bx, out, 0.0, 0.0, fut, d,
-                                band, floor)
-        latch_m = m_prev > 0.0 and e_end < latch_mpa
+        _, inside, e_end, tail_max = _run(P, X, bufq, bufx, Xw, bq, bx, out, 0.0, 0.0, fut,
+                                          n_h, n, d, band, band_above, floor)
+        no_motor = n > n_h and tail_max > top
+        latch_m = m_prev > 0.0 and e_end < latch_mpa and not no_motor
         latch_v = v_prev > 0.0 and e_end > -latch_mpa
         if inside and not (latch_m or latch_v):
             return 0
@@ -292,7 +368,16 @@ def _choose(P: Any, X: Any, bufq: Any, bufx: Any, Xw: Any, bq: Any, bx: Any, out
     for i in range(cm.shape[0]):
         if (latch_m and cm[i] == 0.0) or (latch_v and cv[i] == 0.0):
             continue
-        c, _, _ = _run(P, X, bufq, bufx, Xw, bq, bx, out, cm[i], cv[i], fut, d, band, floor)
+        if no_motor and cm[i] > 0.0:
+            continue
+        if cm[i] > 0.0 and n > n_h:
+            # run for one period, then stopped: a coast past the reference is committed
+            _, _, _, tail_max = _run(P, X, bufq, bufx, Xw, bq, bx, out, cm[i], cv[i], fut,
+                                     n_c, n, d, band, band_above, floor)
+            if tail_max > top:
+                continue
+        c, _, _, _ = _run(P, X, bufq, bufx, Xw, bq, bx, out, cm[i], cv[i], fut, n_h, n_h,
+                          d, band, band_above, floor)
         c *= dt
         if cm[i] > 0.0 and m_prev <= 0.0:
             c += start_cost
@@ -301,7 +386,7 @@ def _choose(P: Any, X: Any, bufq: Any, bufx: Any, Xw: Any, bq: Any, bx: Any, out
         if best < 0 or c < best_cost:
             best = i
             best_cost = c
-    return best
+    return best if best >= 0 else 0         # every motor level would coast past: off
 
 
 def _compile(fn: Any) -> Any:
@@ -356,19 +441,21 @@ class PhysicalMPC:
                    else p.line.tube_delay_s + p.wheel.gap_delay_s + s.horizon_extra_s)
         self.horizon_s = max(horizon, s.dt_s)
         self._n_h = int(round(self.horizon_s / p.solver.plant_dt_s))
+        self._n_t = int(round(s.tail_s / p.solver.plant_dt_s))
+        self._band_above = s.band if s.band_above is None else s.band_above
         carrier = max(1, int(round(1.0 / (p.valve.pwm_frequency_hz * s.dt_s))))
         self.valve_every = s.valve_every if s.valve_every is not None else carrier
         self._range = float(p.sensor.pressure_range_mpa)
         self._model = Plant(p)
         self._work = Plant(p)
-        self._trace = PlantTrace(max(self._n_h, self._n_ctrl))
+        self._trace = PlantTrace(max(self._n_h + self._n_t, self._n_ctrl))
         # both off; the motor's levels with the valve shut; the valve's with the motor off
         nm, nv = len(s.motor_levels), len(s.valve_levels)
         self._cm_all = np.concatenate([[0.0], s.motor_levels, np.zeros(nv)])
         self._cv_all = np.concatenate([[0.0], np.zeros(nm), s.valve_levels])
         # between carrier periods with the valve shut: both off and the motor's levels
         self._cm_shut, self._cv_shut = self._cm_all[:1 + nm], self._cv_all[:1 + nm]
-        self._tau = np.arange(1, self._n_h + 1) * p.solver.plant_dt_s
+        self._tau = np.arange(1, self._n_h + self._n_t + 1) * p.solver.plant_dt_s
         self.reset()
 
     def reset(self) -> None:
@@ -421,9 +508,12 @@ class PhysicalMPC:
         cm, cv = self._candidates(t_s)
         P, X, bufq, bufx, _ = kernel_arrays(self._model, self._trace)
         _, Xw, bq, bx, out = kernel_arrays(self._work, self._trace)
-        i = int(_choose_fn(P, X, bufq, bufx, Xw, bq, bx, out, cm, cv, fut, self._d,
+        i = int(_choose_fn(P, X, bufq, bufx, Xw, bq, bx, out, cm, cv, fut, self._n_h, self._n_ctrl,
+                           self._d,
                            self._m, self._v, s.start_cost, s.open_cost,
-                           self._model.dt_s, s.band, s.floor_mpa, s.latch_mpa))
+                           self._model.dt_s, s.band, self._band_above, s.floor_mpa,
+                           s.latch_mpa,
+                           s.coast_margin_mpa))
         self._m, self._v = float(cm[i]), float(cv[i])
         self._model.advance_into(self._m, self._v, self._n_ctrl, self._trace, 0)
         self._k += 1
