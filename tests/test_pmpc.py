@@ -121,15 +121,18 @@ def test_the_coast_check_stops_the_motor_where_its_coast_reaches_the_reference()
     target = coast_peak(0.6) - 0.01     # between the coasts of 0.4 and 0.6 PWM
     assert coast_peak(0.4) < target
     fut = np.full(200, target)
+    picks = {}
     for n_fut, fn in ((200, _choose), (200, _choose_fn), (60, _choose)):
         P, X, bq0, bx0, _ = kernel_arrays(model, trace)
         _, Xw, bq, bx, out = kernel_arrays(work, trace)
         i = int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cm, cv, fut[:n_fut], 60, 10, 0.0, 1.0,
                    0.0, 0.002, 0.002, 0.001, 0.05, 0.05, 0.05, 0.05, 0.0))
+        picks[(n_fut, fn)] = i
         if n_fut > 60:
             assert cm[i] <= 0.4, (fn, cm[i])
         else:
             assert coast_peak(cm[i]) > target, cm[i]
+    assert picks[(200, _choose)] == picks[(200, _choose_fn)]
     # a margin below 0 on a held reference: the coast is aimed that far short of it
     for margin in (-0.05, -0.2):
         P, X, bq0, bx0, _ = kernel_arrays(model, trace)
@@ -143,15 +146,41 @@ def test_a_corner_of_a_straight_reference_is_seen_two_samples_after_it() -> None
     # a 20 MPa/s ramp that stops at 10 MPa (the family's ramp-20): two samples after the
     # corner the newest three lie on the held line and the ones before on the ramp, and
     # the prediction holds 10 MPa; the secants alone carried the ramp on at 7.5 MPa/s
-    ramp = 10.0 + 20.0 * (np.arange(18) - 17) * 0.01
-    past = np.concatenate([ramp, [10.0, 10.0]])
-    assert np.allclose(predict_reference(past, 0.01, TAU), 10.0)
+    ramp = 10.0 + 20.0 * (np.arange(20) - 19) * 0.01
+    for k in range(2, 12):              # and on, until the window is all the hold
+        past = np.concatenate([ramp, [10.0] * k])[-20:]
+        assert np.allclose(predict_reference(past, 0.01, TAU), 10.0), k
     # and where it starts: flat, then the ramp's first two samples
     start = np.concatenate([np.zeros(18), [0.2, 0.4]])
     assert np.allclose(predict_reference(start, 0.01, TAU), 0.4 + 20.0 * TAU)
     # a pedal's quantised reference is not a straight line: no corner is read into it
     pedal = np.array([3.705, 3.776] * 8 + [3.776] * 4)
     assert np.all(np.abs(predict_reference(pedal, 0.01, TAU) - 3.74) < 0.15)
+
+
+def test_the_band_above_the_reference_is_narrower() -> None:
+    # a held pressure 3.5 % above a held reference: inside eq 40's 5 % band below
+    # and above it (band_above 0.05) both actuators stay off; with the band 2 % above
+    # (the default) it is outside, and the valve takes the pressure down
+    p = PlantParams()
+    model, work = Plant(p), Plant(p)
+    model.advance(0.8, 0.0, 300)
+    model.advance(0.0, 0.0, 300)
+    trace = PlantTrace(200)
+    cm = np.array([0.0, 0.5, 1.0, 0.0, 0.0, 0.0])
+    cv = np.array([0.0, 0.0, 0.0, 0.1, 0.3, 0.6])
+    fut = np.full(160, model.pressure_mpa / 1.035)
+    chosen = {}
+    for above in (0.05, 0.02):
+        for fn in (_choose, _choose_fn):
+            P, X, bq0, bx0, _ = kernel_arrays(model, trace)
+            _, Xw, bq, bx, out = kernel_arrays(work, trace)
+            chosen[(above, fn)] = int(fn(P, X, bq0, bx0, Xw, bq, bx, out, cm, cv, fut, 60, 10,
+                                         0.0, 0.0, 0.0, 0.002, 0.002, 0.001, 0.05, above,
+                                         0.05, 0.05, -0.05))
+    assert chosen[(0.05, _choose)] == chosen[(0.05, _choose_fn)] == 0
+    assert chosen[(0.02, _choose)] == chosen[(0.02, _choose_fn)]
+    assert cv[chosen[(0.02, _choose)]] > 0.0
 
 
 def test_a_first_reading_of_noise_does_not_start_the_model_under_pressure() -> None:
@@ -181,15 +210,16 @@ def test_is_a_controller_and_resets_to_the_same_run() -> None:
 
 def test_on_its_own_model_steps_settle_without_overshoot() -> None:
     # the controller's model is the plant (the calibrated car, known parameters): the
-    # 5 and 10 MPa steps rise to the reference without passing it by more than 2 %
-    # and hold it inside eq 40's band, with one motor start; the paper's GPC-DZ
-    # overshoots the same steps (docs/model.md §14)
+    # 5 and 10 MPa steps rise to the reference without passing it by more than 0.2 %
+    # (the coast check: stopped where the exact model's coast reaches the reference;
+    # with the horizon alone 1.9 and 0.5 %) and hold it inside eq 40's band, with
+    # one motor start; the paper's GPC-DZ overshoots the same steps (docs/model.md §14)
     p = PlantParams()
     for target in (5.0, 10.0):
         m = make_maneuver("step", target_mpa=target)
         r = simulate(m, PhysicalMPC(p), p, seed=2)
         met = compute_metrics(r, m)
-        assert met.overshoot_pct < 2.0, (target, met.overshoot_pct)
+        assert met.overshoot_pct <= 0.2, (target, met.overshoot_pct)
         tail = r.pressure[r.t > 1.0]
         assert np.all(np.abs(tail - target) < max(0.05 * target, 0.05) + 0.05)
         assert met.motor_starts == 1

@@ -82,20 +82,20 @@ class PmpcSettings:
     horizon_extra_s : float
         The horizon past the model's delay when ``horizon_s`` is ``None`` (s).
     tail_s : float
-        After the horizon, each candidate's model runs this long with both
-        actuators off (s): what the candidate has committed past the horizon
-        (the coast of a motor stopped then, the pressure still in the line).
-        Only the error that later commands could not undo is counted there:
-        above the reference after a motor or both-off candidate, below it
-        after a valve candidate. 0: no tail.
+        The coast check's look past the horizon (s): a motor level is a
+        candidate only where running it for one period and then stopping
+        keeps the model's pressure, up to this long after the horizon, at or
+        below the highest predicted reference (what is in the line when the
+        motor stops still arrives). Both off is run over the horizon and the
+        tail too; the latch is judged at the tail's end. No cost counts the
+        tail. It rounds to whole plant ticks; 0: no coast check (the latch
+        at the horizon's end).
     coast_margin_mpa : float
-        Where both off would leave the pressure more than this above the
-        highest predicted reference in the tail, no motor candidate runs
-        (MPa): the motor stops where its coast reaches the reference. Below
-        0, a held reference (one the prediction keeps within ``floor_mpa``)
-        is approached that far short: the margin for a fitted model's coast
-        that falls short of the unit's (-0.05, ``floor_mpa`` below: the edge
-        of eq 40's band at low pressure).
+        Added to the highest predicted reference in the coast check where the
+        prediction is held (within ``floor_mpa``; elsewhere no margin): below
+        0, a held reference is approached that far short, the margin for a
+        fitted model whose coast falls short of the unit's (-0.05 MPa,
+        ``floor_mpa`` below: the edge of eq 40's band at low pressure).
     motor_levels, valve_levels : tuple of float
         The candidate duties (each in (0, 1]); "both off" is always a candidate.
     start_cost, open_cost : float
@@ -127,8 +127,9 @@ class PmpcSettings:
         than asked, and the valve that takes it off is not a motor start.
     latch_mpa : float
         Eq 40's latch: a running motor keeps running (at the cheapest level)
-        while holding would leave the pressure at the horizon's end less than
-        this above the reference; an open valve likewise, below (MPa; 0 is
+        while holding would leave the pressure at the tail's end (the
+        horizon's without a tail) less than this above the reference; an
+        open valve likewise, below (MPa; 0 is
         eq 40's latch, which holds until the error reaches zero).
     """
 
@@ -227,9 +228,9 @@ def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
        ``curvature_gate`` of a straight line's squared residual and its own
        RMS residual is at most ``fit_tol_mpa`` (a smooth curve);
     2. else a straight line, where its RMS residual is at most ``fit_tol_mpa``;
-    3. else, where the newest three samples lie exactly on one line and the
-       ones before on another (a corner of a piecewise-straight reference,
-       seen two samples after it), the newest line;
+    3. else, where the newest three or more samples lie exactly on one line
+       and the ones up to them on another (a corner of a piecewise-straight
+       reference, seen from two samples after it), the newest line;
     4. else (a noisy or quantised reference, such as a pedal's) a ramp at
        the smaller of two secant rates, through all the samples
        kept (up to ``rate_window``: its noise averaged out) and through the
@@ -276,17 +277,23 @@ def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
             return np.maximum(np.polyval(quad, tau_s), 0.0)
     if sse_line <= tol:
         return np.maximum(np.polyval(line, tau_s), 0.0)
-    if n >= 6:
-        # a corner of a piecewise-straight reference: the newest three samples on one
-        # line, those before on another
-        a, b, c = w[-3], w[-2], w[-1]
-        scale = max(1.0, abs(a), abs(b), abs(c))
-        if abs(c - 2.0 * b + a) <= 1e-9 * scale:
-            old = w[:-2]
-            to = t[:-2]
+    if n >= 5:
+        # a corner of a piecewise-straight reference: the newest k >= 3 samples on one
+        # line (no second difference), those up to the corner (the corner's sample
+        # shared) on another
+        scale = max(1.0, float(np.max(np.abs(w))))
+        dd = np.abs(w[2:] - 2.0 * w[1:-1] + w[:-2]) <= 1e-9 * scale
+        m = 0
+        while m < dd.size and dd[dd.size - 1 - m]:
+            m += 1
+        k = m + 2                                  # the newest line's samples
+        if 3 <= k <= n - 1:
+            old = w[:n - k + 1]
+            to = t[:n - k + 1]
             lo = np.polyfit(to, old, 1)
             if float(np.sum((np.polyval(lo, to) - old) ** 2)) <= old.size * (1e-6 * scale) ** 2:
-                return np.maximum(c + (c - b) / dt_s * tau_s, 0.0)
+                rate = (w[-1] - w[-2]) / dt_s
+                return np.maximum(w[-1] + rate * tau_s, 0.0)
     # the secant over the long window averages the noise out; the one over the
     # fit's window ends sooner where the reference stops: take the smaller rate,
     # none where they disagree in sign
@@ -337,16 +344,18 @@ def _choose(P: Any, X: Any, bufq: Any, bufx: Any, Xw: Any, bq: Any, bx: Any, out
             floor: float, latch_mpa: float, coast_margin: float) -> int:  # pragma: no cover - jit
     """Index of the candidate ``(cm[i], cv[i])`` to send (module notes).
 
-    ``fut`` runs ``n_h`` ticks of horizon and then the tail. Both off
-    (candidate 0 when ``cm[0] == cv[0] == 0``) is sent where it keeps the
-    prediction inside the dead zone, unless an actuator runs and holding
-    would leave the pressure on its side of the reference at the tail's end
-    (eq 40's latch). That actuator then keeps running, at the cheapest level;
-    otherwise the cheapest candidate wins. Where both off already leave the
-    pressure more than ``coast_margin`` above the reference in the tail (the
-    coast of a motor stopped now overshoots), no motor candidate runs. A
-    motor candidate is judged over the horizon alone, the others over the
-    horizon and the tail.
+    ``fut`` runs ``n_h`` ticks of horizon and then the tail; candidate 0 is
+    both off or the one held valve. Both off is sent where it keeps the
+    prediction inside the dead zone over the horizon, unless an actuator runs
+    and holding would leave the pressure on its side of the reference at the
+    tail's end (eq 40's latch). That actuator then keeps running, at the
+    cheapest level; otherwise the cheapest candidate wins, its cost over the
+    horizon alone. The coast check: a motor level runs only where one period
+    of it (``n_c`` ticks), then both off, keeps the pressure in the rest of
+    ``fut`` at or below the highest predicted reference (plus
+    ``coast_margin`` where the prediction is held); where both off already
+    pass that in the tail, no level runs. Where every candidate is refused,
+    candidate 0.
     """
     n = fut.shape[0]
     top = np.max(fut)
