@@ -158,6 +158,21 @@ def test_a_corner_of_a_straight_reference_is_seen_two_samples_after_it() -> None
     assert np.all(np.abs(predict_reference(pedal, 0.01, TAU) - 3.74) < 0.15)
 
 
+def test_a_pedal_reference_gets_no_curvature() -> None:
+    # the pedal chain's reference on `wide` design variant 0's slow release at 3.18 s: a
+    # dip of one 0.04 MPa quantisation step over five samples. A parabola fits it
+    # within fit_tol_mpa and curves up (5.3 MPa 0.1 s ahead), which started the motor
+    # in a release; read as a pedal's (smooth=False) the prediction stays within the
+    # quantisation step
+    past = np.array([4.5615] * 13 + [4.52] * 5 + [4.5594, 4.5615])
+    assert predict_reference(past, 0.01, TAU)[-1] > 5.0
+    p = predict_reference(past, 0.01, TAU, smooth=False)
+    assert np.all(np.abs(p - 4.55) < 0.05), p[-1]
+    # a signal's ramp is still continued exactly
+    ramp = 1.0 + 10.0 * (np.arange(20) - 19) * 0.01
+    assert np.allclose(predict_reference(ramp, 0.01, TAU, smooth=False), 1.0 + 10.0 * TAU)
+
+
 def test_the_band_above_the_reference_is_narrower() -> None:
     # a held pressure 3.5 % above a held reference: inside eq 40's 5 % band below
     # and above it (band_above 0.05) both actuators stay off; with the band 2 % above

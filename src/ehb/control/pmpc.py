@@ -23,8 +23,10 @@ This controller predicts with the plant's physical equations instead (eqs
   line through the last ``window`` samples since the last jump where one
   describes them, the newest line after a corner of a straight reference,
   else a cautious ramp from two secants (a pedal's noisy,
-  quantised reference). A step is a jump, so after a step the prediction
-  holds the new value.
+  quantised reference). A reference that comes with the pedal's input (the
+  pedal chain's) gets no parabola or corner: its quantisation steps would
+  read as curvature. A step is a jump, so after a step the prediction holds
+  the new value.
 * **Choice.** Each step every candidate command of a small grid (motor PWM
   with the valve shut, valve PWM with the motor off, both off) is held over
   ``horizon_s`` on a copy of the model; its cost is the summed squared error
@@ -216,7 +218,8 @@ class PmpcSettings:
 
 
 def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
-                      settings: PmpcSettings | None = None) -> np.ndarray:
+                      settings: PmpcSettings | None = None,
+                      smooth: bool = True) -> np.ndarray:
     """The reference at ``tau_s`` ahead of the newest of its ``past`` samples
     (oldest first, ``dt_s`` apart), never below 0.
 
@@ -238,6 +241,9 @@ def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
        where the two disagree in sign.
 
     The newest value is held where fewer than 3 samples follow the jump.
+    ``smooth=False`` (a pedal's reference, quantised by the pedal's sensor
+    and eq 22) skips 1 and 3: a dip of one quantisation step over a few
+    samples fits a parabola that curves away.
 
     Examples
     --------
@@ -268,7 +274,7 @@ def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
     tol = n * s.fit_tol_mpa ** 2
     line = np.polyfit(t, w, 1)
     sse_line = float(np.sum((np.polyval(line, t) - w) ** 2))
-    if n >= 5:
+    if n >= 5 and smooth:
         quad = np.polyfit(t, w, 2)
         sse_quad = float(np.sum((np.polyval(quad, t) - w) ** 2))
         # a straight reference leaves the line no residual beyond rounding
@@ -277,7 +283,7 @@ def predict_reference(past: np.ndarray, dt_s: float, tau_s: np.ndarray,
             return np.maximum(np.polyval(quad, tau_s), 0.0)
     if sse_line <= tol:
         return np.maximum(np.polyval(line, tau_s), 0.0)
-    if n >= 5:
+    if n >= 5 and smooth:
         # a corner of a piecewise-straight reference: the newest k >= 3 samples on one
         # line (no second difference), those up to the corner (the corner's sample
         # shared) on another
@@ -513,7 +519,9 @@ class PhysicalMPC:
         self._past.append(float(pressure_ref_mpa))
         if len(self._past) > s.rate_window:          # window <= rate_window (settings)
             del self._past[0]
-        fut = predict_reference(np.array(self._past), s.dt_s, self._tau, s)
+        # a reference from the pedal chain is quantised: no curvature read into it
+        fut = predict_reference(np.array(self._past), s.dt_s, self._tau, s,
+                                smooth=pedal is None)
         cm, cv = self._candidates(t_s)
         P, X, bufq, bufx, _ = kernel_arrays(self._model, self._trace)
         _, Xw, bq, bx, out = kernel_arrays(self._work, self._trace)
