@@ -130,3 +130,17 @@ def test_bad_records_are_refused_with_the_reason() -> None:
     with pytest.raises(ValueError, match="pv_laws"):
         PhysicalFitSettings(pv_laws=(2,))
     assert set(NAMES) >= {"tube_delay_s", "gap_delay_s", "sensor_offset_mpa"}
+
+
+def test_a_cold_unit_is_found_from_the_cold_retry() -> None:
+    # known-parameter recovery on `wide` design variant 18 (fluid at -28.2 C), its
+    # benchmark record (the paper's plan and the coast runs): from the 20 C start the
+    # fit stops at 21.9 C, 0.062 MPa RMS (the slow flows taken up by the motor's and the
+    # valve's parameters); the retry from -15 C finds the temperature and replays the
+    # record at its sensor's noise (0.010 MPa)
+    from ehb.ident.bench import COAST_RUNS
+
+    v = variant("wide", 18, split="design")
+    fit = fit_physical(run_bench(v.params, BenchSettings(seed=18, **COAST_RUNS)))
+    assert abs(fit.values["temperature_c"] - v.draws["temperature_c"]) < 3.0
+    assert fit.rms_mpa < 2.0 * v.draws["sensor_noise_mpa"]

@@ -83,7 +83,8 @@ class PhysicalFitSettings:
         Where the better law's fit replays the record worse than this (RMS,
         MPa), that law is fitted again from the best point of the delay grid
         and from an orifice exponent of :data:`ORIFICE_RETRY`, and the best of
-        its fits kept.
+        its fits kept; then from a fluid at :data:`TEMPERATURE_RETRY`, kept
+        where it replays the record below :data:`RETRY_GAIN` of that.
     """
 
     every: int = 5
@@ -200,6 +201,13 @@ def _at_plant_rate(ds: Dataset, params: PlantParams) -> Dataset:
 _DELAYS = ("tube_delay_s", "gap_delay_s")
 #: the orifice exponent a poor fit starts again from (0.5 turbulent .. 1 laminar)
 ORIFICE_RETRY = 0.65
+#: the fluid temperatures a poor fit starts again from (C): the start (20 C) is the warm
+#: side, where the viscosity changes slowly, and a cold unit's slow flows were taken up
+#: there by the motor's and the valve's parameters
+TEMPERATURE_RETRY = (-15.0,)
+#: a fit from a cold fluid replaces the others only where its residual is below this
+#: share of theirs
+RETRY_GAIN = 0.8
 #: the start's delay grid (s): the total of tube and pad gap, and the tube's share
 DELAY_GRID_TOTAL_S = (0.02, 0.035, 0.05, 0.065, 0.08, 0.1, 0.12)
 DELAY_GRID_TUBE_SHARE = (0.25, 0.5, 0.75)
@@ -313,6 +321,16 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
             turbulent[free.index("orifice_exponent")] = ORIFICE_RETRY
             again.append(fit_from(np.clip(turbulent, lo, hi), law))
         fits[law] = min([fits[law], *again], key=lambda f: f[0])
+        if "temperature_c" in free:
+            # a cold fluid is kept where it replays the record clearly better: a
+            # slightly lower residual from that far a start is as likely another
+            # local minimum
+            for temp in TEMPERATURE_RETRY:
+                cold = x0.copy()
+                cold[free.index("temperature_c")] = temp
+                fit = fit_from(np.clip(cold, lo, hi), law)
+                if fit[0] < RETRY_GAIN * fits[law][0]:
+                    fits[law] = fit
     rms, values = fits[law]
     if not math.isfinite(rms):
         raise ValueError("the physical fit did not converge to a finite residual: check "
