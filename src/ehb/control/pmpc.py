@@ -338,8 +338,9 @@ def _run(P: Any, X: Any, bufq: Any, bufx: Any, Xw: Any, bq: Any, bx: Any, out: A
     e = e_h
     tail_max = -np.inf
     for j in range(n_h, n):
-        e = out[j, OUTPUT_Y] * 1e-6 + d - fut[j]
-        tail_max = max(tail_max, e + fut[j])
+        y = out[j, OUTPUT_Y] * 1e-6 + d
+        tail_max = max(tail_max, y)
+        e = y - fut[j]
     return c, inside, e, tail_max
 
 
@@ -525,12 +526,10 @@ class PhysicalMPC:
         cm, cv = self._candidates(t_s)
         P, X, bufq, bufx, _ = kernel_arrays(self._model, self._trace)
         _, Xw, bq, bx, out = kernel_arrays(self._work, self._trace)
-        i = int(_choose_fn(P, X, bufq, bufx, Xw, bq, bx, out, cm, cv, fut, self._n_h, self._n_ctrl,
-                           self._d,
-                           self._m, self._v, s.start_cost, s.open_cost,
-                           self._model.dt_s, s.band, self._band_above, s.floor_mpa,
-                           s.latch_mpa,
-                           s.coast_margin_mpa))
+        i = int(_choose_fn(P, X, bufq, bufx, Xw, bq, bx, out, cm, cv, fut,
+                           self._n_h, self._n_ctrl, self._d, self._m, self._v,
+                           s.start_cost, s.open_cost, self._model.dt_s, s.band,
+                           self._band_above, s.floor_mpa, s.latch_mpa, s.coast_margin_mpa))
         self._m, self._v = float(cm[i]), float(cv[i])
         self._model.advance_into(self._m, self._v, self._n_ctrl, self._trace, 0)
         self._k += 1

@@ -75,8 +75,8 @@ class PhysicalFitSettings:
     max_nfev : int
         Residual evaluations of each least-squares run, at most
         (``least_squares``'s ``max_nfev``; the finite-difference Jacobian's
-        evaluations not counted): one run per P-V law, and a second one from
-        the delay grid for the better law where it replays poorly.
+        evaluations not counted): one run per P-V law, and for the better law,
+        where it replays poorly, one from each retry's start (``retry_rms_mpa``).
     pv_laws : tuple of int
         The P-V laws tried: 0 linear, 1 soft at low pressure (docs/model.md §5).
     retry_rms_mpa : float
@@ -315,20 +315,21 @@ def fit_physical(ds: Dataset, base: PlantParams | None = None,
         # the laminar end, where a local minimum can hold a turbulent valve)
         zlo, zhi = (lo - x0) / sc, (hi - x0) / sc
         grid = _delay_grid(lambda z, law: residual(z, law, x0), free, x0, sc, zlo, zhi, law)
+        def from_start_with(name: str, value: float) -> tuple[float, dict[str, float]]:
+            origin = x0.copy()
+            origin[free.index(name)] = value
+            return fit_from(np.clip(origin, lo, hi), law)
+
         again = [fit_from(x0, law, grid)]
         if "orifice_exponent" in free:
-            turbulent = x0.copy()
-            turbulent[free.index("orifice_exponent")] = ORIFICE_RETRY
-            again.append(fit_from(np.clip(turbulent, lo, hi), law))
+            again.append(from_start_with("orifice_exponent", ORIFICE_RETRY))
         fits[law] = min([fits[law], *again], key=lambda f: f[0])
         if "temperature_c" in free:
             # a cold fluid is kept where it replays the record clearly better: a
             # slightly lower residual from that far a start is as likely another
             # local minimum
             for temp in TEMPERATURE_RETRY:
-                cold = x0.copy()
-                cold[free.index("temperature_c")] = temp
-                fit = fit_from(np.clip(cold, lo, hi), law)
+                fit = from_start_with("temperature_c", temp)
                 if fit[0] < RETRY_GAIN * fits[law][0]:
                     fits[law] = fit
     rms, values = fits[law]
